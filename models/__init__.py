@@ -1,0 +1,1 @@
+"""pickstation's Drake model files (robot, gripper, scene, scenarios), installed as data."""

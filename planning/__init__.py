@@ -1,0 +1,1 @@
+"""Kinematics, collision checking, motion planning, time parameterization and execution."""

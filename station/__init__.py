@@ -1,0 +1,1 @@
+"""The simulated pick cell: scenarios, the station diagram, objects and clutter, replay, CLI."""
