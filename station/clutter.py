@@ -1,0 +1,166 @@
+"""Clutter: drop objects from random poses over the workspace and simulate until they rest.
+
+This follows the GPNet data protocol (objects dropped over the table, simulated to rest), in
+Drake. Drop poses never overlap: each object starts above every earlier object whose
+footprint circle it overlaps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Context
+
+from station.scenario import ClutterConfig
+from station.station_builder import Station
+
+# Objects whose centre ends up farther than this outside the table, or below it, are "lost".
+TABLE_X = (-0.45, 1.15)
+TABLE_Y = (-0.6, 0.6)
+
+
+def random_rotation(rng: np.random.Generator) -> RotationMatrix:
+    """A rotation drawn uniformly from SO(3) (a normalized Gaussian quaternion)."""
+    from pydrake.common.eigen_geometry import Quaternion
+
+    q = rng.standard_normal(4)
+    q /= np.linalg.norm(q)
+    return RotationMatrix(Quaternion(q))
+
+
+def sample_drop_poses(
+    radii: list[float], config: ClutterConfig, rng: np.random.Generator
+) -> list[RigidTransform]:
+    """Poses X_WO to drop objects from (one per bounding radius [m], in order)."""
+    x0, x1, y0, y1 = config.region
+    placed: list[tuple[np.ndarray, float, float]] = []  # (xy, radius, top z)
+    poses = []
+    for r in radii:
+        xy = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
+        z = config.drop_height + r
+        for pxy, pr, ptop in placed:
+            if np.linalg.norm(xy - pxy) < r + pr:
+                z = max(z, ptop + r + 0.01)
+        placed.append((xy, r, z + r))
+        R = random_rotation(rng)
+        # The object frame is at the object's bottom; put the bounding sphere's centre at z.
+        poses.append(RigidTransform(R, [xy[0], xy[1], z]))
+    return poses
+
+
+@dataclasses.dataclass
+class SettleReport:
+    """The outcome of a drop: settled poses X_WO by object name, and how it went.
+
+    settled: every object came to rest within the time limit; time: simulated seconds it
+    took; max_speed: the largest object speed at the end [m/s]; lost: names of objects that
+    left the table.
+    """
+
+    poses: dict[str, RigidTransform]
+    settled: bool
+    time: float
+    max_speed: float
+    lost: list[str]
+
+    def to_json(self) -> dict:
+        return {
+            "settled": self.settled,
+            "time_s": self.time,
+            "max_speed_m_per_s": self.max_speed,
+            "lost": self.lost,
+            "poses": {
+                n: {
+                    "translation": X.translation().tolist(),
+                    "quaternion_wxyz": X.rotation().ToQuaternion().wxyz().tolist(),
+                }
+                for n, X in self.poses.items()
+            },
+        }
+
+
+def place_clutter(station: Station, root: Context, rng: np.random.Generator) -> list[str]:
+    """Set drop poses in ``root`` for every object the scenario did not place. Returns their
+    names. The objects' bounding radii decide the spacing."""
+    todo = [o for o in station.objects if o.X_WO is None]
+    radii = [o.geometry.bounding_radius() if o.geometry is not None else 0.08 for o in todo]
+    poses = sample_drop_poses(radii, station.scenario.clutter, rng)
+    pc = station.plant_context(root)
+    for o, X in zip(todo, poses, strict=True):
+        # X is the bounding-sphere centre; shift so that O's bounding sphere is there.
+        X_WO = X @ RigidTransform(-_sphere_centre(o))
+        station.plant.SetFreeBodyPose(pc, o.body, X_WO)
+    return [o.name for o in todo]
+
+
+def _sphere_centre(o) -> np.ndarray:  # noqa: ANN001
+    if o.geometry is None:
+        return np.zeros(3)
+    box = o.geometry.aabb()
+    return 0.5 * (box[0] + box[1])
+
+
+def object_speeds(station: Station, root: Context) -> np.ndarray:
+    """Speed of each object [m/s]: |v| + 0.05 m * |w| of its body origin."""
+    pc = station.plant_context(root)
+    out = []
+    for o in station.objects:
+        V = station.plant.EvalBodySpatialVelocityInWorld(pc, o.body)
+        out.append(np.linalg.norm(V.translational()) + 0.05 * np.linalg.norm(V.rotational()))
+    return np.asarray(out)
+
+
+def object_poses(station: Station, root: Context) -> dict[str, RigidTransform]:
+    """X_WO of every object by name."""
+    pc = station.plant_context(root)
+    return {o.name: station.plant.EvalBodyPoseInWorld(pc, o.body) for o in station.objects}
+
+
+def settle(
+    station: Station,
+    simulator: Simulator,
+    config: ClutterConfig | None = None,
+    check_period: float = 0.05,
+    rest_checks: int = 4,
+    progress: Callable[[float, float], None] | None = None,
+) -> SettleReport:
+    """Advance ``simulator`` until every object has been slower than the tolerance for
+    ``rest_checks`` checks in a row, or ``config.settle_time`` has passed.
+
+    progress(t, t_max) is called after each check (for progress bars).
+    """
+    config = config or station.scenario.clutter
+    root = simulator.get_mutable_context()
+    t_start = root.get_time()
+    t_end = t_start + config.settle_time
+    calm = 0
+    speeds = np.zeros(len(station.objects))
+    while root.get_time() < t_end - 1e-9:
+        simulator.AdvanceTo(min(root.get_time() + check_period, t_end))
+        speeds = object_speeds(station, root)
+        calm = calm + 1 if (len(speeds) == 0 or speeds.max() < config.speed_tolerance) else 0
+        if progress is not None:
+            progress(root.get_time() - t_start, config.settle_time)
+        if calm >= rest_checks:
+            break
+    poses = object_poses(station, root)
+    lost = [
+        n
+        for n, X in poses.items()
+        if not (
+            TABLE_X[0] < X.translation()[0] < TABLE_X[1]
+            and TABLE_Y[0] < X.translation()[1] < TABLE_Y[1]
+            and X.translation()[2] > -0.05
+        )
+    ]
+    return SettleReport(
+        poses=poses,
+        settled=calm >= rest_checks,
+        time=root.get_time() - t_start,
+        max_speed=float(speeds.max()) if len(speeds) else 0.0,
+        lost=lost,
+    )

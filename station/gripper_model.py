@@ -1,0 +1,249 @@
+"""The parallel-jaw gripper as a Drake model, generated from a :class:`GripperSpec`.
+
+The model has a housing body ``gripper_base`` (its frame is the flange ``tool0`` frame when
+welded) and two fingers on prismatic joints along the housing's y axis. Each joint's position is
+that finger's pad offset from the centre line, so the opening width is ``q_left + q_right``.
+The fingers are position controlled by Drake's implicit PD actuators (stable at any gain with
+the SAP solver) whose effort limit is the grip force limit: the jaws squeeze with at most that
+force per finger. A frame ``tcp`` marks the tool centre point (see ``perception.gripper``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
+
+from perception.gripper import GripperSpec
+from station.errors import ScenarioError
+from station.paths import make_parser
+
+# Rubber-like finger pads: compliant hydroelastic contact gives a pressure patch, so a grasp
+# holds with a torsional friction moment like a real pad, not on a single point.
+PAD_HYDRO_MODULUS = 5.0e6  # Pa
+LEFT_JOINT = "left_finger_joint"
+RIGHT_JOINT = "right_finger_joint"
+
+
+def _box_inertia(m: float, sx: float, sy: float, sz: float) -> tuple[float, float, float]:
+    return (m * (sy**2 + sz**2) / 12, m * (sx**2 + sz**2) / 12, m * (sx**2 + sy**2) / 12)
+
+
+def gripper_sdf(spec: GripperSpec, force_limit: float | None = None, name: str = "gripper") -> str:
+    """SDFormat text of the gripper described by ``spec``.
+
+    Args:
+      spec: the gripper's dimensions and limits (SI units).
+      force_limit: grip force limit per finger [N]; defaults to ``spec.force_limit``.
+      name: the model name.
+    """
+    f_lim = spec.force_limit if force_limit is None else float(force_limit)
+    if not (0 < f_lim <= spec.max_force):
+        raise ScenarioError(
+            f"gripper force_limit must be in (0, {spec.max_force}] N for {spec.name}, got {f_lim}"
+        )
+    L, W, D = spec.body_length, spec.body_width, spec.body_depth
+    bm = spec.body_mass
+    bI = _box_inertia(bm, D, W, L)
+    fm = spec.finger_mass
+    pad_z = spec.fingertip_offset - 0.5 * spec.pad_length
+    fin_z = L + 0.5 * spec.finger_length
+    # One finger, in its own frame (= housing frame at q = 0), on the +y side.
+    pad_y = 0.5 * spec.pad_thickness
+    fin_y = spec.pad_thickness + 0.5 * spec.finger_thickness
+    # The knuckle joining the finger to the housing, so open fingers stay visibly attached.
+    fI = _box_inertia(fm, spec.pad_width, spec.finger_thickness, spec.finger_length)
+    fcom_z = fin_z
+    half_stroke = 0.5 * spec.max_opening
+
+    def finger(side: str, sign: float) -> str:
+        def pose(y: float, z: float) -> str:
+            return f"0 {sign * y:.6f} {z:.6f} 0 0 0"
+
+        return f"""
+    <link name="{side}_finger">
+      <inertial>
+        <pose>{pose(fin_y, fcom_z)}</pose>
+        <mass>{fm}</mass>
+        <inertia><ixx>{fI[0]:.6g}</ixx><iyy>{fI[1]:.6g}</iyy><izz>{fI[2]:.6g}</izz>
+          <ixy>0</ixy><ixz>0</ixz><iyz>0</iyz></inertia>
+      </inertial>
+      <visual name="{side}_finger_visual">
+        <pose>{pose(fin_y, fin_z)}</pose>
+        <geometry><box><size>{spec.pad_width} {spec.finger_thickness} {spec.finger_length}</size></box></geometry>
+        <material><diffuse>0.15 0.15 0.17 1</diffuse></material>
+      </visual>
+      <visual name="{side}_pad_visual">
+        <pose>{pose(pad_y, pad_z)}</pose>
+        <geometry><box><size>{spec.pad_width} {spec.pad_thickness} {spec.pad_length}</size></box></geometry>
+        <material><diffuse>0.05 0.05 0.05 1</diffuse></material>
+      </visual>
+      <collision name="{side}_finger_collision">
+        <pose>{pose(fin_y, fin_z)}</pose>
+        <geometry><box><size>{spec.pad_width} {spec.finger_thickness} {spec.finger_length}</size></box></geometry>
+        <drake:proximity_properties><drake:mu_dynamic>0.5</drake:mu_dynamic><drake:mu_static>0.5</drake:mu_static></drake:proximity_properties>
+      </collision>
+      <collision name="{side}_pad_collision">
+        <pose>{pose(pad_y, pad_z)}</pose>
+        <geometry><box><size>{spec.pad_width} {spec.pad_thickness} {spec.pad_length}</size></box></geometry>
+        <drake:proximity_properties>
+          <drake:compliant_hydroelastic/>
+          <drake:hydroelastic_modulus>{PAD_HYDRO_MODULUS:g}</drake:hydroelastic_modulus>
+          <drake:hunt_crossley_dissipation>5.0</drake:hunt_crossley_dissipation>
+          <drake:mu_dynamic>{spec.pad_friction}</drake:mu_dynamic>
+          <drake:mu_static>{spec.pad_friction}</drake:mu_static>
+        </drake:proximity_properties>
+      </collision>
+    </link>
+    <joint name="{side}_finger_joint" type="prismatic">
+      <parent>gripper_base</parent>
+      <child>{side}_finger</child>
+      <axis>
+        <xyz expressed_in="gripper_base">0 {sign:.0f} 0</xyz>
+        <limit><lower>0</lower><upper>{half_stroke:.6f}</upper>
+          <effort>{f_lim}</effort><velocity>{spec.max_speed:.6f}</velocity></limit>
+        <dynamics><damping>2.0</damping></dynamics>
+      </axis>
+    </joint>"""
+
+    return f"""<?xml version="1.0"?>
+<sdf version="1.9" xmlns:drake="http://drake.mit.edu">
+  <model name="{name}">
+    <link name="gripper_base">
+      <inertial>
+        <pose>0 0 {0.5 * L:.6f} 0 0 0</pose>
+        <mass>{bm}</mass>
+        <inertia><ixx>{bI[0]:.6g}</ixx><iyy>{bI[1]:.6g}</iyy><izz>{bI[2]:.6g}</izz>
+          <ixy>0</ixy><ixz>0</ixz><iyz>0</iyz></inertia>
+      </inertial>
+      <visual name="coupling_visual">
+        <pose>0 0 0.006 0 0 0</pose>
+        <geometry><cylinder><radius>0.0375</radius><length>0.012</length></cylinder></geometry>
+        <material><diffuse>0.2 0.2 0.22 1</diffuse></material>
+      </visual>
+      <visual name="housing_visual">
+        <pose>0 0 {0.5 * (L + 0.012):.6f} 0 0 0</pose>
+        <geometry><box><size>{D} {W} {L - 0.012:.6f}</size></box></geometry>
+        <material><diffuse>0.12 0.12 0.14 1</diffuse></material>
+      </visual>
+      <collision name="housing_collision">
+        <pose>0 0 {0.5 * L:.6f} 0 0 0</pose>
+        <geometry><box><size>{D} {W} {L}</size></box></geometry>
+      </collision>
+    </link>
+    <frame name="tcp" attached_to="gripper_base">
+      <pose>0 0 {spec.tcp_offset:.6f} 0 {-math.pi / 2:.17g} 0</pose>
+    </frame>{finger("left", 1.0)}{finger("right", -1.0)}
+    <drake:collision_filter_group name="gripper_self">
+      <drake:member>gripper_base</drake:member>
+      <drake:member>left_finger</drake:member>
+      <drake:member>right_finger</drake:member>
+      <drake:ignored_collision_filter_group>gripper_self</drake:ignored_collision_filter_group>
+    </drake:collision_filter_group>
+  </model>
+</sdf>
+"""
+
+
+def add_gripper(
+    plant: MultibodyPlant,
+    spec: GripperSpec,
+    force_limit: float | None = None,
+    kp: float = 4000.0,
+    kd: float = 40.0,
+    name: str = "gripper",
+) -> ModelInstanceIndex:
+    """Parse the gripper into ``plant`` and give its finger actuators implicit PD gains.
+
+    Args:
+      kp: finger position gain [N/m]; kd: finger velocity gain [N s/m].
+    Returns the gripper's model instance. The caller welds ``gripper_base`` to the flange.
+    """
+    from pydrake.multibody.tree import PdControllerGains
+
+    if kp <= 0 or kd < 0:
+        raise ScenarioError(f"gripper gains need kp > 0 and kd >= 0, got kp={kp}, kd={kd}")
+    parser = make_parser(plant)
+    (instance,) = parser.AddModelsFromString(gripper_sdf(spec, force_limit, name), "sdf")
+    for joint_name in (LEFT_JOINT, RIGHT_JOINT):
+        joint = plant.GetJointByName(joint_name, instance)
+        for actuator_index in plant.GetJointActuatorIndices(instance):
+            actuator = plant.get_joint_actuator(actuator_index)
+            if actuator.joint().index() == joint.index():
+                actuator.set_controller_gains(PdControllerGains(p=kp, d=kd))
+    return instance
+
+
+class GripperCommandInterpolator(LeafSystem):
+    """Turns a commanded opening width into rate-limited finger set points.
+
+    Input ``command`` (1): desired opening between the pads [m], clipped to
+    [0, max_opening]. Output ``desired_state`` (4): [q_left, q_right, v_left, v_right], the
+    finger joints' set points (each finger moves half the width) for the plant's PD actuators.
+    The width set point moves toward the command at ``speed`` [m/s] (a discrete state updated
+    every ``period`` seconds), like a real gripper's closing speed. When the fingers are
+    blocked by an object the set point runs on to the command and the PD force saturates at
+    the force limit: that is the squeeze.
+    """
+
+    def __init__(self, spec: GripperSpec, speed: float, period: float, initial_width: float):
+        super().__init__()
+        if not (spec.min_speed <= speed <= spec.max_speed):
+            raise ScenarioError(
+                f"gripper speed must be in [{spec.min_speed}, {spec.max_speed}] m/s for "
+                f"{spec.name}, got {speed}"
+            )
+        if period <= 0:
+            raise ScenarioError(f"gripper period must be > 0 s, got {period}")
+        self._spec = spec
+        self._speed = float(speed)
+        self._period = float(period)
+        w0 = spec.clamp_width(initial_width)
+        self.DeclareVectorInputPort("command", 1)
+        self._width = self.DeclareDiscreteState(np.array([w0, 0.0]))
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclareVectorOutputPort("desired_state", 4, self._calc_desired)
+        self.DeclareVectorOutputPort("width_setpoint", 1, self._calc_setpoint)
+
+    def _update(self, context: Context, discrete_state) -> None:  # noqa: ANN001
+        w, _ = context.get_discrete_state(self._width).value()
+        target = self._spec.clamp_width(float(self.get_input_port(0).Eval(context)[0]))
+        step = self._speed * self._period
+        delta = float(np.clip(target - w, -step, step))
+        discrete_state.get_mutable_vector(self._width).SetFromVector(
+            [w + delta, delta / self._period]
+        )
+
+    def _calc_desired(self, context: Context, output: BasicVector) -> None:
+        w, wd = context.get_discrete_state(self._width).value()
+        output.SetFromVector([0.5 * w, 0.5 * w, 0.5 * wd, 0.5 * wd])
+
+    def _calc_setpoint(self, context: Context, output: BasicVector) -> None:
+        output.SetFromVector([context.get_discrete_state(self._width).value()[0]])
+
+
+class GripperSensor(LeafSystem):
+    """Measured opening and grip force from the finger state and net actuation.
+
+    Inputs ``state`` (4: q_left, q_right, v_left, v_right) and ``net_actuation`` (2: the
+    fingers' actuator forces, opening positive [N]). Outputs ``measured_width`` (1) [m] and
+    ``measured_force`` (1): the squeeze per finger [N], positive when closing on something.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorInputPort("state", 4)
+        self.DeclareVectorInputPort("net_actuation", 2)
+        self.DeclareVectorOutputPort("measured_width", 1, self._calc_width)
+        self.DeclareVectorOutputPort("measured_force", 1, self._calc_force)
+
+    def _calc_width(self, context: Context, output: BasicVector) -> None:
+        x = self.get_input_port(0).Eval(context)
+        output.SetFromVector([x[0] + x[1]])
+
+    def _calc_force(self, context: Context, output: BasicVector) -> None:
+        u = self.get_input_port(1).Eval(context)
+        output.SetFromVector([max(0.0, -0.5 * (u[0] + u[1]))])

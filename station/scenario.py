@@ -1,0 +1,317 @@
+"""The typed scenario: everything that defines a pick cell, loaded from YAML.
+
+A scenario file holds one or more named scenarios (top-level keys). Loading takes a file, a
+scenario name and inline YAML overrides, in that order, like Drake's hardware_sim; unknown
+keys are errors. All quantities are SI (m, rad, s, kg, N).
+"""
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Optional, Union
+
+import numpy as np
+from pydrake.common.schema import Transform
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.multibody.parsing import ModelDirective
+from pydrake.multibody.plant import MultibodyPlantConfig
+
+from perception.gripper import GRIPPER_PRESETS
+from station.errors import ScenarioError
+from station.paths import scenarios_file
+
+HOME_Q = [-1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]
+
+
+@dataclasses.dataclass
+class ArmConfig:
+    """The UR5e and its joint-level tracking controller (inverse dynamics + PD).
+
+    initial_q: joint angles at t = 0 [rad]; kp [1/s^2], kd [1/s], ki [1/s^3] per joint, as
+    accelerations per unit error (the inverse-dynamics controller scales by the mass matrix).
+    """
+
+    initial_q: list[float] = dataclasses.field(default_factory=lambda: list(HOME_Q))
+    kp: list[float] = dataclasses.field(default_factory=lambda: [400.0] * 6)
+    kd: list[float] = dataclasses.field(default_factory=lambda: [40.0] * 6)
+    ki: list[float] = dataclasses.field(default_factory=lambda: [0.0] * 6)
+    X_WB: Transform = dataclasses.field(default_factory=Transform)
+
+
+@dataclasses.dataclass
+class GripperConfig:
+    """The parallel-jaw gripper on ``tool0``.
+
+    preset: a gripper class (``robotiq_2f85``, ``robotiq_2f140``); force_limit per finger [N]
+    and speed [m/s] default to the preset's; initial_width [m]; kp [N/m], kd [N s/m] of the
+    finger position servo.
+    """
+
+    preset: str = "robotiq_2f85"
+    force_limit: Optional[float] = None
+    speed: Optional[float] = None
+    initial_width: Optional[float] = None
+    kp: float = 4000.0
+    kd: float = 40.0
+
+
+@dataclasses.dataclass
+class DepthNoise:
+    """Depth noise of a structured-light camera: Gaussian noise growing with depth, dropout.
+
+    sigma = sigma_base + sigma_per_m2 * z^2 [m]; a share ``dropout`` of pixels, and pixels on
+    depth edges (jump > edge_jump [m]) with probability ``edge_dropout``, read 0 (invalid).
+    """
+
+    enabled: bool = False
+    sigma_base: float = 0.0005
+    sigma_per_m2: float = 0.002
+    dropout: float = 0.005
+    edge_jump: float = 0.02
+    edge_dropout: float = 0.5
+
+
+@dataclasses.dataclass
+class CameraSpec:
+    """One RGBD camera. Defaults: a RealSense-D435-like colour camera at 640x480.
+
+    X_PC is the camera frame C (x right, y down, z forward) in ``X_PC.base_frame``: ``world``
+    for a fixed camera or a body frame such as ``tool0`` for a wrist camera. Intrinsics in
+    pixels; near/far clip and depth range [m]; fps of the sensor's publish rate.
+    """
+
+    name: str = "scene_camera"
+    width: int = 640
+    height: int = 480
+    fx: float = 615.0
+    fy: float = 615.0
+    cx: float = 319.5
+    cy: float = 239.5
+    near: float = 0.1
+    far: float = 5.0
+    depth_min: float = 0.11
+    depth_max: float = 3.0
+    fps: float = 10.0
+    X_PC: Transform = dataclasses.field(default_factory=Transform)
+    look_at: Optional[list[float]] = None
+    label_image: bool = True
+    depth_noise: DepthNoise = dataclasses.field(default_factory=DepthNoise)
+
+
+@dataclasses.dataclass
+class ProceduralObject:
+    """Objects of a library category (bowl, bottle, mug, cylinder, cuboid, tissue_box,
+    soda_can, toy_car), each with random dimensions from the scenario's seed; placed at X_WO
+    (the object frame O at the bottom centre) if given, else by the clutter generator."""
+
+    category: str = "cuboid"
+    count: int = 1
+    X_WO: Optional[Transform] = None
+
+
+@dataclasses.dataclass
+class MeshObject:
+    """A user mesh (OBJ/STL/PLY) with collision made for it; mass from density [kg/m^3]."""
+
+    file: str = ""
+    scale: float = 1.0
+    density: float = 600.0
+    collision: str = "auto"
+    name: Optional[str] = None
+    X_WO: Optional[Transform] = None
+
+
+@dataclasses.dataclass
+class ModelFileObject:
+    """A user SDF/URDF model (path or package:// URL) with one free body."""
+
+    file: str = ""
+    name: Optional[str] = None
+    X_WO: Optional[Transform] = None
+
+
+ObjectSpec = Union[ProceduralObject, MeshObject, ModelFileObject]
+
+
+@dataclasses.dataclass
+class ClutterConfig:
+    """Drop objects from random poses over ``region`` and let them settle.
+
+    region: [x_min, x_max, y_min, y_max] of the drop area in W [m]; drop_height: lowest start
+    height of an object's bottom above the table [m]; settle_time: the most simulated seconds
+    to wait; speed_tolerance: an object is at rest below this speed [m/s] (angular: /0.05 m).
+    """
+
+    region: list[float] = dataclasses.field(default_factory=lambda: [0.40, 0.66, -0.15, 0.15])
+    drop_height: float = 0.05
+    settle_time: float = 4.0
+    speed_tolerance: float = 0.005
+
+
+@dataclasses.dataclass
+class Scenario:
+    """A whole pick cell: plant settings, fixtures, robot, gripper, objects, cameras."""
+
+    random_seed: int = 0
+    simulation_duration: float = 2.0
+    plant_config: MultibodyPlantConfig = dataclasses.field(
+        default_factory=lambda: MultibodyPlantConfig(
+            time_step=0.002,
+            contact_model="hydroelastic_with_fallback",
+            discrete_contact_approximation="sap",
+        )
+    )
+    directives: list[ModelDirective] = dataclasses.field(default_factory=list)
+    arm: ArmConfig = dataclasses.field(default_factory=ArmConfig)
+    gripper: GripperConfig = dataclasses.field(default_factory=GripperConfig)
+    objects: list[ObjectSpec] = dataclasses.field(default_factory=list)
+    clutter: ClutterConfig = dataclasses.field(default_factory=ClutterConfig)
+    cameras: list[CameraSpec] = dataclasses.field(default_factory=list)
+    visualization_fps: float = 30.0
+
+
+DEFAULT_SCENARIO_NAME = "clutter"
+
+
+def _positive(name: str, value: float) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise ScenarioError(f"{name} must be a positive number, got {value!r}")
+
+
+def validate_scenario(s: Scenario) -> Scenario:
+    """Check field values that YAML types alone cannot; raise :class:`ScenarioError`."""
+    _positive("plant_config.time_step", s.plant_config.time_step)
+    if s.plant_config.discrete_contact_approximation not in ("sap", "lagged", "similar"):
+        raise ScenarioError(
+            "plant_config.discrete_contact_approximation must be one of sap, lagged, similar "
+            f"(the gripper uses SAP's implicit PD), got "
+            f"{s.plant_config.discrete_contact_approximation!r}"
+        )
+    _positive("simulation_duration", s.simulation_duration)
+    for field in ("initial_q", "kp", "kd", "ki"):
+        v = getattr(s.arm, field)
+        if len(v) != 6 or not all(math.isfinite(x) for x in v):
+            raise ScenarioError(f"arm.{field} needs 6 finite numbers, got {v!r}")
+    if any(k <= 0 for k in s.arm.kp) or any(k < 0 for k in s.arm.kd + s.arm.ki):
+        raise ScenarioError("arm.kp must be > 0 and arm.kd, arm.ki >= 0 for every joint")
+    if s.gripper.preset not in GRIPPER_PRESETS:
+        raise ScenarioError(
+            f"gripper.preset {s.gripper.preset!r} is not known; valid: "
+            f"{', '.join(sorted(GRIPPER_PRESETS))}"
+        )
+    from station.mesh_import import COLLISION_MODES
+    from station.object_library import CATEGORIES
+
+    for i, o in enumerate(s.objects):
+        if isinstance(o, ProceduralObject):
+            if o.category not in CATEGORIES:
+                raise ScenarioError(
+                    f"objects[{i}].category {o.category!r} is not known; valid: "
+                    f"{', '.join(sorted(CATEGORIES))}"
+                )
+            if o.count < 0:
+                raise ScenarioError(f"objects[{i}].count must be >= 0, got {o.count}")
+            if o.count != 1 and o.X_WO is not None:
+                raise ScenarioError(f"objects[{i}] gives X_WO, so count must be 1")
+        elif isinstance(o, MeshObject):
+            if not o.file:
+                raise ScenarioError(f"objects[{i}] (!MeshObject) needs a file")
+            _positive(f"objects[{i}].scale", o.scale)
+            _positive(f"objects[{i}].density", o.density)
+            if o.collision not in COLLISION_MODES:
+                raise ScenarioError(
+                    f"objects[{i}].collision {o.collision!r} is not known; valid: "
+                    f"{', '.join(COLLISION_MODES)}"
+                )
+        elif isinstance(o, ModelFileObject) and not o.file:
+            raise ScenarioError(f"objects[{i}] (!ModelFileObject) needs a file")
+    r = s.clutter.region
+    if len(r) != 4 or not (r[0] < r[1] and r[2] < r[3]):
+        raise ScenarioError(f"clutter.region must be [x_min, x_max, y_min, y_max], got {r!r}")
+    _positive("clutter.settle_time", s.clutter.settle_time)
+    _positive("clutter.speed_tolerance", s.clutter.speed_tolerance)
+    names = set()
+    for c in s.cameras:
+        if c.name in names:
+            raise ScenarioError(f"camera name {c.name!r} is used twice")
+        names.add(c.name)
+        for f in ("width", "height", "fx", "fy", "fps", "near", "far", "depth_min", "depth_max"):
+            _positive(f"cameras[{c.name}].{f}", getattr(c, f))
+        if not (c.near < c.far and c.depth_min < c.depth_max):
+            raise ScenarioError(f"cameras[{c.name}] needs near < far and depth_min < depth_max")
+        if c.look_at is not None and len(c.look_at) != 3:
+            raise ScenarioError(f"cameras[{c.name}].look_at must be [x, y, z], got {c.look_at}")
+    return s
+
+
+def _load(**kwargs) -> Scenario:  # noqa: ANN003
+    try:
+        return yaml_load_typed(schema=Scenario, **kwargs)
+    except RuntimeError as e:
+        raise ScenarioError(f"scenario: {e}") from None
+    except (ValueError, TypeError) as e:
+        raise ScenarioError(f"scenario has a value of the wrong type: {e}") from None
+
+
+def scenario_names(filename: str | Path) -> list[str]:
+    """The named scenarios (top-level keys) in a scenario file."""
+    import yaml
+
+    with open(filename) as f:
+        data = yaml.safe_load(f)
+    return sorted(data) if isinstance(data, dict) else []
+
+
+def load_scenario(
+    filename: str | Path | None = None,
+    scenario_name: str | None = None,
+    scenario_text: str = "{}",
+) -> Scenario:
+    """Load a scenario: ``filename`` (default: the shipped scenarios), the named scenario in
+    it (default ``clutter``), then the YAML ``scenario_text`` applied as overrides."""
+    path = Path(filename) if filename is not None else scenarios_file()
+    if not path.is_file():
+        raise ScenarioError(f"scenario file {str(path)!r} does not exist")
+    name = scenario_name or DEFAULT_SCENARIO_NAME
+    names = scenario_names(path)
+    if name not in names:
+        raise ScenarioError(
+            f"scenario {name!r} is not in {path.name}; valid: {', '.join(names) or '(none)'}"
+        )
+    scenario = _load(filename=str(path), child_name=name, defaults=Scenario())
+    if scenario_text and scenario_text.strip() not in ("", "{}"):
+        scenario = _load(data=scenario_text, defaults=scenario)
+    return validate_scenario(scenario)
+
+
+def dump_scenario(scenario: Scenario) -> str:
+    """The scenario as YAML text that :func:`load_scenario_text` reads back identically."""
+    return yaml_dump_typed(scenario)
+
+
+def load_scenario_text(text: str) -> Scenario:
+    """A scenario from YAML text alone (all unspecified fields take their defaults)."""
+    return validate_scenario(_load(data=text, defaults=Scenario()))
+
+
+def camera_pose_matrix(camera: CameraSpec) -> np.ndarray:
+    """X_PC of a camera as 4x4: from ``look_at`` (camera at X_PC's translation looking at
+    the point, image up ~ +z of P) when given, else from X_PC itself."""
+    X = camera.X_PC.GetDeterministicValue().GetAsMatrix4()
+    if camera.look_at is None:
+        return X
+    p = X[:3, 3]
+    z = np.asarray(camera.look_at, dtype=float) - p
+    if np.linalg.norm(z) < 1e-9:
+        raise ScenarioError(f"cameras[{camera.name}].look_at equals the camera position")
+    z /= np.linalg.norm(z)
+    up = np.array([0.0, 0.0, 1.0])
+    x = np.cross(z, up)
+    if np.linalg.norm(x) < 1e-6:  # looking straight down or up
+        x = np.array([0.0, -1.0, 0.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    out = np.eye(4)
+    out[:3, :3] = np.c_[x, y, z]
+    out[:3, 3] = p
+    return out
