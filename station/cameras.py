@@ -12,7 +12,6 @@ from pydrake.geometry import (
     MakeRenderEngineVtk,
     RenderCameraCore,
     RenderEngineVtkParams,
-    Rgba,
     SceneGraph,
 )
 from pydrake.math import RigidTransform

@@ -58,6 +58,8 @@ def gripper_sdf(spec: GripperSpec, force_limit: float | None = None, name: str =
     fI = _box_inertia(fm, spec.pad_width, spec.finger_thickness, spec.finger_length)
     fcom_z = fin_z
     half_stroke = 0.5 * spec.max_opening
+    finger_size = f"{spec.pad_width} {spec.finger_thickness} {spec.finger_length}"
+    pad_size = f"{spec.pad_width} {spec.pad_thickness} {spec.pad_length}"
 
     def finger(side: str, sign: float) -> str:
         def pose(y: float, z: float) -> str:
@@ -73,22 +75,22 @@ def gripper_sdf(spec: GripperSpec, force_limit: float | None = None, name: str =
       </inertial>
       <visual name="{side}_finger_visual">
         <pose>{pose(fin_y, fin_z)}</pose>
-        <geometry><box><size>{spec.pad_width} {spec.finger_thickness} {spec.finger_length}</size></box></geometry>
+        <geometry><box><size>{finger_size}</size></box></geometry>
         <material><diffuse>0.15 0.15 0.17 1</diffuse></material>
       </visual>
       <visual name="{side}_pad_visual">
         <pose>{pose(pad_y, pad_z)}</pose>
-        <geometry><box><size>{spec.pad_width} {spec.pad_thickness} {spec.pad_length}</size></box></geometry>
+        <geometry><box><size>{pad_size}</size></box></geometry>
         <material><diffuse>0.05 0.05 0.05 1</diffuse></material>
       </visual>
       <collision name="{side}_finger_collision">
         <pose>{pose(fin_y, fin_z)}</pose>
-        <geometry><box><size>{spec.pad_width} {spec.finger_thickness} {spec.finger_length}</size></box></geometry>
+        <geometry><box><size>{finger_size}</size></box></geometry>
         <drake:proximity_properties><drake:mu_dynamic>0.5</drake:mu_dynamic><drake:mu_static>0.5</drake:mu_static></drake:proximity_properties>
       </collision>
       <collision name="{side}_pad_collision">
         <pose>{pose(pad_y, pad_z)}</pose>
-        <geometry><box><size>{spec.pad_width} {spec.pad_thickness} {spec.pad_length}</size></box></geometry>
+        <geometry><box><size>{pad_size}</size></box></geometry>
         <drake:proximity_properties>
           <drake:compliant_hydroelastic/>
           <drake:hydroelastic_modulus>{PAD_HYDRO_MODULUS:g}</drake:hydroelastic_modulus>

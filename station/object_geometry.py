@@ -23,7 +23,6 @@ from pydrake.geometry import (
     InMemoryMesh,
     Mesh,
     ProximityProperties,
-    Rgba,
     Sphere,
 )
 from pydrake.math import RigidTransform, RotationMatrix
