@@ -164,18 +164,17 @@ def add_gripper(
       kp: finger position gain [N/m]; kd: finger velocity gain [N s/m].
     Returns the gripper's model instance. The caller welds ``gripper_base`` to the flange.
     """
-    from pydrake.multibody.tree import PdControllerGains
+    from pydrake.multibody.tree import JointActuatorIndex, PdControllerGains
 
     if kp <= 0 or kd < 0:
         raise ScenarioError(f"gripper gains need kp > 0 and kd >= 0, got kp={kp}, kd={kd}")
     parser = make_parser(plant)
     (instance,) = parser.AddModelsFromString(gripper_sdf(spec, force_limit, name), "sdf")
-    for joint_name in (LEFT_JOINT, RIGHT_JOINT):
-        joint = plant.GetJointByName(joint_name, instance)
-        for actuator_index in plant.GetJointActuatorIndices(instance):
-            actuator = plant.get_joint_actuator(actuator_index)
-            if actuator.joint().index() == joint.index():
-                actuator.set_controller_gains(PdControllerGains(p=kp, d=kd))
+    # GetJointActuatorIndices() needs a finalized plant; look at every actuator instead.
+    for i in range(plant.num_actuators()):
+        actuator = plant.get_joint_actuator(JointActuatorIndex(i))
+        if actuator.model_instance() == instance:
+            actuator.set_controller_gains(PdControllerGains(p=kp, d=kd))
     return instance
 
 

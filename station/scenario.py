@@ -51,8 +51,8 @@ class GripperConfig:
     force_limit: Optional[float] = None
     speed: Optional[float] = None
     initial_width: Optional[float] = None
-    kp: float = 4000.0
-    kd: float = 40.0
+    kp: float = 20000.0
+    kd: float = 200.0
 
 
 @dataclasses.dataclass

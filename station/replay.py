@@ -1,0 +1,31 @@
+"""Meshcat: a live viewer on request and a self-contained HTML replay of every run."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydrake.geometry import Meshcat, MeshcatParams
+
+
+def make_meshcat(port: int | None = None) -> Meshcat:
+    """A Meshcat server on localhost (``port`` None picks a free one from 7000 up)."""
+    params = MeshcatParams()
+    params.host = "localhost"
+    if port is not None:
+        params.port = port
+    return Meshcat(params)
+
+
+def start_recording(meshcat: Meshcat) -> None:
+    """Record every frame the visualizer publishes from now on."""
+    meshcat.StartRecording(set_visualizations_while_recording=False)
+
+
+def write_html_replay(meshcat: Meshcat, path: str | Path) -> Path:
+    """Stop recording, publish the animation and save it as one static HTML file."""
+    meshcat.StopRecording()
+    meshcat.PublishRecording()
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(meshcat.StaticHtml())
+    return p

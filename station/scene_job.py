@@ -1,0 +1,126 @@
+"""The ``pickstation scene`` job: build a scenario, settle its clutter, save what it shows."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from tqdm import tqdm
+
+from station.cameras import intrinsics_matrix
+from station.clutter import SettleReport, place_clutter, settle
+from station.images import (
+    colorize_depth,
+    colorize_labels,
+    depth_array,
+    label_array,
+    rgb_array,
+    write_png,
+)
+from station.replay import make_meshcat, start_recording, write_html_replay
+from station.scenario import Scenario, dump_scenario
+from station.station_builder import Station, make_station
+
+
+@dataclasses.dataclass
+class SceneResult:
+    """What a scene run wrote and measured."""
+
+    out_dir: Path
+    report: SettleReport
+    files: list[Path]
+    wall_time_s: float
+    sim_time_s: float
+
+    def summary(self) -> str:
+        r = self.report
+        state = "settled" if r.settled else "NOT settled"
+        lost = f", lost: {', '.join(r.lost)}" if r.lost else ""
+        return (
+            f"{len(r.poses)} objects {state} after {r.time:.2f} s simulated "
+            f"(max speed {r.max_speed * 1000:.2f} mm/s{lost}); "
+            f"{self.sim_time_s:.2f} s simulated in {self.wall_time_s:.1f} s wall; "
+            f"{len(self.files)} files in {self.out_dir}"
+        )
+
+
+def capture_camera(station: Station, root, name: str, out_dir: Path) -> list[Path]:  # noqa: ANN001
+    """Save one camera's rgb, depth (PNG picture + float32 .npy [m]), label and intrinsics."""
+    d = station.diagram
+    files = []
+    rgb = rgb_array(d.GetOutputPort(f"{name}.rgb_image").Eval(root))
+    depth = depth_array(d.GetOutputPort(f"{name}.depth_image").Eval(root))
+    files.append(write_png(out_dir / f"{name}_rgb.png", rgb))
+    files.append(write_png(out_dir / f"{name}_depth.png", colorize_depth(depth)))
+    np.save(out_dir / f"{name}_depth.npy", depth)
+    files.append(out_dir / f"{name}_depth.npy")
+    if d.HasOutputPort(f"{name}.label_image"):
+        labels = label_array(d.GetOutputPort(f"{name}.label_image").Eval(root))
+        files.append(write_png(out_dir / f"{name}_label.png", colorize_labels(labels)))
+    spec = next(c for c in station.cameras if c.name == name)
+    X_WC = d.GetOutputPort(f"{name}.X_WC").Eval(root).GetAsMatrix4()
+    meta = {
+        "width": spec.width,
+        "height": spec.height,
+        "K": intrinsics_matrix(spec).tolist(),
+        "X_WC": X_WC.tolist(),
+        "depth_unit": "m",
+        "invalid_depth": "0 or non-finite",
+    }
+    p = out_dir / f"{name}_camera.json"
+    p.write_text(json.dumps(meta, indent=2))
+    files.append(p)
+    return files
+
+
+def run_scene(
+    scenario: Scenario,
+    out_dir: str | Path,
+    replay: bool = True,
+    meshcat_port: int | None = None,
+    show_progress: bool = True,
+    base_dir: Path | None = None,
+) -> SceneResult:
+    """Drop the scenario's clutter, settle it, then write camera images, the settled poses
+    (``poses.json``), the resolved scenario (``scenario.yaml``) and ``replay.html``."""
+    t0 = time.perf_counter()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    meshcat = make_meshcat(meshcat_port) if (replay or meshcat_port is not None) else None
+    station = make_station(scenario, meshcat=meshcat, base_dir=base_dir)
+    simulator = Simulator(station.diagram)
+    root = simulator.get_mutable_context()
+    station.hold_inputs(root)
+    place_clutter(station, root, np.random.default_rng(scenario.random_seed))
+    simulator.Initialize()
+    if meshcat is not None:
+        start_recording(meshcat)
+    bar = tqdm(
+        total=scenario.clutter.settle_time,
+        desc="settling",
+        unit="sim s",
+        disable=not show_progress,
+        mininterval=0.5,
+        bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} sim s [{elapsed}]",
+    )
+
+    def progress(t: float, t_max: float) -> None:
+        bar.update(min(t, t_max) - bar.n)
+
+    report = settle(station, simulator, progress=progress)
+    bar.close()
+    if root.get_time() < scenario.simulation_duration:
+        simulator.AdvanceTo(scenario.simulation_duration)
+    files: list[Path] = []
+    for cam in station.cameras:
+        files += capture_camera(station, root, cam.name, out)
+    (out / "poses.json").write_text(json.dumps(report.to_json(), indent=2))
+    (out / "scenario.yaml").write_text(dump_scenario(scenario))
+    files += [out / "poses.json", out / "scenario.yaml"]
+    if meshcat is not None and replay:
+        files.append(write_html_replay(meshcat, out / "replay.html"))
+    return SceneResult(out, report, files, time.perf_counter() - t0, root.get_time())
