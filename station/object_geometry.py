@@ -108,8 +108,11 @@ def _obj_memory_file(mesh: trimesh.Trimesh, hint: str) -> MemoryFile:
     buf = io.StringIO()
     for v in mesh.vertices:
         buf.write(f"v {v[0]:.7g} {v[1]:.7g} {v[2]:.7g}\n")
-    for f in mesh.faces:
-        buf.write(f"f {f[0] + 1} {f[1] + 1} {f[2] + 1}\n")
+    # Renderers need normals; per-face normals keep flat facets flat.
+    for n in mesh.face_normals:
+        buf.write(f"vn {n[0]:.6g} {n[1]:.6g} {n[2]:.6g}\n")
+    for i, f in enumerate(mesh.faces):
+        buf.write(f"f {f[0] + 1}//{i + 1} {f[1] + 1}//{i + 1} {f[2] + 1}//{i + 1}\n")
     return MemoryFile(buf.getvalue(), ".obj", hint.replace("\n", " "))
 
 

@@ -55,15 +55,9 @@ def _ring_sector(
             c, s = math.cos(a), math.sin(a)
             verts.append((ri * c, ri * s, z))
             verts.append((ro * c, ro * s, z))
-        # A mid-angle outer vertex keeps the outer face round-ish.
+        # A mid-angle outer vertex on the circle keeps the outer face round-ish.
         am = 0.5 * (a0 + a1)
-        verts.append(
-            (
-                ro * math.cos(am) / math.cos(0.5 * (a1 - a0)),
-                ro * math.sin(am) / math.cos(0.5 * (a1 - a0)),
-                z,
-            )
-        )
+        verts.append((ro * math.cos(am), ro * math.sin(am), z))
     return np.array(verts)
 
 
@@ -135,8 +129,8 @@ def make_bottle(name: str, rng: np.random.Generator) -> ObjectGeometry:
 
 
 def make_mug(name: str, rng: np.random.Generator, sectors: int = 10) -> ObjectGeometry:
-    """A mug: outer radius 35-45 mm, height 80-105 mm, 6 mm wall, a C-shaped handle."""
-    ro, h = rng.uniform(0.035, 0.045), rng.uniform(0.08, 0.105)
+    """A mug: outer radius 34-40 mm, height 80-105 mm, 6 mm wall, a C-shaped handle."""
+    ro, h = rng.uniform(0.034, 0.040), rng.uniform(0.08, 0.105)
     t, tb = 0.006, 0.008
     ri = ro - t
     color = _color(rng)

@@ -2,18 +2,27 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 from pydrake.geometry import Meshcat, MeshcatParams
 
 
 def make_meshcat(port: int | None = None) -> Meshcat:
-    """A Meshcat server on localhost (``port`` None picks a free one from 7000 up)."""
+    """A Meshcat server on localhost. ``port`` None picks a free one from 7000 up and keeps
+    quiet (a recording for the HTML replay); a given port is announced for a live viewer."""
     params = MeshcatParams()
     params.host = "localhost"
     if port is not None:
         params.port = port
-    return Meshcat(params)
+        return Meshcat(params)
+    logger = logging.getLogger("drake")
+    previous = logger.level
+    logger.setLevel(logging.WARNING)
+    try:
+        return Meshcat(params)
+    finally:
+        logger.setLevel(previous)
 
 
 def start_recording(meshcat: Meshcat) -> None:

@@ -257,8 +257,22 @@ def scenario_names(filename: str | Path) -> list[str]:
     """The named scenarios (top-level keys) in a scenario file."""
     import yaml
 
-    with open(filename) as f:
-        data = yaml.safe_load(f)
+    class _TagTolerantLoader(yaml.SafeLoader):
+        pass
+
+    def _untagged(loader, suffix, node):  # noqa: ANN001, ANN202
+        if isinstance(node, yaml.MappingNode):
+            return loader.construct_mapping(node)
+        if isinstance(node, yaml.SequenceNode):
+            return loader.construct_sequence(node)
+        return loader.construct_scalar(node)
+
+    _TagTolerantLoader.add_multi_constructor("!", _untagged)
+    try:
+        with open(filename) as f:
+            data = yaml.load(f, Loader=_TagTolerantLoader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"scenario file {str(filename)!r} is not valid YAML: {e}") from None
     return sorted(data) if isinstance(data, dict) else []
 
 

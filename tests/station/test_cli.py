@@ -1,0 +1,94 @@
+"""CLI smoke tests with tiny horizons, and the documented bad-input behaviour."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from station.cli import main
+
+TINY = "{clutter: {settle_time: 0.1}, simulation_duration: 0.1}"
+
+
+def test_scene_writes_images_poses_and_replay(tmp_path, capsys):
+    out = tmp_path / "scene"
+    assert main(["scene", "--scenario-text", TINY, "--out", str(out), "--quiet"]) == 0
+    for name in (
+        "scene_camera_rgb.png",
+        "scene_camera_depth.png",
+        "scene_camera_depth.npy",
+        "scene_camera_label.png",
+        "scene_camera_camera.json",
+        "poses.json",
+        "scenario.yaml",
+        "replay.html",
+    ):
+        assert (out / name).is_file(), name
+    poses = json.loads((out / "poses.json").read_text())
+    assert len(poses["poses"]) == 6
+    html = (out / "replay.html").read_text()
+    assert "<html" in html.lower() and len(html) > 10000
+    assert "6 objects" in capsys.readouterr().out
+
+
+def test_scene_with_a_user_mesh(tmp_path):
+    import numpy as np
+    import trimesh
+
+    profile = np.array(
+        [[0.0, 0], [0.04, 0], [0.04, 0.09], [0.034, 0.09], [0.034, 0.008], [0.0, 0.008]]
+    )
+    trimesh.creation.revolve(profile, sections=32).export(tmp_path / "cup.obj")
+    (tmp_path / "s.yaml").write_text(
+        "mine:\n  objects:\n  - !MeshObject { file: cup.obj, density: 800 }\n"
+        "  cameras: [{name: cam, X_PC: {translation: [0.9, 0, 0.6]}, look_at: [0.5, 0, 0]}]\n"
+        "  clutter: { settle_time: 0.3 }\n"
+    )
+    out = tmp_path / "out"
+    args = ["scene", "--scenario-file", str(tmp_path / "s.yaml"), "--scenario-name", "mine"]
+    assert main([*args, "--out", str(out), "--no-replay", "--quiet"]) == 0
+    poses = json.loads((out / "poses.json").read_text())
+    assert list(poses["poses"]) == ["cup_0"]
+    assert (out / "cam_rgb.png").is_file() and not (out / "replay.html").exists()
+
+
+def test_bench_station_quick_json(tmp_path):
+    path = tmp_path / "bench.json"
+    assert main(["bench", "station", "--quick", "--json", str(path)]) == 0
+    data = json.loads(path.read_text())
+    for key in ("fk_max_error_m", "settle_drift_m", "realtime_factor", "render_ms", "objects"):
+        assert key in data
+    assert data["fk_max_error_m"] < 1e-6 and data["objects"] == 6
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["scene", "--scenario-text", "{random_sed: 1}"], "random_sed"),
+        (["scene", "--scenario-name", "nope"], "valid: clutter"),
+        (
+            ["scene", "--scenario-text", "{objects: [!MeshObject {file: missing.obj}]}"],
+            "does not exist",
+        ),
+        (
+            ["scene", "--scenario-text", "{objects: [!MeshObject {file: a.obj, scale: -1}]}"],
+            "scale",
+        ),
+        (["bench", "planets"], "invalid choice"),
+        (["dance"], "invalid choice"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2_no_traceback(tmp_path, args, fragment):
+    proc = subprocess.run(
+        [sys.executable, "-m", "station.cli", *args, "--out", str(tmp_path)]
+        if args[0] == "scene"
+        else [sys.executable, "-m", "station.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 2
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, proc.stderr
+    assert fragment in lines[0] and "Traceback" not in proc.stderr

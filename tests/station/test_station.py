@@ -1,0 +1,113 @@
+"""The station diagram: ports, cameras against known geometry, clutter that settles and stays."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from station.clutter import object_poses, place_clutter, sample_drop_poses, settle
+from station.images import depth_array, label_array
+from station.scenario import ClutterConfig, load_scenario
+from station.station_builder import make_station
+
+
+@pytest.fixture(scope="module")
+def empty_station():
+    station = make_station(load_scenario(scenario_name="empty"))
+    ctx = station.diagram.CreateDefaultContext()
+    station.hold_inputs(ctx)
+    return station, ctx
+
+
+def test_exported_ports(empty_station):
+    station, _ = empty_station
+    d = station.diagram
+    for name in ("arm.desired_state", "gripper.command"):
+        assert d.HasInputPort(name)
+    for name in (
+        "arm.measured_state",
+        "gripper.measured_width",
+        "gripper.measured_force",
+        "scene_camera.rgb_image",
+        "scene_camera.depth_image",
+        "scene_camera.label_image",
+        "scene_camera.X_WC",
+        "body_poses",
+        "query_object",
+    ):
+        assert d.HasOutputPort(name)
+    assert d.GetInputPort("arm.desired_state").size() == 12
+
+
+def test_table_depth_matches_the_plane(empty_station):
+    """Depth at table pixels equals the ray-plane distance from the known camera pose."""
+    station, ctx = empty_station
+    d = station.diagram
+    depth = depth_array(d.GetOutputPort("scene_camera.depth_image").Eval(ctx))
+    labels = label_array(d.GetOutputPort("scene_camera.label_image").Eval(ctx))
+    X_WC = d.GetOutputPort("scene_camera.X_WC").Eval(ctx).GetAsMatrix4()
+    cam = station.cameras[0]
+    assert depth.shape == (cam.height, cam.width)
+    table = station.plant.GetBodyByName("table_top")
+    table_label = int(table.index())
+    checked = 0
+    for u, v in [(320, 400), (100, 440), (540, 440), (320, 300), (200, 250), (450, 200)]:
+        assert labels[v, u] == table_label, f"pixel {(u, v)} should see the table"
+        ray_C = np.array([(u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, 1.0])
+        ray_W = X_WC[:3, :3] @ ray_C
+        z = -X_WC[2, 3] / ray_W[2]  # depth along the optical axis where the ray meets z = 0
+        assert depth[v, u] == pytest.approx(z, abs=1e-3)
+        checked += 1
+    assert checked == 6
+
+
+def test_drop_poses_do_not_overlap():
+    rng = np.random.default_rng(0)
+    radii = [0.06] * 12
+    poses = sample_drop_poses(radii, ClutterConfig(), rng)
+    p = np.array([X.translation() for X in poses])
+    dist = np.linalg.norm(p[:, None] - p[None], axis=-1) + np.eye(len(p))
+    assert dist.min() >= 2 * 0.06
+    assert np.all(p[:, 2] >= ClutterConfig().drop_height + 0.06 - 1e-12)
+
+
+def test_clutter_settles_and_stays_at_rest():
+    scenario = load_scenario()
+    station = make_station(scenario, cameras=False)
+    sim = Simulator(station.diagram)
+    root = sim.get_mutable_context()
+    station.hold_inputs(root)
+    dropped = place_clutter(station, root, np.random.default_rng(1))
+    assert len(dropped) == len(station.objects) >= 6
+    start = object_poses(station, root)
+    report = settle(station, sim)
+    assert report.settled and not report.lost
+    for name, X in report.poses.items():
+        assert X.translation()[2] < start[name].translation()[2], f"{name} did not fall"
+        assert X.translation()[2] > -0.001, f"{name} is in the table"
+    sim.AdvanceTo(root.get_time() + 2.0)
+    later = object_poses(station, root)
+    drift = max(
+        np.linalg.norm(later[n].translation() - X.translation()) for n, X in report.poses.items()
+    )
+    assert drift < 1e-3
+
+
+def test_same_seed_same_scene():
+    a = make_station(load_scenario(scenario_text="{random_seed: 5}"), cameras=False)
+    b = make_station(load_scenario(scenario_text="{random_seed: 5}"), cameras=False)
+    c = make_station(load_scenario(scenario_text="{random_seed: 6}"), cameras=False)
+    dims = lambda s: [o.geometry.dimensions for o in s.objects]  # noqa: E731
+    assert dims(a) == dims(b) and dims(a) != dims(c)
+
+
+def test_arm_holds_its_initial_pose_and_gripper_closes():
+    scenario = load_scenario(scenario_name="empty", scenario_text="{cameras: []}")
+    station = make_station(scenario, cameras=False)
+    sim = Simulator(station.diagram)
+    root = sim.get_mutable_context()
+    station.hold_inputs(root, width=0.0)
+    sim.AdvanceTo(1.0)
+    q = station.diagram.GetOutputPort("arm.measured_state").Eval(root)[:6]
+    np.testing.assert_allclose(q, scenario.arm.initial_q, atol=5e-3)
+    w = station.diagram.GetOutputPort("gripper.measured_width").Eval(root)[0]
+    assert w < 1e-3  # 0.1 m/s closes 85 mm in 0.85 s

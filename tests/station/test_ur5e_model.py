@@ -1,0 +1,53 @@
+"""The UR5e model against Universal Robots' DH kinematics and published parameters."""
+
+import numpy as np
+import pytest
+
+from station.arm_control import ARM_JOINTS, make_controller_plant
+from station.bench_station import dh_tool0_in_base_link
+
+
+@pytest.fixture(scope="module")
+def arm():
+    plant = make_controller_plant(None)
+    return plant, plant.CreateDefaultContext()
+
+
+def test_fk_matches_dh_for_random_joint_angles(arm):
+    plant, ctx = arm
+    rng = np.random.default_rng(42)
+    base, tool = plant.GetFrameByName("base_link"), plant.GetFrameByName("tool0")
+    for _ in range(200):
+        q = rng.uniform(-2 * np.pi, 2 * np.pi, 6)
+        q[2] = rng.uniform(-np.pi, np.pi)
+        plant.SetPositions(ctx, q)
+        X = plant.CalcRelativeTransform(ctx, base, tool).GetAsMatrix4()
+        D = dh_tool0_in_base_link(q)
+        assert np.abs(X[:3, 3] - D[:3, 3]).max() < 1e-6
+        assert np.abs(X[:3, :3] - D[:3, :3]).max() < 1e-9
+
+
+def test_dh_reference_itself_is_right_at_zero():
+    # At q = 0 the UR5e stretches along -x of the DH base: x = a2 + a3, y = -(d4 + d6)... in
+    # base_link (rotated pi) the flange sits at (0.8172, 0.2329, 0.0628).
+    X = dh_tool0_in_base_link(np.zeros(6))
+    np.testing.assert_allclose(
+        X[:3, 3], [0.425 + 0.3922, 0.1333 + 0.0996, 0.1625 - 0.0997], atol=1e-12
+    )
+
+
+def test_published_limits_masses_and_names(arm):
+    plant, _ = arm
+    expected_effort = [150, 150, 150, 28, 28, 28]
+    masses = [3.761, 8.058, 2.846, 1.37, 1.3, 0.365]
+    for name, effort, mass in zip(ARM_JOINTS, expected_effort, masses, strict=True):
+        joint = plant.GetJointByName(name)
+        lim = np.pi if name == "elbow_joint" else 2 * np.pi
+        assert joint.position_lower_limits()[0] == pytest.approx(-lim)
+        assert joint.position_upper_limits()[0] == pytest.approx(lim)
+        assert joint.velocity_upper_limits()[0] == pytest.approx(np.pi)
+        assert joint.child_body().default_mass() == pytest.approx(mass)
+        act = plant.GetJointActuatorByName(f"{name}_motor")
+        assert act.effort_limit() == pytest.approx(effort)
+    for frame in ("base_link", "tool0"):
+        assert plant.HasFrameNamed(frame)
