@@ -1,1 +1,65 @@
 """The simulated pick cell: scenarios, the station diagram, objects and clutter, replay, CLI."""
+
+from station.clutter import SettleReport, object_poses, place_clutter, sample_drop_poses, settle
+from station.errors import (
+    MeshImportError,
+    ObjectSpecError,
+    ScenarioError,
+    SimulationError,
+    StationError,
+)
+from station.mesh_import import mesh_object
+from station.object_geometry import ObjectGeometry, Piece, add_object_to_plant
+from station.object_library import CATEGORIES, make_object
+from station.scenario import (
+    ArmConfig,
+    CameraSpec,
+    ClutterConfig,
+    DepthNoise,
+    GripperConfig,
+    MeshObject,
+    ModelFileObject,
+    ProceduralObject,
+    Scenario,
+    dump_scenario,
+    load_scenario,
+    load_scenario_text,
+)
+from station.scene_job import SceneResult, run_scene
+from station.station_builder import Station, StationObject, make_station
+
+__all__ = [
+    "CATEGORIES",
+    "ArmConfig",
+    "CameraSpec",
+    "ClutterConfig",
+    "DepthNoise",
+    "GripperConfig",
+    "MeshImportError",
+    "MeshObject",
+    "ModelFileObject",
+    "ObjectGeometry",
+    "ObjectSpecError",
+    "Piece",
+    "ProceduralObject",
+    "Scenario",
+    "ScenarioError",
+    "SceneResult",
+    "SettleReport",
+    "SimulationError",
+    "Station",
+    "StationError",
+    "StationObject",
+    "add_object_to_plant",
+    "dump_scenario",
+    "load_scenario",
+    "load_scenario_text",
+    "make_object",
+    "make_station",
+    "mesh_object",
+    "object_poses",
+    "place_clutter",
+    "run_scene",
+    "sample_drop_poses",
+    "settle",
+]

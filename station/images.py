@@ -39,13 +39,20 @@ def colorize_depth(
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
+def label_color(label: int) -> tuple[int, int, int]:
+    """The stable RGB colour :func:`colorize_labels` gives ``label``."""
+    rng = np.random.default_rng([7, int(label)])
+    return tuple(int(c) for c in rng.integers(40, 255, size=3))
+
+
 def colorize_labels(labels: np.ndarray) -> np.ndarray:
-    """HxWx3 uint8 RGB picture of a label image: one stable colour per label."""
+    """HxWx3 uint8 RGB picture of a label image: one stable colour per label, negative
+    (reserved: empty, do-not-render) labels black."""
     lab = np.asarray(labels).astype(np.int64)
-    rng = np.random.default_rng(7)
-    lut = rng.integers(40, 255, size=(int(lab.max(initial=0)) + 2, 3)).astype(np.uint8)
-    out = lut[np.clip(lab, 0, None)]
-    out[lab < 0] = 0
+    out = np.zeros((*lab.shape, 3), np.uint8)
+    for value in np.unique(lab):
+        if value >= 0:
+            out[lab == value] = label_color(int(value))
     return out
 
 
@@ -56,3 +63,43 @@ def write_png(path: str | Path, rgb: np.ndarray) -> Path:
     if not cv2.imwrite(str(p), cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)):
         raise OSError(f"could not write {p}")
     return p
+
+
+def contact_sheet(
+    panels: list[tuple[str, np.ndarray]],
+    legend: list[tuple[str, tuple[int, int, int]]] | None = None,
+) -> np.ndarray:
+    """Side-by-side RGB panels with a title bar each, and an optional colour legend below.
+
+    panels: (title, HxWx3 uint8 RGB) of equal height. legend: (text, RGB colour) rows.
+    """
+    bar = 28
+    tiles = []
+    for title, img in panels:
+        tile = np.full((img.shape[0] + bar, img.shape[1], 3), 255, np.uint8)
+        tile[bar:] = img
+        cv2.putText(
+            tile, title, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (20, 20, 20), 1, cv2.LINE_AA
+        )
+        tiles.append(tile)
+    sheet = np.hstack(tiles)
+    if legend:
+        cols = 4
+        rows = (len(legend) + cols - 1) // cols
+        pad = np.full((rows * 24 + 8, sheet.shape[1], 3), 255, np.uint8)
+        w = sheet.shape[1] // cols
+        for k, (text, color) in enumerate(legend):
+            x, y = (k % cols) * w + 10, (k // cols) * 24 + 8
+            cv2.rectangle(pad, (x, y), (x + 16, y + 16), tuple(int(c) for c in color), -1)
+            cv2.putText(
+                pad,
+                text,
+                (x + 22, y + 13),
+                cv2.FONT_HERSHEY_SIMPLEX,
+                0.5,
+                (20, 20, 20),
+                1,
+                cv2.LINE_AA,
+            )
+        sheet = np.vstack([sheet, pad])
+    return sheet

@@ -16,8 +16,10 @@ from station.clutter import SettleReport, place_clutter, settle
 from station.images import (
     colorize_depth,
     colorize_labels,
+    contact_sheet,
     depth_array,
     label_array,
+    label_color,
     rgb_array,
     write_png,
 )
@@ -58,9 +60,22 @@ def capture_camera(station: Station, root, name: str, out_dir: Path) -> list[Pat
     files.append(write_png(out_dir / f"{name}_depth.png", colorize_depth(depth)))
     np.save(out_dir / f"{name}_depth.npy", depth)
     files.append(out_dir / f"{name}_depth.npy")
+    panels = [("rgb", rgb), ("depth [m]", colorize_depth(depth))]
+    legend = None
     if d.HasOutputPort(f"{name}.label_image"):
         labels = label_array(d.GetOutputPort(f"{name}.label_image").Eval(root))
-        files.append(write_png(out_dir / f"{name}_label.png", colorize_labels(labels)))
+        label_picture = colorize_labels(labels)
+        files.append(write_png(out_dir / f"{name}_label.png", label_picture))
+        panels.append(("labels (objects)", label_picture))
+        legend = [
+            (o.name, label_color(int(o.body.index())))
+            for o in station.objects
+            if np.any(labels == int(o.body.index()))
+        ]
+    valid = depth[np.isfinite(depth) & (depth > 0)]
+    if valid.size:
+        panels[1] = (f"depth {valid.min():.2f}-{valid.max():.2f} m", panels[1][1])
+    files.append(write_png(out_dir / f"{name}_overview.png", contact_sheet(panels, legend)))
     spec = next(c for c in station.cameras if c.name == name)
     X_WC = d.GetOutputPort(f"{name}.X_WC").Eval(root).GetAsMatrix4()
     meta = {
