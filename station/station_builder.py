@@ -182,7 +182,7 @@ def make_station(
     objects: list[StationObject] = []
     for item, X in make_object_geometries(scenario, base_dir):
         if isinstance(item, ModelFileObject):
-            objects.append(_add_model_file_object(plant, parser, item, X))
+            objects.append(_add_model_file_object(plant, scene_graph, parser, item, X))
         else:
             instance = plant.AddModelInstance(item.name)
             body = add_object_to_plant(plant, item, instance)
@@ -285,8 +285,12 @@ def _directives(scenario: Scenario):  # noqa: ANN202
 
 
 def _add_model_file_object(
-    plant: MultibodyPlant, parser, spec: ModelFileObject, X: RigidTransform | None
-) -> StationObject:  # noqa: ANN001
+    plant: MultibodyPlant,
+    scene_graph: SceneGraph,
+    parser,  # noqa: ANN001
+    spec: ModelFileObject,
+    X: RigidTransform | None,
+) -> StationObject:
     try:
         if "://" in spec.file:
             instances = parser.AddModels(url=spec.file)
@@ -301,5 +305,25 @@ def _add_model_file_object(
         raise ScenarioError(
             f"model file {spec.file!r} must hold exactly one body, has {len(bodies)}"
         )
+    _make_compliant(plant, scene_graph, bodies[0])
     name = spec.name or bodies[0].name()
     return StationObject(name, bodies[0], None, X)
+
+
+def _make_compliant(plant: MultibodyPlant, scene_graph: SceneGraph, body: RigidBody) -> None:
+    """Give a user body's collision geometry compliant hydroelastic contact where its file
+    declares none: with point contact a box resting on the table gets one contact point and
+    rocks (see the README's physics notes)."""
+    from pydrake.geometry import AddCompliantHydroelasticProperties, ProximityProperties, RoleAssign
+
+    from station.object_geometry import OBJECT_HYDRO_MODULUS
+
+    inspector = scene_graph.model_inspector()
+    for gid in plant.GetCollisionGeometriesForBody(body):
+        props = ProximityProperties(inspector.GetProximityProperties(gid))
+        if props.HasProperty("hydroelastic", "compliance_type"):
+            continue
+        AddCompliantHydroelasticProperties(
+            resolution_hint=0.01, hydroelastic_modulus=OBJECT_HYDRO_MODULUS, properties=props
+        )
+        scene_graph.AssignRole(plant.get_source_id(), gid, props, RoleAssign.kReplace)
