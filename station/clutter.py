@@ -15,9 +15,12 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context
 
+from station.errors import SimulationError
 from station.scenario import ClutterConfig
 from station.station_builder import Station
 
+# Faster than this, an object has not been dropped but shot: the simulation is unstable.
+EXPLODED_SPEED = 10.0  # m/s
 # Objects whose centre ends up farther than this outside the table, or below it, are "lost".
 TABLE_X = (-0.45, 1.15)
 TABLE_Y = (-0.6, 0.6)
@@ -142,6 +145,13 @@ def settle(
     while root.get_time() < t_end - 1e-9:
         simulator.AdvanceTo(min(root.get_time() + check_period, t_end))
         speeds = object_speeds(station, root)
+        if len(speeds) and speeds.max() > EXPLODED_SPEED:
+            worst = station.objects[int(np.argmax(speeds))].name
+            raise SimulationError(
+                f"{worst} moves at {speeds.max():.1f} m/s after {root.get_time() - t_start:.2f} s:"
+                " the simulation went unstable (objects overlapping at the start, or a time step"
+                " too large for the contact stiffness)"
+            )
         calm = calm + 1 if (len(speeds) == 0 or speeds.max() < config.speed_tolerance) else 0
         if progress is not None:
             progress(root.get_time() - t_start, config.settle_time)

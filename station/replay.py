@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams
 
 
@@ -23,6 +24,14 @@ def make_meshcat(port: int | None = None) -> Meshcat:
         return Meshcat(params)
     finally:
         logger.setLevel(previous)
+
+
+def frame_cell(meshcat: Meshcat) -> None:
+    """Hide the floor grid (it would cut through the table top at z = 0) and look at the
+    cell from the front-left, a little above the table."""
+    meshcat.SetProperty("/Grid", "visible", False)
+    meshcat.SetProperty("/Axes", "visible", False)
+    meshcat.SetCameraPose(np.array([1.6, 1.1, 0.9]), np.array([0.35, 0.0, 0.1]))
 
 
 def start_recording(meshcat: Meshcat) -> None:

@@ -137,11 +137,16 @@ ObjectSpec = Union[ProceduralObject, MeshObject, ModelFileObject]
 class ClutterConfig:
     """Drop objects from random poses over ``region`` and let them settle.
 
+    random_objects: how many objects of random categories to add to the scenario's own
+    list (drawn from ``categories``, default: every library category) from the seed;
+
     region: [x_min, x_max, y_min, y_max] of the drop area in W [m]; drop_height: lowest start
     height of an object's bottom above the table [m]; settle_time: the most simulated seconds
     to wait; speed_tolerance: an object is at rest below this speed [m/s] (angular: /0.05 m).
     """
 
+    random_objects: int = 0
+    categories: list[str] = dataclasses.field(default_factory=list)
     region: list[float] = dataclasses.field(default_factory=lambda: [0.40, 0.66, -0.15, 0.15])
     drop_height: float = 0.05
     settle_time: float = 4.0
@@ -225,6 +230,13 @@ def validate_scenario(s: Scenario) -> Scenario:
                 )
         elif isinstance(o, ModelFileObject) and not o.file:
             raise ScenarioError(f"objects[{i}] (!ModelFileObject) needs a file")
+    if s.clutter.random_objects < 0:
+        raise ScenarioError(f"clutter.random_objects must be >= 0, got {s.clutter.random_objects}")
+    for c in s.clutter.categories:
+        if c not in CATEGORIES:
+            raise ScenarioError(
+                f"clutter.categories has {c!r}; valid: {', '.join(sorted(CATEGORIES))}"
+            )
     r = s.clutter.region
     if len(r) != 4 or not (r[0] < r[1] and r[2] < r[3]):
         raise ScenarioError(f"clutter.region must be [x_min, x_max, y_min, y_max], got {r!r}")

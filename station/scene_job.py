@@ -23,7 +23,7 @@ from station.images import (
     rgb_array,
     write_png,
 )
-from station.replay import make_meshcat, start_recording, write_html_replay
+from station.replay import frame_cell, make_meshcat, start_recording, write_html_replay
 from station.scenario import Scenario, dump_scenario
 from station.station_builder import Station, make_station
 
@@ -113,6 +113,7 @@ def run_scene(
     place_clutter(station, root, np.random.default_rng(scenario.random_seed))
     simulator.Initialize()
     if meshcat is not None:
+        frame_cell(meshcat)
         start_recording(meshcat)
     bar = tqdm(
         total=scenario.clutter.settle_time,

@@ -38,7 +38,7 @@ from station.gripper_model import (
 )
 from station.mesh_import import mesh_object
 from station.object_geometry import ObjectGeometry, add_object_to_plant
-from station.object_library import make_object
+from station.object_library import CATEGORIES, make_object
 from station.paths import make_parser
 from station.scenario import (
     CameraSpec,
@@ -139,6 +139,10 @@ def make_object_geometries(
             )
         elif isinstance(spec, ModelFileObject):
             out.append((spec, X))
+    pool = sorted(scenario.clutter.categories or CATEGORIES)
+    for _ in range(scenario.clutter.random_objects):
+        category = pool[int(rng.integers(len(pool)))]
+        out.append((make_object(category, unique(category), rng), None))
     return out
 
 

@@ -111,3 +111,38 @@ def test_arm_holds_its_initial_pose_and_gripper_closes():
     np.testing.assert_allclose(q, scenario.arm.initial_q, atol=5e-3)
     w = station.diagram.GetOutputPort("gripper.measured_width").Eval(root)[0]
     assert w < 1e-3  # 0.1 m/s closes 85 mm in 0.85 s
+
+
+def test_random_objects_add_n_objects_of_the_chosen_categories():
+    text = "{objects: [], clutter: {random_objects: 9, categories: [mug, soda_can]}}"
+    station = make_station(load_scenario(scenario_text=text), cameras=False)
+    cats = [o.geometry.category for o in station.objects]
+    assert len(cats) == 9 and set(cats) <= {"mug", "soda_can"} and len(set(cats)) == 2
+
+
+def test_unknown_clutter_category_is_refused():
+    from station.errors import ScenarioError
+
+    with pytest.raises(ScenarioError, match="valid: bottle"):
+        load_scenario(scenario_text="{clutter: {random_objects: 2, categories: [lamp]}}")
+
+
+def test_an_object_shot_off_is_reported_not_hidden():
+    from pydrake.multibody.math import SpatialVelocity
+
+    from station.errors import SimulationError
+
+    station = make_station(
+        load_scenario(scenario_text="{objects: [{category: cuboid}]}"), cameras=False
+    )
+    sim = Simulator(station.diagram)
+    root = sim.get_mutable_context()
+    station.hold_inputs(root)
+    place_clutter(station, root, np.random.default_rng(0))
+    body = station.objects[0].body
+    # What an unstable contact does to an object: 40 m/s out of nowhere.
+    station.plant.SetFreeBodySpatialVelocity(
+        body, SpatialVelocity(np.zeros(3), [0.0, 0.0, 40.0]), station.plant_context(root)
+    )
+    with pytest.raises(SimulationError, match="cuboid_0 moves at .* unstable"):
+        settle(station, sim)
