@@ -33,18 +33,18 @@
   </joint>
   <link name="shoulder_link">
     <inertial>
-      <origin xyz="0 0 -0.02" rpy="0 0 0"/>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
       <mass value="3.761"/>
-      <inertia ixx="0.0104368" ixy="0" ixz="0" iyy="0.0104368" iyz="0" izz="0.0067698"/>
+      <inertia ixx="0.00868164" ixy="0" ixz="0" iyy="0.00868164" iyz="0" izz="0.0067698"/>
     </inertial>
     <visual name="shoulder_link_visual_0">
-      <origin xyz="0 0 -0.02" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.06" length="0.15"/></geometry>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.13"/></geometry>
       <material name="ur_cap"/>
     </visual>
     <collision name="shoulder_link_collision_0">
-      <origin xyz="0 0 -0.02" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.06" length="0.15"/></geometry>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.13"/></geometry>
     </collision>
   </link>
   <link name="upper_arm_link">
