@@ -1,0 +1,321 @@
+"""Box model of a parallel-jaw gripper in the grasp frame, and collision tests with it.
+
+Grasp frame G (graspnetAPI): x = approach, y = closing, z = x cross y, origin t (the grasp
+point). For a grasp of opening ``w`` and depth ``d`` the boxes are, as intervals of
+(x, y, z) in G (``h`` = finger height, ``fw`` = finger width, ``x0`` = back of the
+fingers, ``-depth_base`` in graspnetAPI's evaluator):
+
+  left finger    x in (x0, d)            y in (-w/2 - fw, -w/2)   z in (-h/2, h/2)
+  right finger   x in (x0, d)            y in (w/2, w/2 + fw)     z in (-h/2, h/2)
+  palm           x in (x0 - pt, x0)      y in (-pw/2, pw/2)       z in (-ph/2, ph/2)
+  closing region x in (x0, d)            y in (-w/2, w/2)         z in (-h/2, h/2)
+
+``GripperBoxModel.graspnet()`` gives graspnetAPI's evaluator numbers (fw = 0.01, h = 0.02,
+depth_base = 0.02, palm thickness fw spanning both fingers); ``GripperBoxModel.from_spec``
+uses a ``GripperSpec``'s pad, finger and housing sizes (fingers of ``finger_length`` ending
+at the tips, housing behind them).
+
+Collision with a point cloud is exact for the boxes: a point strictly inside a finger or
+the palm is a collision. Collision with a mesh uses sampled surface points (see
+``MeshCollisionChecker``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import trimesh
+
+from perception.errors import FrameMismatchError, InvalidParameterError
+from perception.grasp_set import GraspSet
+from perception.gripper import GripperSpec
+from perception.mesh_query import MeshQuery, as_query
+
+BOX_NAMES = ("left_finger", "right_finger", "palm")
+"""Order of the boxes in the arrays returned here."""
+
+_POINT_BLOCK = 1 << 21  # grasps x points per vectorised block
+
+
+@dataclasses.dataclass(frozen=True)
+class GripperBoxModel:
+    """Dimensions of the gripper's finger and palm boxes [m] (see the module docstring).
+
+    Attributes:
+      finger_width: finger extent along the closing axis y.
+      height: finger extent along z; None uses each grasp's ``heights``.
+      depth_base: fingers reach back to x = -depth_base (graspnetAPI); exclusive with
+        ``finger_length``.
+      finger_length: fingers reach back to x = depth - finger_length (a rigid finger of
+        this length whose tip is at the grasp depth).
+      palm_thickness: palm extent along x behind the fingers; None means finger_width.
+      palm_width: palm extent along y; None spans both fingers (w + 2 finger_width).
+      palm_height: palm extent along z; None means the finger height.
+    """
+
+    finger_width: float = 0.01
+    height: float | None = 0.02
+    depth_base: float | None = 0.02
+    finger_length: float | None = None
+    palm_thickness: float | None = None
+    palm_width: float | None = None
+    palm_height: float | None = None
+
+    def __post_init__(self) -> None:
+        if (self.depth_base is None) == (self.finger_length is None):
+            raise InvalidParameterError(
+                "GripperBoxModel needs exactly one of depth_base and finger_length, got "
+                f"depth_base={self.depth_base}, finger_length={self.finger_length}"
+            )
+        for name in (
+            "finger_width",
+            "height",
+            "finger_length",
+            "palm_thickness",
+            "palm_width",
+            "palm_height",
+        ):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise InvalidParameterError(
+                    f"GripperBoxModel.{name} must be a positive length [m] or None, got {v}"
+                )
+        if self.depth_base is not None and not (
+            math.isfinite(self.depth_base) and self.depth_base >= 0
+        ):
+            raise InvalidParameterError(
+                f"GripperBoxModel.depth_base must be a length >= 0 [m], got {self.depth_base}"
+            )
+
+    @classmethod
+    def graspnet(cls) -> GripperBoxModel:
+        """graspnetAPI's evaluator: finger width 0.01, height 0.02, depth_base 0.02."""
+        return cls()
+
+    @classmethod
+    def from_spec(cls, spec: GripperSpec) -> GripperBoxModel:
+        """Fingers of the spec's length and pad size, the housing as the palm."""
+        return cls(
+            finger_width=spec.finger_thickness + spec.pad_thickness,
+            height=spec.pad_width,
+            depth_base=None,
+            finger_length=spec.finger_length,
+            palm_thickness=spec.body_length,
+            palm_width=spec.body_width,
+            palm_height=spec.body_depth,
+        )
+
+    def local_boxes(self, grasps: GraspSet) -> tuple[np.ndarray, np.ndarray]:
+        """Box bounds in each grasp's frame G.
+
+        Returns:
+          boxes (N, 3, 2, 3): [lower, upper] corners of ``BOX_NAMES`` boxes.
+          closing (N, 2, 3): [lower, upper] corners of the region between the fingers.
+        """
+        n = len(grasps)
+        w, d = grasps.widths, grasps.depths
+        h = grasps.heights if self.height is None else np.full(n, self.height)
+        x0 = -np.full(n, self.depth_base) if self.depth_base is not None else d - self.finger_length
+        fw = self.finger_width
+        pt = fw if self.palm_thickness is None else self.palm_thickness
+        pw = w + 2 * fw if self.palm_width is None else np.full(n, self.palm_width)
+        ph = h if self.palm_height is None else np.full(n, self.palm_height)
+        lo = np.empty((n, 3, 3))
+        hi = np.empty((n, 3, 3))
+        lo[:, 0] = np.stack([x0, -w / 2 - fw, -h / 2], axis=1)
+        hi[:, 0] = np.stack([d, -w / 2, h / 2], axis=1)
+        lo[:, 1] = np.stack([x0, w / 2, -h / 2], axis=1)
+        hi[:, 1] = np.stack([d, w / 2 + fw, h / 2], axis=1)
+        lo[:, 2] = np.stack([x0 - pt, -pw / 2, -ph / 2], axis=1)
+        hi[:, 2] = np.stack([x0, pw / 2, ph / 2], axis=1)
+        closing = np.stack(
+            [np.stack([x0, -w / 2, -h / 2], axis=1), np.stack([d, w / 2, h / 2], axis=1)], axis=1
+        )
+        return np.stack([lo, hi], axis=2), closing
+
+
+GRASPNET_BOX_MODEL = GripperBoxModel.graspnet()
+
+
+@dataclasses.dataclass(frozen=True)
+class GripperBoxes:
+    """Gripper boxes of N grasps in the grasp set's frame F.
+
+    Attributes:
+      X_FB: (N, 3, 4, 4) poses of the box centres (axes = the grasp's axes), ``BOX_NAMES``
+        order.
+      sizes: (N, 3, 3) full box extents along the grasp's x, y, z [m].
+      frame: name of F.
+    """
+
+    X_FB: np.ndarray
+    sizes: np.ndarray
+    frame: str
+
+    def corners(self) -> np.ndarray:
+        """(N, 3, 8, 3) box corners in F."""
+        signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij")).reshape(3, 8).T
+        local = 0.5 * self.sizes[:, :, None, :] * signs[None, None]
+        R = self.X_FB[:, :, :3, :3]
+        return np.einsum("nbij,nbkj->nbki", R, local) + self.X_FB[:, :, None, :3, 3]
+
+
+def gripper_boxes(grasps: GraspSet, model: GripperBoxModel = GRASPNET_BOX_MODEL) -> GripperBoxes:
+    """Poses and sizes of each grasp's finger and palm boxes in ``grasps.frame``."""
+    boxes, _ = model.local_boxes(grasps)
+    centre_G = boxes.mean(axis=2)  # (N, 3, 3)
+    X = np.zeros((len(grasps), 3, 4, 4))
+    X[:, :, :3, :3] = grasps.rotations[:, None]
+    X[:, :, :3, 3] = (
+        np.einsum("nij,nbj->nbi", grasps.rotations, centre_G) + grasps.translations[:, None]
+    )
+    X[:, :, 3, 3] = 1.0
+    return GripperBoxes(X, boxes[:, :, 1] - boxes[:, :, 0], grasps.frame)
+
+
+@dataclasses.dataclass(frozen=True)
+class CollisionCheck:
+    """Per-grasp outcome of a collision test.
+
+    Attributes:
+      collision: (N,) bool, a finger or the palm intersects the geometry.
+      points_in_collision: (N,) int, points strictly inside a finger or palm box.
+      points_in_closing_region: (N,) int, points strictly between the fingers.
+    """
+
+    collision: np.ndarray
+    points_in_collision: np.ndarray
+    points_in_closing_region: np.ndarray
+
+
+def _count_points_in_boxes(
+    grasps: GraspSet, points: np.ndarray, model: GripperBoxModel
+) -> tuple[np.ndarray, np.ndarray]:
+    n, p = len(grasps), len(points)
+    in_coll = np.zeros(n, dtype=np.int64)
+    in_close = np.zeros(n, dtype=np.int64)
+    if n == 0 or p == 0:
+        return in_coll, in_close
+    boxes, closing = model.local_boxes(grasps)
+    step = max(1, _POINT_BLOCK // p)
+    for s in range(0, n, step):
+        sl = slice(s, s + step)
+        # p_G = R^T (p_F - t): (n, P, 3)
+        local = np.einsum(
+            "npk,nkj->npj", points[None] - grasps.translations[sl, None], grasps.rotations[sl]
+        )
+        hit = np.zeros(local.shape[:2], dtype=bool)
+        for b in range(3):
+            lo, hi = boxes[sl, b, 0][:, None], boxes[sl, b, 1][:, None]
+            hit |= np.all((local > lo) & (local < hi), axis=2)
+        in_coll[sl] = hit.sum(axis=1)
+        lo, hi = closing[sl, 0][:, None], closing[sl, 1][:, None]
+        in_close[sl] = np.all((local > lo) & (local < hi), axis=2).sum(axis=1)
+    return in_coll, in_close
+
+
+def check_point_cloud(
+    grasps: GraspSet,
+    points: np.ndarray,
+    model: GripperBoxModel = GRASPNET_BOX_MODEL,
+    *,
+    points_frame: str | None = None,
+    min_collision_points: int = 1,
+) -> CollisionCheck:
+    """Test N grasps against a point cloud (vectorised over grasps and points).
+
+    Args:
+      grasps: N grasps in frame F.
+      points: (P, 3) points in the same frame F [m].
+      model: the gripper's box dimensions.
+      points_frame: if given, must equal ``grasps.frame`` (guards against frame mix-ups).
+      min_collision_points: a grasp collides when at least this many points lie inside
+        its finger or palm boxes (1 = any point; raise it to tolerate sensor noise).
+    """
+    if points_frame is not None and points_frame != grasps.frame:
+        raise FrameMismatchError(
+            f"points are in frame {points_frame!r} but the grasps in {grasps.frame!r}; "
+            "transform one into the other's frame first"
+        )
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise InvalidParameterError(f"points must have shape (P, 3), got {pts.shape}")
+    pts = pts[np.all(np.isfinite(pts), axis=1)]  # invalid depth gives NaN points: skip them
+    if min_collision_points < 1:
+        raise InvalidParameterError(
+            f"min_collision_points must be >= 1, got {min_collision_points}"
+        )
+    in_coll, in_close = _count_points_in_boxes(grasps, pts, model)
+    return CollisionCheck(in_coll >= min_collision_points, in_coll, in_close)
+
+
+class MeshCollisionChecker:
+    """Gripper-versus-mesh collision by sampled surface points plus inside tests.
+
+    Approach: the mesh surface is represented by its vertices plus area-weighted random
+    surface samples at about one per ``spacing``^2 of area (capped at ``max_points``). A
+    grasp collides when a sample lies strictly inside a finger or palm box, or when the
+    centre of one of its boxes is inside the (closed) mesh, which catches boxes buried
+    entirely in the object. Misses are possible only where the box cuts the surface in a
+    patch smaller than about ``spacing`` across (thin edges, sharp tips).
+    ``points_in_closing_region`` counts surface samples between the fingers.
+
+    The grasps and the mesh must share one frame (the mesh's frame).
+    """
+
+    def __init__(
+        self,
+        mesh: trimesh.Trimesh | MeshQuery,
+        spacing: float = 0.002,
+        rng: np.random.Generator | None = None,
+        max_points: int = 50_000,
+    ) -> None:
+        if not (math.isfinite(spacing) and spacing > 0):
+            raise InvalidParameterError(f"spacing must be a positive length [m], got {spacing}")
+        self.query = as_query(mesh)
+        rng = np.random.default_rng(0) if rng is None else rng
+        count = int(min(max_points, math.ceil(self.query.area / spacing**2)))
+        samples, _, _ = self.query.sample_surface(count, rng)
+        self.surface_points = np.concatenate([self.query.vertices, samples])
+
+    def check(
+        self, grasps: GraspSet, model: GripperBoxModel = GRASPNET_BOX_MODEL
+    ) -> CollisionCheck:
+        """Collision of each grasp's gripper with the mesh (see the class docstring)."""
+        in_coll, in_close = _count_points_in_boxes(grasps, self.surface_points, model)
+        collision = in_coll > 0
+        if len(grasps):
+            centres = gripper_boxes(grasps, model).X_FB[:, :, :3, 3].reshape(-1, 3)
+            todo = np.repeat(~collision, 3)  # only grasps not already known to collide
+            inside = np.zeros(len(centres), dtype=bool)
+            if todo.any():
+                inside[todo] = self.query.contains(centres[todo])
+            collision |= inside.reshape(-1, 3).any(axis=1)
+        return CollisionCheck(collision, in_coll, in_close)
+
+
+def check_mesh(
+    grasps: GraspSet,
+    mesh: trimesh.Trimesh | MeshQuery,
+    model: GripperBoxModel = GRASPNET_BOX_MODEL,
+    spacing: float = 0.002,
+) -> CollisionCheck:
+    """One-shot ``MeshCollisionChecker(mesh, spacing).check(grasps, model)``."""
+    return MeshCollisionChecker(mesh, spacing).check(grasps, model)
+
+
+def support_plane_collision(
+    grasps: GraspSet,
+    model: GripperBoxModel = GRASPNET_BOX_MODEL,
+    plane_z: float = 0.0,
+) -> np.ndarray:
+    """(N,) bool: a finger or palm box reaches below the plane z = plane_z of ``grasps.frame``.
+
+    Exact for boxes (a convex box crosses a plane iff one of its corners is below it).
+    """
+    if len(grasps) == 0:
+        return np.zeros(0, dtype=bool)
+    corners = gripper_boxes(grasps, model).corners()
+    return (corners[..., 2] < plane_z).any(axis=(1, 2))
