@@ -43,6 +43,9 @@ from perception.mesh_query import MeshQuery, as_query
 NO_FORCE_CLOSURE = -1.0
 """graspnetAPI score of a grasp that is not force closure at any tested friction."""
 
+EPSILON_TOLERANCE = 1e-9
+"""Ferrari-Canny values at or below this are reported as 0 (not force closure)."""
+
 GRASPNET_FRICTION_GRID = (0.2, 0.4, 0.6, 0.8, 1.0, 1.2)
 """Friction coefficients graspnetAPI's evaluator tries."""
 
@@ -82,6 +85,10 @@ class GraspContacts:
     def ok(self) -> np.ndarray:
         """(N,) bool, both jaws found a contact."""
         return self.status == ContactStatus.OK
+
+    def subset(self, index: np.ndarray) -> GraspContacts:
+        """The contacts of the grasps selected by a boolean mask or index array."""
+        return GraspContacts(self.status[index], self.points[index], self.normals[index])
 
 
 def find_contacts(grasps: GraspSet, mesh: trimesh.Trimesh | MeshQuery) -> GraspContacts:
@@ -195,15 +202,23 @@ def contact_wrenches(
 
 
 def ferrari_canny_from_wrenches(wrenches: np.ndarray) -> float:
-    """Distance from the origin to the boundary of conv(wrenches); 0 if outside or degenerate."""
+    """Distance from the origin to the boundary of conv(wrenches); 0 if not inside.
+
+    Qhull runs with joggled input (``QJ``): on the highly structured wrench sets of contact
+    pyramids it is about twice as fast as exact merging and never fails on degenerate
+    input; the error is ~1e-10, and values below ``EPSILON_TOLERANCE`` are reported as 0.
+    """
     w = np.asarray(wrenches, dtype=np.float64)
+    if len(w) <= w.shape[1]:
+        return 0.0  # fewer than dim + 1 points span no full-dimensional hull
     try:
-        hull = ConvexHull(w)
-    except (QhullError, ValueError):  # fewer than dim + 1 independent wrenches
+        hull = ConvexHull(w, qhull_options="QJ")
+    except (QhullError, ValueError):
         return 0.0
     # equations: unit outward normal a and offset b with a.x + b <= 0 inside; the origin's
-    # distance to facet plane is -b.
-    return float(max(0.0, np.min(-hull.equations[:, -1])))
+    # distance to a facet's plane is -b.
+    eps = float(np.min(-hull.equations[:, -1]))
+    return eps if eps > EPSILON_TOLERANCE else 0.0
 
 
 def ferrari_canny_epsilon(
@@ -242,7 +257,6 @@ def is_force_closure(
     num_cone_edges: int = 8,
     contact_radius: float = 0.005,
     tangent_reference: np.ndarray | None = None,
-    tol: float = 1e-10,
 ) -> bool:
     """Force closure of K soft-finger contacts: the origin is inside the wrench hull."""
     eps = ferrari_canny_epsilon(
@@ -255,7 +269,7 @@ def is_force_closure(
         contact_radius=contact_radius,
         tangent_reference=tangent_reference,
     )
-    return eps > tol
+    return eps > 0.0
 
 
 def pair_required_friction(
@@ -386,6 +400,7 @@ def evaluate_grasps(
     config: GraspQualityConfig | None = None,
     *,
     compute_epsilon: bool = True,
+    contacts: GraspContacts | None = None,
 ) -> GraspQuality:
     """Contacts, force closure, Ferrari-Canny epsilon and graspnetAPI's score of N grasps.
 
@@ -393,10 +408,16 @@ def evaluate_grasps(
     pyramids are oriented by each grasp's approach axis, so results are invariant to moving
     the object and the grasps together. ``compute_epsilon=False`` skips the hulls (epsilon is
     then 0 for every grasp; reasons and scores are still computed in closed form).
+    ``contacts``: reuse ``find_contacts(grasps, mesh)`` computed earlier.
     """
     cfg = GraspQualityConfig() if config is None else config
     q = as_query(mesh)
-    contacts = find_contacts(grasps, q)
+    if contacts is None:
+        contacts = find_contacts(grasps, q)
+    elif len(contacts.status) != len(grasps):
+        raise InvalidParameterError(
+            f"contacts are for {len(contacts.status)} grasps, expected {len(grasps)}"
+        )
     n = len(grasps)
     reason = contacts.status.astype(np.int8).copy()  # ContactStatus values map onto reasons
     ok = contacts.ok
@@ -416,17 +437,19 @@ def evaluate_grasps(
     if compute_epsilon and fc.any():
         centre = q.centroid
         length = cfg.characteristic_length or q.bounding_radius(centre)
-        for i in np.flatnonzero(fc):
-            epsilon[i] = ferrari_canny_epsilon(
-                contacts.points[i],
-                contacts.normals[i],
-                cfg.friction,
-                centre=centre,
-                characteristic_length=length,
-                num_cone_edges=cfg.num_cone_edges,
-                contact_radius=cfg.contact_radius,
-                tangent_reference=np.repeat(approach[i][None], 2, axis=0),
-            )
+        idx = np.flatnonzero(fc)
+        wrenches = contact_wrenches(
+            contacts.points[idx].reshape(-1, 3),
+            contacts.normals[idx].reshape(-1, 3),
+            cfg.friction,
+            centre=centre,
+            characteristic_length=length,
+            num_cone_edges=cfg.num_cone_edges,
+            contact_radius=cfg.contact_radius,
+            tangent_reference=np.repeat(approach[idx], 2, axis=0),
+        ).reshape(len(idx), -1, 6)  # contact-major rows: both contacts of one grasp
+        for i, w in zip(idx, wrenches, strict=True):
+            epsilon[i] = ferrari_canny_from_wrenches(w)
         # Hull and closed form disagree only within round-off of the cone boundary.
         reason[fc & (epsilon <= 0.0)] = QualityReason.NOT_FORCE_CLOSURE
     return GraspQuality(reason, epsilon, min_friction, contacts)

@@ -191,28 +191,47 @@ class CollisionCheck:
 
 
 def _count_points_in_boxes(
-    grasps: GraspSet, points: np.ndarray, model: GripperBoxModel
+    grasps: GraspSet, points: np.ndarray, model: GripperBoxModel, closing: bool = True
 ) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) points strictly inside the finger/palm boxes and (N,) inside the closing region.
+
+    Points go to grasp coordinates by three (P, 3) x (3, n) products per block; the box
+    structure of ``GripperBoxModel.local_boxes`` (fingers and closing region share their x
+    and z ranges, all boxes centred in y and z) keeps the per-pair work to a few compares.
+    """
     n, p = len(grasps), len(points)
     in_coll = np.zeros(n, dtype=np.int64)
     in_close = np.zeros(n, dtype=np.int64)
     if n == 0 or p == 0:
         return in_coll, in_close
-    boxes, closing = model.local_boxes(grasps)
+    # float32 halves the memory traffic; coordinates are centred on the points' mean first
+    # so the rounding error stays near 1e-8 of the object's size.
+    centre = points.mean(axis=0)
+    pts = (points - centre).astype(np.float32)
+    boxes, _ = model.local_boxes(grasps)
+    boxes = boxes.astype(np.float32)
+    R = grasps.rotations
+    off = np.einsum("nk,nkj->nj", grasps.translations - centre, R).astype(np.float32)
+    R = R.astype(np.float32)
     step = max(1, _POINT_BLOCK // p)
     for s in range(0, n, step):
         sl = slice(s, s + step)
-        # p_G = R^T (p_F - t): (n, P, 3)
-        local = np.einsum(
-            "npk,nkj->npj", points[None] - grasps.translations[sl, None], grasps.rotations[sl]
-        )
-        hit = np.zeros(local.shape[:2], dtype=bool)
-        for b in range(3):
-            lo, hi = boxes[sl, b, 0][:, None], boxes[sl, b, 1][:, None]
-            hit |= np.all((local > lo) & (local < hi), axis=2)
-        in_coll[sl] = hit.sum(axis=1)
-        lo, hi = closing[sl, 0][:, None], closing[sl, 1][:, None]
-        in_close[sl] = np.all((local > lo) & (local < hi), axis=2).sum(axis=1)
+        X = pts @ R[sl, :, 0].T
+        X -= off[sl, 0]
+        Y = pts @ R[sl, :, 1].T
+        Y -= off[sl, 1]
+        np.abs(Y, out=Y)
+        Z = pts @ R[sl, :, 2].T
+        Z -= off[sl, 2]
+        np.abs(Z, out=Z)
+        b = boxes[sl]
+        fxz = (X > b[:, 0, 0, 0]) & (X < b[:, 0, 1, 0]) & (Z < b[:, 0, 1, 2])
+        inner, outer = b[:, 1, 0, 1], b[:, 1, 1, 1]  # fingers span |y| in (w/2, w/2 + fw)
+        hit = fxz & (Y > inner) & (Y < outer)
+        hit |= (X > b[:, 2, 0, 0]) & (X < b[:, 2, 1, 0]) & (Y < b[:, 2, 1, 1]) & (Z < b[:, 2, 1, 2])
+        in_coll[sl] = np.count_nonzero(hit, axis=0)
+        if closing:
+            in_close[sl] = np.count_nonzero(fxz & (Y < inner), axis=0)
     return in_coll, in_close
 
 
@@ -279,6 +298,28 @@ class MeshCollisionChecker:
         count = int(min(max_points, math.ceil(self.query.area / spacing**2)))
         samples, _, _ = self.query.sample_surface(count, rng)
         self.surface_points = np.concatenate([self.query.vertices, samples])
+
+    def collides(self, grasps: GraspSet, model: GripperBoxModel = GRASPNET_BOX_MODEL) -> np.ndarray:
+        """(N,) bool, same answer as ``check(...).collision`` without the point counts.
+
+        Faster: a coarse subset of the surface samples settles most colliding grasps, the
+        rest of the samples and the inside test only run on the remaining ones.
+        """
+        n = len(grasps)
+        collision = np.zeros(n, dtype=bool)
+        pts = self.surface_points
+        split = min(len(pts), max(256, len(pts) // 8))
+        for chunk in (pts[:split], pts[split:]):
+            todo = np.flatnonzero(~collision)
+            if len(todo) == 0 or len(chunk) == 0:
+                continue
+            hit, _ = _count_points_in_boxes(grasps[todo], chunk, model, closing=False)
+            collision[todo[hit > 0]] = True
+        todo = np.flatnonzero(~collision)
+        if len(todo):
+            centres = gripper_boxes(grasps[todo], model).X_FB[:, :, :3, 3].reshape(-1, 3)
+            collision[todo] = self.query.contains(centres).reshape(-1, 3).any(axis=1)
+        return collision
 
     def check(
         self, grasps: GraspSet, model: GripperBoxModel = GRASPNET_BOX_MODEL

@@ -1,0 +1,116 @@
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import trimesh
+
+from perception.antipodal import AntipodalSamplerConfig, sample_antipodal_grasps
+from perception.errors import InvalidParameterError
+from perception.grasp_nms import nms
+from perception.grasp_quality import GraspQualityConfig, evaluate_grasps, find_contacts
+from perception.gripper import robotiq_2f85
+from perception.gripper_geometry import MeshCollisionChecker, support_plane_collision
+
+SPEC = robotiq_2f85()
+CFG = AntipodalSamplerConfig(friction=0.4, num_contact_samples=300, num_rotations=6)
+
+
+@pytest.fixture(params=["box_mesh", "cylinder_mesh"])
+def mesh(request) -> trimesh.Trimesh:
+    return request.getfixturevalue(request.param)
+
+
+def test_labels_are_antipodal_and_fit(mesh):
+    g = sample_antipodal_grasps(mesh, SPEC, np.random.default_rng(0), CFG, object_id=3)
+    assert len(g) > 30 and g.frame == "object"
+    assert np.all(g.object_ids == 3)
+    c = find_contacts(g, mesh)
+    assert c.ok.all()
+    axis = c.points[:, 1] - c.points[:, 0]
+    dist = np.linalg.norm(axis, axis=1)
+    axis /= dist[:, None]
+    cos_cone = math.cos(math.atan(CFG.friction))
+    # Inward normal at the -y contact and the axis towards the other contact ...
+    assert np.all(np.einsum("ij,ij->i", c.normals[:, 0], axis) >= cos_cone - 1e-9)
+    # ... and at the +y contact, the axis pointing back.
+    assert np.all(np.einsum("ij,ij->i", c.normals[:, 1], -axis) >= cos_cone - 1e-9)
+    assert np.all(g.widths <= SPEC.max_opening)
+    np.testing.assert_allclose(g.widths, dist + CFG.width_margin, atol=1e-9)
+    # The closing axis is the contact axis and the grasp point the contacts' midpoint.
+    np.testing.assert_allclose(np.abs(np.einsum("ij,ij->i", g.closing_axes, axis)), 1.0)
+    np.testing.assert_allclose(g.translations, c.points.mean(axis=1), atol=1e-9)
+
+
+def test_scores_are_positive_epsilon_and_sorted(mesh):
+    g = sample_antipodal_grasps(mesh, SPEC, np.random.default_rng(1), CFG)
+    assert np.all(g.scores > 0) and np.all(np.diff(g.scores) <= 0)
+    q = evaluate_grasps(g, mesh, GraspQualityConfig(friction=CFG.friction))
+    np.testing.assert_allclose(q.epsilon, g.scores, rtol=1e-9)
+
+
+def test_same_seed_same_labels_other_seed_differs(box_mesh):
+    a = sample_antipodal_grasps(box_mesh, SPEC, np.random.default_rng(7), CFG)
+    b = sample_antipodal_grasps(box_mesh, SPEC, np.random.default_rng(7), CFG)
+    c = sample_antipodal_grasps(box_mesh, SPEC, np.random.default_rng(8), CFG)
+    np.testing.assert_array_equal(a.to_graspnet_array(), b.to_graspnet_array())
+    assert a.to_graspnet_array().shape != c.to_graspnet_array().shape or not np.array_equal(
+        a.to_graspnet_array(), c.to_graspnet_array()
+    )
+
+
+def test_labels_are_collision_free_and_deduplicated(mesh):
+    g = sample_antipodal_grasps(mesh, SPEC, np.random.default_rng(2), CFG)
+    # An independent, denser surface sample finds at most grazing contact: sampling at
+    # 2 mm can miss slivers of the surface, never more than a fraction of a millimetre deep.
+    dense = MeshCollisionChecker(mesh, spacing=0.001, rng=np.random.default_rng(99))
+    res = dense.check(g, CFG.box_model)
+    assert res.collision.mean() < 0.2
+    boxes, _ = CFG.box_model.local_boxes(g)
+    for i in np.flatnonzero(res.collision):
+        local = (dense.surface_points - g.translations[i]) @ g.rotations[i]
+        for lo, hi in boxes[i]:
+            inside = np.all((local > lo) & (local < hi), axis=1)
+            if inside.any():
+                depth = np.minimum(local[inside] - lo, hi - local[inside]).min(axis=1)
+                assert depth.max() < 0.001
+    assert not support_plane_collision(g, CFG.box_model).any()
+    assert len(nms(g, CFG.nms_translation, CFG.nms_rotation_rad)) == len(g)
+
+
+def test_support_plane_option_matters(box_mesh):
+    free = dataclasses.replace(CFG, check_support_plane=False)
+    g = sample_antipodal_grasps(box_mesh, SPEC, np.random.default_rng(3), free)
+    assert support_plane_collision(g, free.box_model).any()
+
+
+def test_friction_widens_the_cone(box_mesh):
+    def max_angle(mu):
+        cfg = dataclasses.replace(CFG, friction=mu)
+        g = sample_antipodal_grasps(box_mesh, SPEC, np.random.default_rng(4), cfg)
+        c = find_contacts(g, box_mesh)
+        axis = c.points[:, 1] - c.points[:, 0]
+        axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+        return np.degrees(np.arccos(np.einsum("ij,ij->i", c.normals[:, 0], axis).min()))
+
+    narrow, wide = max_angle(0.1), max_angle(0.6)
+    assert narrow <= math.degrees(math.atan(0.1)) + 1e-6
+    assert wide > math.degrees(math.atan(0.1)) + 2.0
+
+
+def test_object_too_wide_gives_empty_set():
+    big = trimesh.creation.box((0.2, 0.2, 0.2))
+    big.apply_translation([0, 0, 0.1])
+    g = sample_antipodal_grasps(big, SPEC, np.random.default_rng(0), CFG)
+    assert len(g) == 0 and g.frame == "object"
+
+
+def test_config_validation():
+    with pytest.raises(InvalidParameterError, match="friction"):
+        AntipodalSamplerConfig(friction=0.0)
+    with pytest.raises(InvalidParameterError, match="num_rotations"):
+        AntipodalSamplerConfig(num_rotations=0)
+    with pytest.raises(InvalidParameterError, match="depths"):
+        AntipodalSamplerConfig(depths=())
