@@ -6,9 +6,10 @@
 3. Keep the pair when d also lies in the friction cone at c2 (angle between d and c2's
    outward normal <= atan(mu)) and the opening |c2 - c1| + ``width_margin`` fits the
    gripper's ``max_opening``.
-4. Grasp point t = (c1 + c2) / 2, closing axis y = d; the approach x takes
+4. Closing axis y = d, closing-line centre (c1 + c2) / 2; the approach x takes
    ``num_rotations`` evenly spaced angles about y (random phase per pair), one grasp per
-   angle and per depth in ``depths``.
+   angle and per depth in ``depths``, with grasp point t = (c1 + c2) / 2 - depth * x (the
+   graspnetAPI convention: the jaws close along the line through t + depth * x).
 5. Drop grasps whose jaws, closed from the opening, do not meet the sampled pair (something
    else is in the way), whose fingers or palm collide with the object
    (``MeshCollisionChecker``) or, optionally, reach below the support plane z = ``plane_z``
@@ -192,12 +193,14 @@ def sample_antipodal_grasps(
     R = np.stack([x, y, np.cross(x, y)], axis=-1).reshape(-1, 3, 3)  # (k * nr, 3, 3)
     total = k * nr * nd
     pair = np.repeat(np.arange(k), nr * nd)
+    rotations = np.repeat(R, nd, axis=0)
+    depths = np.tile(np.asarray(cfg.depths, dtype=np.float64), k * nr)
     grasps = GraspSet(
-        rotations=np.repeat(R, nd, axis=0),
-        translations=(0.5 * (c1 + c2))[pair],
+        rotations=rotations,
+        translations=(0.5 * (c1 + c2))[pair] - depths[:, None] * rotations[:, :, 0],
         widths=opening[pair],
         heights=np.full(total, cfg.height),
-        depths=np.tile(np.asarray(cfg.depths, dtype=np.float64), k * nr),
+        depths=depths,
         scores=np.zeros(total),
         object_ids=np.full(total, object_id, dtype=np.int64),
         frame=frame,

@@ -1,9 +1,9 @@
 """Analytic quality of parallel-jaw grasps on a known mesh.
 
-Contacts: each jaw starts at t -/+ (w/2) y (grasp frame G: x approach, y closing) and moves
-along the closing line through the grasp point t towards the other jaw; its contact is the
-first surface point that ray meets (graspnetAPI's evaluator closes the fingers the same
-way). The contact normals used below point *into* the object.
+Contacts: the jaws close along the line through c = t + depth * x (grasp frame G: x
+approach, y closing), where graspnetAPI's evaluator puts the centre of its dex-net grasp.
+Each jaw starts at c -/+ (w/2) y and moves towards the other; its contact is the first
+surface point that ray meets. The contact normals used below point *into* the object.
 
 Contact model: soft finger. At a contact with inward normal n, friction coefficient mu and
 unit normal force, the friction cone is linearised as an L-edge pyramid with edges
@@ -91,8 +91,13 @@ class GraspContacts:
         return GraspContacts(self.status[index], self.points[index], self.normals[index])
 
 
+def closing_centres(grasps: GraspSet) -> np.ndarray:
+    """(N, 3) centres of the closing lines, t + depth * x, in ``grasps.frame`` [m]."""
+    return grasps.translations + grasps.depths[:, None] * grasps.approaches
+
+
 def find_contacts(grasps: GraspSet, mesh: trimesh.Trimesh | MeshQuery) -> GraspContacts:
-    """Close each grasp's jaws along its closing line and return the contacts.
+    """Close each grasp's jaws along its closing line (through t + depth x); the contacts.
 
     Grasps and mesh must be in the same frame. Vectorised over grasps (one ray per jaw).
     """
@@ -100,9 +105,8 @@ def find_contacts(grasps: GraspSet, mesh: trimesh.Trimesh | MeshQuery) -> GraspC
     n = len(grasps)
     y = grasps.closing_axes
     half = 0.5 * grasps.widths
-    starts = np.concatenate(
-        [grasps.translations - half[:, None] * y, grasps.translations + half[:, None] * y]
-    )
+    centre = closing_centres(grasps)
+    starts = np.concatenate([centre - half[:, None] * y, centre + half[:, None] * y])
     dirs = np.concatenate([y, -y])
     # Unbounded rays: a first hit through a back face means the jaw starts inside.
     hits = q.first_hits(starts, dirs)

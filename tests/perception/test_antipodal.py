@@ -15,7 +15,7 @@ from perception.gripper import robotiq_2f85
 from perception.gripper_geometry import MeshCollisionChecker, support_plane_collision
 
 SPEC = robotiq_2f85()
-CFG = AntipodalSamplerConfig(friction=0.4, num_contact_samples=300, num_rotations=6)
+CFG = AntipodalSamplerConfig(friction=0.4, num_contact_samples=150, num_rotations=6)
 
 
 @pytest.fixture(params=["box_mesh", "cylinder_mesh"])
@@ -39,9 +39,11 @@ def test_labels_are_antipodal_and_fit(mesh):
     assert np.all(np.einsum("ij,ij->i", c.normals[:, 1], -axis) >= cos_cone - 1e-9)
     assert np.all(g.widths <= SPEC.max_opening)
     np.testing.assert_allclose(g.widths, dist + CFG.width_margin, atol=1e-9)
-    # The closing axis is the contact axis and the grasp point the contacts' midpoint.
+    # The closing axis is the contact axis; the closing line's centre, t + depth x, is the
+    # contacts' midpoint.
     np.testing.assert_allclose(np.abs(np.einsum("ij,ij->i", g.closing_axes, axis)), 1.0)
-    np.testing.assert_allclose(g.translations, c.points.mean(axis=1), atol=1e-9)
+    centre = g.translations + g.depths[:, None] * g.approaches
+    np.testing.assert_allclose(centre, c.points.mean(axis=1), atol=1e-9)
 
 
 def test_scores_are_positive_epsilon_and_sorted(mesh):

@@ -40,8 +40,9 @@ def test_box_pinched_across_faces_is_force_closure(box_mesh):
     g = side_grasp(closing=(1.0, 0.0, 0.0))
     q = evaluate_grasps(g, box_mesh)
     assert q.reason.tolist() == [QualityReason.OK]
+    # graspnetAPI: the jaws close on the line through t + depth * x (approach -z, depth 2 cm).
     np.testing.assert_allclose(
-        q.contacts.points[0], [[-0.02, 0, 0.04], [0.02, 0, 0.04]], atol=1e-12
+        q.contacts.points[0], [[-0.02, 0, 0.02], [0.02, 0, 0.02]], atol=1e-12
     )
     np.testing.assert_allclose(q.contacts.normals[0], [[1, 0, 0], [-1, 0, 0]], atol=1e-12)
     assert q.epsilon[0] > 0.01
