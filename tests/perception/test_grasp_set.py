@@ -5,6 +5,8 @@ import dataclasses
 import numpy as np
 import pytest
 from grasp_test_helpers import random_grasps
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from perception.errors import FrameMismatchError, InvalidGraspSetError, PerceptionError
@@ -152,3 +154,29 @@ def test_from_matrices_broadcasts():
     h = GraspSet.from_matrices(g.as_matrices(), 0.05, frame="camera", scores=g.scores)
     np.testing.assert_allclose(h.rotations, g.rotations)
     assert np.all(h.widths == 0.05) and np.all(h.object_ids == -1)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    n=st.integers(0, 30),
+    seed=st.integers(0, 2**31),
+    scale=st.floats(1e-3, 1e3),
+)
+def test_graspnet_round_trip_property(tmp_path_factory, n, seed, scale):
+    g = random_grasps(n, seed=seed) if n else GraspSet.empty("camera")
+    g = dataclasses.replace(g, translations=g.translations * scale)
+    path = tmp_path_factory.mktemp("rt") / "g.npy"
+    g.save_npy(path)
+    back = GraspSet.load_npy(path, "camera")
+    np.testing.assert_array_equal(back.to_graspnet_array(), g.to_graspnet_array())
+    np.testing.assert_array_equal(back.as_matrices(), g.as_matrices())
+
+
+def test_transformed_accepts_drake_rigid_transform():
+    pydrake_math = pytest.importorskip("pydrake.math")
+    X = pydrake_math.RigidTransform(
+        pydrake_math.RollPitchYaw(0.1, 0.2, 0.3), np.array([1.0, 2.0, 3.0])
+    )
+    g = random_grasps(5)
+    w = g.transformed(X, "world")
+    np.testing.assert_allclose(w.as_matrices(), X.GetAsMatrix4() @ g.as_matrices(), atol=1e-12)
