@@ -23,8 +23,11 @@ def mesh(request) -> trimesh.Trimesh:
     return request.getfixturevalue(request.param)
 
 
-def test_labels_are_antipodal_and_fit(mesh):
-    g = sample_antipodal_grasps(mesh, SPEC, np.random.default_rng(0), CFG, object_id=3)
+@pytest.mark.parametrize("require_fc", [True, False])
+def test_labels_are_antipodal_and_fit(mesh, require_fc):
+    # Without the force-closure filter the antipodal test alone must hold the cone bounds.
+    cfg = dataclasses.replace(CFG, require_force_closure=require_fc)
+    g = sample_antipodal_grasps(mesh, SPEC, np.random.default_rng(0), cfg, object_id=3)
     assert len(g) > 30 and g.frame == "object"
     assert np.all(g.object_ids == 3)
     c = find_contacts(g, mesh)

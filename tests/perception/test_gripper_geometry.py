@@ -141,9 +141,20 @@ def test_mesh_collision(box_mesh):
 def test_gripper_buried_in_mesh_collides():
     big = trimesh.creation.box((0.3, 0.3, 0.3))
     g = one_grasp(width=0.02)
-    res = MeshCollisionChecker(big).check(g)
+    checker = MeshCollisionChecker(big)
+    res = checker.check(g)
     assert res.points_in_collision[0] == 0  # no surface sample inside the small boxes...
     assert res.collision[0]  # ...but the boxes are inside the object
+    assert checker.collides(g).tolist() == [True]
+
+
+def test_fast_collides_matches_full_check(box_mesh):
+    g = random_grasps(400, seed=11)
+    g = dataclasses.replace(g, translations=g.translations * 0.3 + [0.0, 0.0, 0.04])
+    checker = MeshCollisionChecker(box_mesh)
+    full = checker.check(g).collision
+    np.testing.assert_array_equal(checker.collides(g), full)
+    assert full.any() and not full.all()
 
 
 def test_support_plane():
