@@ -5,10 +5,12 @@ point). For a grasp of opening ``w`` and depth ``d`` the boxes are, as intervals
 (x, y, z) in G (``h`` = finger height, ``fw`` = finger width, ``x0`` = back of the
 fingers, ``-depth_base`` in graspnetAPI's evaluator):
 
-  left finger    x in (x0, d)            y in (-w/2 - fw, -w/2)   z in (-h/2, h/2)
-  right finger   x in (x0, d)            y in (w/2, w/2 + fw)     z in (-h/2, h/2)
+  left finger    x in (x0, d')           y in (-w/2 - fw, -w/2)   z in (-h/2, h/2)
+  right finger   x in (x0, d')           y in (w/2, w/2 + fw)     z in (-h/2, h/2)
   palm           x in (x0 - pt, x0)      y in (-pw/2, pw/2)       z in (-ph/2, ph/2)
-  closing region x in (x0, d)            y in (-w/2, w/2)         z in (-h/2, h/2)
+  closing region x in (x0, d')           y in (-w/2, w/2)         z in (-h/2, h/2)
+
+with the fingertips at d' = d + tip_offset (tip_offset = 0 in graspnetAPI).
 
 ``GripperBoxModel.graspnet()`` gives graspnetAPI's evaluator numbers (fw = 0.01, h = 0.02,
 depth_base = 0.02, palm thickness fw spanning both fingers); ``GripperBoxModel.from_spec``
@@ -53,6 +55,9 @@ class GripperBoxModel:
       palm_thickness: palm extent along x behind the fingers; None means finger_width.
       palm_width: palm extent along y; None spans both fingers (w + 2 finger_width).
       palm_height: palm extent along z; None means the finger height.
+      tip_offset: fingertips at x = depth + tip_offset (0 in graspnetAPI, where the tips are
+        on the closing line; half the pad length for a real gripper whose pad centre, the
+        TCP, is placed on the closing line t + depth * x).
     """
 
     finger_width: float = 0.01
@@ -62,6 +67,7 @@ class GripperBoxModel:
     palm_thickness: float | None = None
     palm_width: float | None = None
     palm_height: float | None = None
+    tip_offset: float = 0.0
 
     def __post_init__(self) -> None:
         if (self.depth_base is None) == (self.finger_length is None):
@@ -82,6 +88,10 @@ class GripperBoxModel:
                 raise InvalidParameterError(
                     f"GripperBoxModel.{name} must be a positive length [m] or None, got {v}"
                 )
+        if not (math.isfinite(self.tip_offset) and self.tip_offset >= 0):
+            raise InvalidParameterError(
+                f"GripperBoxModel.tip_offset must be a length >= 0 [m], got {self.tip_offset}"
+            )
         if self.depth_base is not None and not (
             math.isfinite(self.depth_base) and self.depth_base >= 0
         ):
@@ -96,7 +106,11 @@ class GripperBoxModel:
 
     @classmethod
     def from_spec(cls, spec: GripperSpec) -> GripperBoxModel:
-        """Fingers of the spec's length and pad size, the housing as the palm."""
+        """Fingers of the spec's length and pad size, the housing as the palm.
+
+        The pad centre (the TCP) sits on the closing line, so the tips reach half a pad
+        length past it.
+        """
         return cls(
             finger_width=spec.finger_thickness + spec.pad_thickness,
             height=spec.pad_width,
@@ -105,6 +119,7 @@ class GripperBoxModel:
             palm_thickness=spec.body_length,
             palm_width=spec.body_width,
             palm_height=spec.body_depth,
+            tip_offset=0.5 * spec.pad_length,
         )
 
     def local_boxes(self, grasps: GraspSet) -> tuple[np.ndarray, np.ndarray]:
@@ -115,7 +130,7 @@ class GripperBoxModel:
           closing (N, 2, 3): [lower, upper] corners of the region between the fingers.
         """
         n = len(grasps)
-        w, d = grasps.widths, grasps.depths
+        w, d = grasps.widths, grasps.depths + self.tip_offset
         h = grasps.heights if self.height is None else np.full(n, self.height)
         x0 = -np.full(n, self.depth_base) if self.depth_base is not None else d - self.finger_length
         fw = self.finger_width

@@ -18,6 +18,21 @@ SPEC = robotiq_2f85()
 CFG = AntipodalSamplerConfig(friction=0.4, num_contact_samples=150, num_rotations=6)
 
 
+def assert_at_most_grazing(g, mesh, model, max_depth: float = 0.001) -> None:
+    """No point of a dense, independent surface sample lies deeper than max_depth in a box."""
+    dense = MeshCollisionChecker(mesh, spacing=0.001, rng=np.random.default_rng(99))
+    res = dense.check(g, model)
+    assert res.collision.mean() < 0.2
+    boxes, _ = model.local_boxes(g)
+    for i in np.flatnonzero(res.collision):
+        local = (dense.surface_points - g.translations[i]) @ g.rotations[i]
+        for lo, hi in boxes[i]:
+            inside = np.all((local > lo) & (local < hi), axis=1)
+            if inside.any():
+                depth = np.minimum(local[inside] - lo, hi - local[inside]).min(axis=1)
+                assert depth.max() < max_depth
+
+
 @pytest.fixture(params=["box_mesh", "cylinder_mesh"])
 def mesh(request) -> trimesh.Trimesh:
     return request.getfixturevalue(request.param)
@@ -70,17 +85,7 @@ def test_labels_are_collision_free_and_deduplicated(mesh):
     g = sample_antipodal_grasps(mesh, SPEC, np.random.default_rng(2), CFG)
     # An independent, denser surface sample finds at most grazing contact: sampling at
     # 2 mm can miss slivers of the surface, never more than a fraction of a millimetre deep.
-    dense = MeshCollisionChecker(mesh, spacing=0.001, rng=np.random.default_rng(99))
-    res = dense.check(g, CFG.box_model)
-    assert res.collision.mean() < 0.2
-    boxes, _ = CFG.box_model.local_boxes(g)
-    for i in np.flatnonzero(res.collision):
-        local = (dense.surface_points - g.translations[i]) @ g.rotations[i]
-        for lo, hi in boxes[i]:
-            inside = np.all((local > lo) & (local < hi), axis=1)
-            if inside.any():
-                depth = np.minimum(local[inside] - lo, hi - local[inside]).min(axis=1)
-                assert depth.max() < 0.001
+    assert_at_most_grazing(g, mesh, CFG.box_model)
     assert not support_plane_collision(g, CFG.box_model).any()
     assert len(nms(g, CFG.nms_translation, CFG.nms_rotation_rad)) == len(g)
 
@@ -119,3 +124,16 @@ def test_config_validation():
         AntipodalSamplerConfig(num_rotations=0)
     with pytest.raises(InvalidParameterError, match="depths"):
         AntipodalSamplerConfig(depths=())
+
+
+def test_spec_box_model_labels_avoid_the_real_housing(box_mesh):
+    from perception.gripper_geometry import GripperBoxModel
+
+    model = GripperBoxModel.from_spec(SPEC)
+    cfg = dataclasses.replace(CFG, box_model=model)
+    g = sample_antipodal_grasps(box_mesh, SPEC, np.random.default_rng(5), cfg)
+    assert len(g) > 10
+    assert_at_most_grazing(g, box_mesh, model)
+    # The graspnetAPI model is smaller, so it accepts grasps the real housing would not.
+    loose = sample_antipodal_grasps(box_mesh, SPEC, np.random.default_rng(5), CFG)
+    assert MeshCollisionChecker(box_mesh).check(loose, model).collision.mean() > 0.3

@@ -46,7 +46,9 @@ def test_spec_model_uses_pad_and_finger_sizes():
         size[0], [spec.finger_length, spec.finger_thickness + spec.pad_thickness, spec.pad_width]
     )
     np.testing.assert_allclose(size[2], [spec.body_length, spec.body_width, spec.body_depth])
-    np.testing.assert_allclose(boxes[0, 0, 1, 0], 0.02)  # fingertips at the grasp depth
+    # The pad centre is on the closing line x = depth: the tips reach half a pad further.
+    np.testing.assert_allclose(boxes[0, 0, 1, 0], 0.02 + 0.5 * spec.pad_length)
+    np.testing.assert_allclose(boxes[0, 0, 0, 0], 0.02 + 0.5 * spec.pad_length - spec.finger_length)
     with pytest.raises(InvalidParameterError, match="exactly one"):
         GripperBoxModel(depth_base=0.02, finger_length=0.05)
     with pytest.raises(InvalidParameterError, match="positive"):
