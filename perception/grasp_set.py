@@ -4,10 +4,9 @@ Convention (graspnetAPI, see DESIGN.md): for grasp i, ``rotations[i]`` has colum
 x = approach direction, y = closing direction (finger axis), z = x cross y, and
 ``translations[i]`` is the grasp point t; the fingers reach from about t - depth_base * x to
 t + depth * x and the jaws close along the line through t + depth * x. All poses are
-expressed in the frame named by
-``frame`` (e.g. "camera", "world", "object"): ``rotations[i], translations[i]`` is X_FG_i,
-the grasp frame G_i in frame F. Units are SI: metres for widths, heights, depths and
-translations.
+expressed in the frame named by ``frame`` (e.g. "camera", "world", "object"):
+``rotations[i], translations[i]`` is X_FG_i, the grasp frame G_i in frame F. Units are SI:
+metres for widths, heights, depths and translations.
 
 A set converts losslessly to and from graspnetAPI's ``GraspGroup`` arrays: float64 rows of
 17 values ``[score, width, height, depth, R (9, row-major), t (3), object_id]``.
