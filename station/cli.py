@@ -56,7 +56,7 @@ def _cmd_scene(args: argparse.Namespace) -> int:
         base_dir=base,
     )
     print(result.summary())
-    if args.meshcat_port is not None:
+    if args.meshcat_port is not None and sys.stdin.isatty():
         input("Meshcat is live; press Enter to quit. ")
     return 0
 

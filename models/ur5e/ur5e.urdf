@@ -259,4 +259,10 @@
     <joint name="wrist_3_joint"><hardwareInterface>hardware_interface/EffortJointInterface</hardwareInterface></joint>
     <actuator name="wrist_3_joint_motor"><mechanicalReduction>1</mechanicalReduction></actuator>
   </transmission>
+  <!-- base_link and shoulder_link meet through the welded base_link_inertia: never a collision. -->
+  <drake:collision_filter_group name="base_and_shoulder">
+    <drake:member link="base_link"/>
+    <drake:member link="shoulder_link"/>
+    <drake:ignored_collision_filter_group name="base_and_shoulder"/>
+  </drake:collision_filter_group>
 </robot>
