@@ -459,6 +459,46 @@ def _wrap(x: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.remainder(x + math.pi, TWO_PI) - math.pi
 
 
+def _singular_q6(
+    x6: NDArray[np.float64],
+    y6: NDArray[np.float64],
+    p5: NDArray[np.float64],
+    c1: NDArray[np.float64],
+    s1: NDArray[np.float64],
+    dh: UR5eDH,
+    q6_singular: float,
+) -> NDArray[np.float64]:
+    """q6 at a wrist singularity, (N, 2) per shoulder branch.
+
+    With z6 parallel to the joint-2..4 axis only q4 + q6 is fixed by the orientation, and q6
+    moves frame 4's origin on a circle of radius d5 about the wrist point in the arm plane:
+    |p_14|^2 = |P5|^2 + d5^2 + 2 d5 rho cos(q6 - psi). The convention is q6 = q6_singular when
+    the elbow can reach that point, else the reachable q6 nearest to it.
+    """
+    d5 = dh.d5
+    px = c1 * p5[:, None, 0] + s1 * p5[:, None, 1]  # wrist point in frame 1 (planar part)
+    py = p5[:, None, 2] - dh.d1
+    xx = c1 * x6[:, None, 0] + s1 * x6[:, None, 1]
+    xy = x6[:, None, 2]
+    yx = c1 * y6[:, None, 0] + s1 * y6[:, None, 1]
+    yy = y6[:, None, 2]
+    A = px * xx + py * xy  # P5 . x6
+    B = px * yx + py * yy  # P5 . y6
+    rho = np.maximum(np.hypot(A, B), 1e-300)
+    psi = np.arctan2(A, B)
+    e = px * px + py * py + d5 * d5
+    lo_c = ((dh.a2 - dh.a3) ** 2 - e) / (2.0 * abs(d5) * rho)
+    hi_c = ((dh.a2 + dh.a3) ** 2 - e) / (2.0 * abs(d5) * rho)
+    if d5 < 0:
+        psi = psi + math.pi
+    delta_min = np.arccos(np.clip(hi_c, -1.0, 1.0))
+    delta_max = np.arccos(np.clip(lo_c, -1.0, 1.0))
+    delta = _wrap(np.full_like(psi, q6_singular) - psi)
+    sign = np.where(delta >= 0.0, 1.0, -1.0)
+    mag = np.minimum(np.maximum(np.abs(delta), delta_min), delta_max)
+    return psi + sign * mag
+
+
 def _analytic_branches(
     R: NDArray[np.float64],
     p: NDArray[np.float64],
@@ -503,7 +543,12 @@ def _analytic_branches(
     q6 = np.empty((n, 2, 2))
     q6[:, :, 0] = np.arctan2(-bx, ax)
     q6[:, :, 1] = np.arctan2(bx, -ax)
-    q6 = np.where(wrist_sing[:, :, None], q6_singular, q6)
+    if np.any(wrist_sing):
+        q6 = np.where(
+            wrist_sing[:, :, None],
+            _singular_q6(x6, y6, p5, c1, s1, dh, q6_singular)[:, :, None],
+            q6,
+        )
     s5 = np.sin(q5)
     c5 = np.cos(q5)
     s6 = np.sin(q6)
