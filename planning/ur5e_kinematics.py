@@ -703,9 +703,6 @@ def ik(
         # level j holds the distinct prefixes (q1..q_{j+1}); each prefix value is repeated for
         # the remaining joints' option count.
         src = np.arange(nb)
-        digit = np.zeros(nb, dtype=np.int64)
-        remaining = np.prod(c, axis=1)
-        n_per = remaining
         cols = []
         for j in range(6):
             cj = c[src, j]
