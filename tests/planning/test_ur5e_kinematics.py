@@ -307,32 +307,49 @@ def test_branches_follow_the_documented_sign_conventions():
         assert len(set(branches.tolist())) == branches.size
 
 
-def test_twins_are_exactly_the_in_limit_2pi_shifts():
+WIDE_LIMITS = LIM.copy()
+WIDE_LIMITS[5] = [-4 * math.pi, 4 * math.pi]
+WIDE_LIMITS[0] = [0.0, TWO_PI]
+WIDE_LIMITS[2] = [-2.5, 2.5]
+
+
+@pytest.mark.parametrize("lim", [LIM, WIDE_LIMITS], ids=["default", "custom"])
+def test_twins_are_exactly_the_in_limit_2pi_shifts(lim):
     rng = np.random.default_rng(9)
     q = random_q(rng, 40)
-    res = ik(fk(q))
-    base = ik(fk(q), include_twins=False)
+    q[:, 0] = np.abs(q[:, 0])
+    q[:, 2] = np.clip(q[:, 2], -2.5, 2.5)
+    res = ik(fk(q), q_limits=lim)
+    base = ik(fk(q), q_limits=lim, include_twins=False)
     for i in range(40):
         sols = res.solutions(i)
-        # Expected: for each analytic branch, the product over joints of its in-limit shifts.
+        assert contains_modulo_2pi(sols, q[i])
+        # Expected, in the documented order: analytic branch, then the cartesian product of
+        # each joint's in-limit shifts (joint 1 slowest, shifts ascending).
         expected = []
         for b in range(8):
-            if not base.branch_reachable[i, b]:
+            if not res.branch_reachable[i, b]:
                 continue
             options = []
             for j in range(6):
-                v = base.q_branches[i, b, j] + TWO_PI * np.arange(-2, 3)
-                options.append(v[(v >= LIM[j, 0]) & (v <= LIM[j, 1])])
+                v = res.q_branches[i, b, j] + TWO_PI * np.arange(-3, 4)
+                options.append(v[(v >= lim[j, 0]) & (v <= lim[j, 1])])
             grid = np.stack(np.meshgrid(*options, indexing="ij"), axis=-1).reshape(-1, 6)
             expected.append(grid)
         expected = np.concatenate(expected)
         assert sols.shape == expected.shape
-        key = lambda a: np.lexsort(np.round(a, 9).T[::-1])  # noqa: E731
-        np.testing.assert_allclose(sols[key(sols)], expected[key(expected)], atol=1e-12)
-        # Without twins: one in-limit representative per reachable branch.
+        np.testing.assert_allclose(sols, expected, atol=1e-12)
+        # Without twins: per reachable branch (those with an in-limit value of every joint),
+        # the in-limit value with the smallest shift.
         one = base.solutions(i)
-        assert one.shape[0] == base.branch_reachable[i].sum()
-        np.testing.assert_allclose(wrap(one), base.q_branches[i][base.branch_reachable[i]])
+        shift = (one - base.q_branches[i][base.branch[i, base.valid[i]]]) / TWO_PI
+        np.testing.assert_allclose(shift, np.round(shift), atol=1e-12)
+        for row, b in zip(one, base.branch[i, base.valid[i]], strict=True):
+            for j in range(6):
+                v = res.q_branches[i, b, j] + TWO_PI * np.arange(-3, 4)
+                ok = v[(v >= lim[j, 0]) & (v <= lim[j, 1])]
+                assert row[j] == pytest.approx(ok[np.argmin(np.abs(ok - res.q_branches[i, b, j]))])
+        assert np.all(one >= lim[:, 0]) and np.all(one <= lim[:, 1])
 
 
 def test_ik_with_tool_offset():
