@@ -407,7 +407,14 @@ class IKResult:
     """All IK solutions of N poses, padded to K solutions per pose.
 
     Solutions of pose i are ``q[i, :n_solutions[i]]`` (also ``valid[i]`` marks them); they are
-    ordered by analytic branch, then by twin (each joint's 2 pi offset ascending).
+    ordered by analytic branch, then by twin: the cartesian product of each joint's in-limit
+    values, joint 1 slowest, each joint's 2 pi offset ascending. K is the largest count in the
+    batch (up to 8 * 2**5 = 256 with the default +-2 pi limits), so memory grows as N * K * 48
+    bytes; solve very large batches in chunks or without twins.
+
+    At a singularity two analytic branches coincide (wrist: w = 0 and 1; elbow: e = 0 and 1;
+    shoulder: s = 0 and 1), so the result holds (near-)duplicate rows, each flagged in
+    ``singularity``.
 
     Attributes:
       q: joint solutions [rad], shape (N, K, 6); padding rows are NaN.
