@@ -194,27 +194,31 @@ def _pose_array(X: Any, name: str) -> tuple[NDArray[np.float64], bool]:
     )
 
 
-def _pose_problems(X: NDArray[np.float64], ortho_tol: float) -> NDArray[np.object_]:
-    """Per pose, an empty string if X[i] is a proper rigid transform, else what is wrong."""
-    n = X.shape[0]
-    problems = np.full(n, "", dtype=object)
-    finite = np.all(np.isfinite(X.reshape(n, 16)), axis=1)
-    problems[~finite] = "has NaN or inf entries"
-    Xf = np.where(finite[:, None, None], X, np.eye(4))
-    bottom_err = np.max(np.abs(Xf[:, 3, :] - np.array([0.0, 0.0, 0.0, 1.0])), axis=1)
-    bad_bottom = finite & (bottom_err > ortho_tol)
-    problems[bad_bottom] = "has a last row other than [0, 0, 0, 1]"
+def _pose_ok(X: NDArray[np.float64], ortho_tol: float) -> NDArray[np.bool_]:
+    """Per pose (N,), whether X[i] is a finite rigid transform with a proper rotation."""
+    finite = np.isfinite(X).all(axis=(1, 2))
+    Xf = X if finite.all() else np.where(finite[:, None, None], X, np.eye(4))
     R = Xf[:, :3, :3]
-    ortho_err = np.max(np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)), axis=(1, 2))
+    ortho_err = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max(axis=(1, 2))
+    bottom_err = np.abs(Xf[:, 3, :] - np.array([0.0, 0.0, 0.0, 1.0])).max(axis=1)
     det = np.linalg.det(R)
-    bad_rot = finite & ~bad_bottom & ((ortho_err > ortho_tol) | (det < 0))
-    for i in np.flatnonzero(bad_rot):  # only for bad poses, to build the message
-        problems[i] = (
-            f"has a rotation block that is not a proper rotation "
-            f"(max |R^T R - I| = {ortho_err[i]:.2e}, det = {det[i]:.3f}; need "
-            f"|R^T R - I| <= {ortho_tol:g} and det = +1)"
-        )
-    return problems
+    return finite & (ortho_err <= ortho_tol) & (bottom_err <= ortho_tol) & (det > 0)
+
+
+def _pose_problem(X: NDArray[np.float64], ortho_tol: float) -> str:
+    """What is wrong with one 4x4 pose X that failed ``_pose_ok``."""
+    if not np.all(np.isfinite(X)):
+        return "has NaN or inf entries"
+    if np.max(np.abs(X[3] - np.array([0.0, 0.0, 0.0, 1.0]))) > ortho_tol:
+        return "has a last row other than [0, 0, 0, 1]"
+    R = X[:3, :3]
+    ortho_err = float(np.max(np.abs(R.T @ R - np.eye(3))))
+    det = float(np.linalg.det(R))
+    return (
+        f"has a rotation block that is not a proper rotation "
+        f"(max |R^T R - I| = {ortho_err:.2e}, det = {det:.3f}; need "
+        f"|R^T R - I| <= {ortho_tol:g} and det = +1)"
+    )
 
 
 def _validated_poses(
@@ -224,11 +228,10 @@ def _validated_poses(
     if on_invalid not in ("raise", "flag"):
         raise InvalidInputError(f"on_invalid must be 'raise' or 'flag', got {on_invalid!r}")
     arr, single = _pose_array(X, name)
-    problems = _pose_problems(arr, ortho_tol)
-    ok = problems == ""
+    ok = _pose_ok(arr, ortho_tol)
     if on_invalid == "raise" and not np.all(ok):
         idx = np.flatnonzero(~ok)
-        shown = "; ".join(f"{name}[{i}] {problems[i]}" for i in idx[:3])
+        shown = "; ".join(f"{name}[{i}] {_pose_problem(arr[i], ortho_tol)}" for i in idx[:3])
         more = f" (and {idx.size - 3} more)" if idx.size > 3 else ""
         raise InvalidInputError(
             f"{shown}{more}. Poses must be finite rigid transforms with an orthonormal, "
@@ -246,9 +249,10 @@ def _tool_matrix(tool: Any, ortho_tol: float = 1e-6) -> NDArray[np.float64] | No
         raise InvalidInputError(
             f"tool (X_6T) must be one 4x4 transform shared by all poses; got shape {arr.shape}"
         )
-    problems = _pose_problems(arr, ortho_tol)
-    if problems[0]:
-        raise InvalidInputError(f"tool (X_6T) {problems[0]}; it must be a finite rigid transform")
+    if not _pose_ok(arr, ortho_tol)[0]:
+        raise InvalidInputError(
+            f"tool (X_6T) {_pose_problem(arr[0], ortho_tol)}; it must be a finite rigid transform"
+        )
     return arr[0]
 
 
@@ -461,6 +465,18 @@ class IKResult:
         return self.q[i, self.valid[i]]
 
 
+# Plain-int copies of the enum values for array arithmetic (enum objects are slow there).
+_WRIST = np.uint8(Singularity.WRIST)
+_SHOULDER = np.uint8(Singularity.SHOULDER)
+_ELBOW = np.uint8(Singularity.ELBOW)
+_ST_WRIST = int(IKStatus.WRIST_SINGULAR)
+_ST_SHOULDER = int(IKStatus.SHOULDER_SINGULAR)
+_ST_ELBOW = int(IKStatus.ELBOW_SINGULAR)
+_ST_LIMITS = int(IKStatus.OUTSIDE_JOINT_LIMITS)
+_ST_REACH = int(IKStatus.OUT_OF_REACH)
+_ST_INVALID = int(IKStatus.INVALID_INPUT)
+
+
 def _wrap(x: NDArray[np.float64]) -> NDArray[np.float64]:
     """Wrap angles to [-pi, pi)."""
     return np.remainder(x + math.pi, TWO_PI) - math.pi
@@ -590,25 +606,22 @@ def _analytic_branches(
     q2 = np.arctan2(py, px)[..., None] - np.arctan2(a3 * s3, a2 + a3 * c3[..., None])
     q4 = q234[..., None] - q2 - q3
 
-    shape = (n, 2, 2, 2)
-    q = np.stack(
-        [
-            np.broadcast_to(q1[:, :, None, None], shape),
-            q2,
-            q3,
-            q4,
-            np.broadcast_to(q5[..., None], shape),
-            np.broadcast_to(q6[..., None], shape),
-        ],
-        axis=-1,
-    ).reshape(n, _N_BRANCHES, 6)
-    reachable = np.broadcast_to((reach1[:, None, None] & reach3)[..., None], shape)
-    flags = (
-        np.broadcast_to(wrist_sing[:, :, None, None], shape) * np.uint8(Singularity.WRIST)
-        | np.broadcast_to(shoulder_sing[:, None, None, None], shape)
-        * np.uint8(Singularity.SHOULDER)
-        | np.broadcast_to(elbow_sing[..., None], shape) * np.uint8(Singularity.ELBOW)
-    ).astype(np.uint8)
+    q = np.empty((n, 2, 2, 2, 6))
+    q[..., 0] = q1[:, :, None, None]
+    q[..., 1] = q2
+    q[..., 2] = q3
+    q[..., 3] = q4
+    q[..., 4] = q5[..., None]
+    q[..., 5] = q6[..., None]
+    q = q.reshape(n, _N_BRANCHES, 6)
+    reachable = np.empty((n, 2, 2, 2), dtype=bool)
+    reachable[...] = (reach1[:, None, None] & reach3)[..., None]
+    flags = np.empty((n, 2, 2, 2), dtype=np.uint8)
+    flags[...] = (
+        (wrist_sing[:, :, None, None] * _WRIST)
+        | (shoulder_sing[:, None, None, None] * _SHOULDER)
+        | (elbow_sing[..., None] * _ELBOW)
+    )
     return _wrap(q), reachable.reshape(n, _N_BRANCHES), flags.reshape(n, _N_BRANCHES)
 
 
@@ -748,14 +761,15 @@ def ik(
     sing = np.zeros((n, k_max), dtype=np.uint8)
     sing[valid] = flags.reshape(nb)[src]
 
-    status = np.full(n, IKStatus.OK, dtype=np.int8)
-    any_flags = np.bitwise_or.reduce(sing, axis=1) if k_max > 0 else np.zeros(n, np.uint8)
-    status[(any_flags & Singularity.ELBOW) != 0] = IKStatus.ELBOW_SINGULAR
-    status[(any_flags & Singularity.SHOULDER) != 0] = IKStatus.SHOULDER_SINGULAR
-    status[(any_flags & Singularity.WRIST) != 0] = IKStatus.WRIST_SINGULAR
-    status[counts == 0] = IKStatus.OUTSIDE_JOINT_LIMITS
-    status[~np.any(reachable, axis=1)] = IKStatus.OUT_OF_REACH
-    status[~input_ok] = IKStatus.INVALID_INPUT
+    status = np.zeros(n, dtype=np.int8)  # IKStatus.OK
+    if k_max > 0:
+        any_flags = np.bitwise_or.reduce(sing, axis=1)
+        status[(any_flags & _ELBOW) != 0] = _ST_ELBOW
+        status[(any_flags & _SHOULDER) != 0] = _ST_SHOULDER
+        status[(any_flags & _WRIST) != 0] = _ST_WRIST
+    status[counts == 0] = _ST_LIMITS
+    status[~np.any(reachable, axis=1)] = _ST_REACH
+    status[~input_ok] = _ST_INVALID
 
     q_branches = np.where(reachable[..., None], q_base, np.nan)
     return IKResult(
