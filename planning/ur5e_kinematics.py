@@ -658,7 +658,9 @@ def ik(
       on_invalid: "raise" (InvalidInputError for a non-finite or non-rigid pose) or "flag"
         (such poses get ``IKStatus.INVALID_INPUT`` and no solutions). Wrong shapes always raise.
       q6_singular: q6 [rad] chosen at a wrist singularity (|sin q5| < wrist_singular_tol),
-        where only q4 + q6 is determined; the pose is still reached exactly.
+        where joints 2, 3, 4 and 6 turn about parallel axes and only q2 + q3 + q4 +- q6 is
+        determined. Where the elbow cannot reach with q6 = q6_singular, the nearest q6 it can
+        reach is used (the elbow is then at its reach boundary). The pose is reached exactly.
       wrist_singular_tol: |sin q5| below which a solution is wrist singular.
       merge_tol: |cos(q1 - phi)| or |sin q3| below which a solution is shoulder or elbow
         singular (two analytic branches coincide).
