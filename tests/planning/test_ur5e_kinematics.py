@@ -779,3 +779,47 @@ def test_benchmark_ik_reports():
     assert out["batch_us_per_pose_median"] > 0 and out["single_call_us_median"] > 0
     with pytest.raises(InvalidInputError):
         benchmark_ik(0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Cross-check against the Drake model (models/ur5e/ur5e.urdf, when present in the checkout)
+# ---------------------------------------------------------------------------------------------
+
+UR5E_URDF = pathlib.Path(__file__).resolve().parents[2] / "models" / "ur5e" / "ur5e.urdf"
+UR5E_JOINTS = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
+
+
+@pytest.mark.skipif(not UR5E_URDF.exists(), reason=f"{UR5E_URDF} is not in this checkout")
+def test_fk_and_jacobian_match_the_drake_model():
+    pytest.importorskip("pydrake")
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModels(file_name=str(UR5E_URDF))
+    base = plant.GetFrameByName("base_link")
+    tool0 = plant.GetFrameByName("tool0")
+    plant.WeldFrames(plant.world_frame(), base)
+    plant.Finalize()
+    ctx = plant.CreateDefaultContext()
+    joints = [plant.GetJointByName(name) for name in UR5E_JOINTS]
+    columns = [j.position_start() for j in joints]
+    rng = np.random.default_rng(22)
+    for q in random_q(rng, 30):
+        for joint, value in zip(joints, q, strict=True):
+            joint.set_angle(ctx, value)
+        X_BT = plant.CalcRelativeTransform(ctx, base, tool0).GetAsMatrix4()
+        np.testing.assert_allclose(fk_base_link(q), X_BT, atol=1e-12)
+        J = plant.CalcJacobianSpatialVelocity(
+            ctx, JacobianWrtVariable.kQDot, tool0, [0.0, 0.0, 0.0], base, base
+        )
+        np.testing.assert_allclose(jacobian_base_link(q), J[:, columns], atol=1e-12)
+        assert contains_modulo_2pi(ik_base_link(X_BT).solutions(0), q)
