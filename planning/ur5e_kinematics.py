@@ -42,6 +42,8 @@ TWO_PI = 2.0 * math.pi
 UR_ALPHA = (math.pi / 2, 0.0, 0.0, math.pi / 2, -math.pi / 2, 0.0)
 _ALPHA_TOL = 1e-12
 _N_BRANCHES = 8
+_NEAR_WRIST = 1e-6  # |sin q5| below which q6 may be nudged into the elbow's reach
+_WRIST_NUDGE_TOL = 1e-12  # largest pose change [rad, ~m] such a nudge may cause
 
 
 def _readonly(a: NDArray) -> NDArray:
@@ -482,29 +484,33 @@ def _wrap(x: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.remainder(x + math.pi, TWO_PI) - math.pi
 
 
-def _singular_q6(
+def _wrist_circle_q6(
     x6: NDArray[np.float64],
     y6: NDArray[np.float64],
     p5: NDArray[np.float64],
     c1: NDArray[np.float64],
     s1: NDArray[np.float64],
     dh: UR5eDH,
-    q6_singular: float,
+    target: NDArray[np.float64],
 ) -> NDArray[np.float64]:
-    """q6 at a wrist singularity, (N, 2) per shoulder branch.
+    """The q6 nearest to ``target`` (N, 2, 2) that the elbow can reach, at or near the wrist
+    singularity; shape (N, 2, 2).
 
-    With z6 parallel to the joint-2..4 axis only q4 + q6 is fixed by the orientation, and q6
-    moves frame 4's origin on a circle of radius d5 about the wrist point in the arm plane:
-    |p_14|^2 = |P5|^2 + d5^2 + 2 d5 rho cos(q6 - psi). The convention is q6 = q6_singular when
-    the elbow can reach that point, else the reachable q6 nearest to it.
+    With z6 (nearly) parallel to the joint-2..4 axis, q6 moves frame 4's origin on a circle of
+    radius d5 about the wrist point in the arm plane:
+    |p_14|^2 = |P5|^2 + d5^2 + 2 d5 rho cos(q6 - psi) (exact at the singularity, to
+    O(d5^2 sin^2 q5) near it). The elbow reaches |p_14| in [|a2 - a3|, |a2 + a3|], an interval
+    of |q6 - psi|; the target is clamped into it.
     """
     d5 = dh.d5
-    px = c1 * p5[:, None, 0] + s1 * p5[:, None, 1]  # wrist point in frame 1 (planar part)
-    py = p5[:, None, 2] - dh.d1
-    xx = c1 * x6[:, None, 0] + s1 * x6[:, None, 1]
-    xy = x6[:, None, 2]
-    yx = c1 * y6[:, None, 0] + s1 * y6[:, None, 1]
-    yy = y6[:, None, 2]
+    c1 = c1[:, :, None]
+    s1 = s1[:, :, None]
+    px = c1 * p5[:, None, None, 0] + s1 * p5[:, None, None, 1]  # wrist point, frame 1, planar
+    py = p5[:, None, None, 2] - dh.d1
+    xx = c1 * x6[:, None, None, 0] + s1 * x6[:, None, None, 1]
+    xy = x6[:, None, None, 2]
+    yx = c1 * y6[:, None, None, 0] + s1 * y6[:, None, None, 1]
+    yy = y6[:, None, None, 2]
     A = px * xx + py * xy  # P5 . x6
     B = px * yx + py * yy  # P5 . y6
     rho = np.maximum(np.hypot(A, B), 1e-300)
@@ -516,7 +522,7 @@ def _singular_q6(
         psi = psi + math.pi
     delta_min = np.arccos(np.clip(hi_c, -1.0, 1.0))
     delta_max = np.arccos(np.clip(lo_c, -1.0, 1.0))
-    delta = _wrap(np.full_like(psi, q6_singular) - psi)
+    delta = _wrap(target - psi)
     sign = np.where(delta >= 0.0, 1.0, -1.0)
     mag = np.minimum(np.maximum(np.abs(delta), delta_min), delta_max)
     return psi + sign * mag
@@ -566,12 +572,18 @@ def _analytic_branches(
     q6 = np.empty((n, 2, 2))
     q6[:, :, 0] = np.arctan2(-bx, ax)
     q6[:, :, 1] = np.arctan2(bx, -ax)
-    if np.any(wrist_sing):
-        q6 = np.where(
-            wrist_sing[:, :, None],
-            _singular_q6(x6, y6, p5, c1, s1, dh, q6_singular)[:, :, None],
-            q6,
-        )
+    near = hw < _NEAR_WRIST
+    if np.any(near):
+        # At the singularity q6 is free: take the convention, clamped to what the elbow can
+        # reach. Near it, q6 = atan2(...) carries an error ~eps/|sin q5| that hardly changes
+        # the pose but moves frame 4 by d5 times that error, which can put a stretched or
+        # folded elbow just out of reach; nudge q6 back into reach when the nudge changes the
+        # pose by no more than _WRIST_NUDGE_TOL.
+        target = np.where(wrist_sing[:, :, None], q6_singular, q6)
+        q6_reach = _wrist_circle_q6(x6, y6, p5, c1, s1, dh, target)
+        nudge = hw[:, :, None] * np.abs(_wrap(q6_reach - target))
+        use = wrist_sing[:, :, None] | (near[:, :, None] & (nudge <= _WRIST_NUDGE_TOL))
+        q6 = np.where(use, q6_reach, q6)
     s5 = np.sin(q5)
     c5 = np.cos(q5)
     s6 = np.sin(q6)
@@ -636,8 +648,8 @@ def ik(
     q6_singular: float = 0.0,
     wrist_singular_tol: float = 1e-10,
     merge_tol: float = 1e-7,
-    reach_tol: float = 1e-9,
-    limit_tol: float = 1e-12,
+    reach_tol: float = 1e-10,
+    limit_tol: float = 1e-10,
     ortho_tol: float = 1e-6,
     _pose_name: str = "X_DT",
 ) -> IKResult:
@@ -664,7 +676,8 @@ def ik(
       wrist_singular_tol: |sin q5| below which a solution is wrist singular.
       merge_tol: |cos(q1 - phi)| or |sin q3| below which a solution is shoulder or elbow
         singular (two analytic branches coincide).
-      reach_tol: slack [m] on the reach boundaries.
+      reach_tol: slack [m] on the reach boundaries: a pose up to reach_tol beyond reach gets
+        the boundary solution, which misses it by up to reach_tol.
       limit_tol: slack [rad] on the joint limits; values within it are clipped into the limits.
       ortho_tol: tolerance on |R^T R - I| and on the last row of each pose.
 

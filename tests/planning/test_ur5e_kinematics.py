@@ -465,6 +465,27 @@ def test_near_but_not_at_wrist_singularity_is_exact():
     assert contains_modulo_2pi(res.solutions(0), q, tol=1e-6)
 
 
+@pytest.mark.parametrize(
+    "q",
+    [
+        [-0.822596897, -5.75101329, 1e-9, 5.14048788, 1e-9, -1.21938043],
+        [-2.42063626, 2.93527588, -1e-12, -2.20169974, 1e-9, -2.54278380],
+        [0.3, -1.2, 0.0, -0.7, 1e-8, 2.0],
+    ],
+)
+def test_near_wrist_singular_with_stretched_elbow_is_reachable(q):
+    # q6 from atan2 is off by ~eps / |sin q5| here, which alone would put the stretched
+    # elbow just out of reach; IK nudges q6 back and still reaches the pose. Near two
+    # singularities at once the joints are ill-conditioned (q3 moves by ~sqrt(d5 * q6 error)),
+    # so the original q is only matched loosely; the pose is matched tightly.
+    q = np.array(q)
+    X = fk(q)
+    res = ik(X)
+    assert res.status[0].has_solutions
+    assert_roundtrip(res, X[None])
+    assert contains_modulo_2pi(res.solutions(0), q, tol=1e-3)
+
+
 def _shoulder_singular_q(q: np.ndarray) -> np.ndarray:
     """Move q2 so that a2 c2 + a3 c23 + d5 s234 = 0 (wrist point on the shoulder boundary)."""
     from scipy.optimize import brentq
