@@ -36,10 +36,11 @@ def benchmark_ik(
 
     Returns:
       A dict: ``batch_us_per_pose_median`` (median over repeats of batch time / n_poses [us]),
-      ``single_call_us_median`` (median of one-pose calls [us]), ``success_rate`` (poses with
-      at least one solution), ``recovered_rate`` (poses whose sampled q is among the solutions
-      up to 2 pi), ``max_fk_error`` (max |FK(IK(X)) - X| entry over all solutions),
-      ``mean_solutions_per_pose``, ``n_poses``, ``seed``.
+      ``batch_no_twins_us_per_pose_median`` (the same with ``include_twins=False``),
+      ``single_call_us_median`` (median of one-pose calls, twins included [us]),
+      ``success_rate`` (poses with at least one solution), ``recovered_rate`` (poses whose
+      sampled q is among the solutions up to 2 pi), ``max_fk_error`` (max |FK(IK(X)) - X|
+      entry over all solutions), ``mean_solutions_per_pose``, ``n_poses``, ``seed``.
     """
     if n_poses < 1 or repeats < 1 or not 0 <= n_single <= n_poses:
         raise InvalidInputError(
@@ -57,6 +58,11 @@ def benchmark_ik(
         t0 = time.perf_counter()
         ik(X, dh=dh)
         batch.append(time.perf_counter() - t0)
+    batch_no_twins = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        ik(X, include_twins=False, dh=dh)
+        batch_no_twins.append(time.perf_counter() - t0)
     single = []
     for i in range(n_single):
         t0 = time.perf_counter()
@@ -71,6 +77,7 @@ def benchmark_ik(
         "n_poses": int(n_poses),
         "seed": int(seed),
         "batch_us_per_pose_median": float(np.median(batch) / n_poses * 1e6),
+        "batch_no_twins_us_per_pose_median": float(np.median(batch_no_twins) / n_poses * 1e6),
         "single_call_us_median": float(np.median(single) * 1e6) if single else float("nan"),
         "success_rate": float(np.mean(result.success)),
         "recovered_rate": float(np.mean(np.any(match, axis=1))),
