@@ -1,6 +1,5 @@
 """Kinematics, collision checking, motion planning, time parameterization and execution."""
 
-from planning.bench_kinematics import benchmark_ik
 from planning.errors import InvalidInputError, PlanningError
 from planning.ur5e_kinematics import (
     UR5E,
@@ -13,6 +12,7 @@ from planning.ur5e_kinematics import (
     UR5eDH,
     X_BaseLink_DHBase,
     X_DHBase_BaseLink,
+    benchmark_ik,
     fk,
     fk_base_link,
     ik,

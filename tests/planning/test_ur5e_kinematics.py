@@ -23,6 +23,7 @@ from planning import (
     Singularity,
     UR5eDH,
     X_BaseLink_DHBase,
+    benchmark_ik,
     fk,
     fk_base_link,
     ik,
@@ -32,7 +33,6 @@ from planning import (
     select_nearest,
     select_nearest_batch,
 )
-from planning.bench_kinematics import benchmark_ik
 
 TWO_PI = 2 * math.pi
 LIM = UR5E.q_limits
