@@ -388,7 +388,9 @@ class IKStatus(enum.IntEnum):
     """
 
     OK = 0
-    WRIST_SINGULAR = 1  # sin q5 ~ 0: q4 and q6 act about parallel axes; q6 set by convention
+    WRIST_SINGULAR = (
+        1  # sin q5 ~ 0: joints 2, 3, 4 and 6 turn about parallel axes; q6 by convention
+    )
     SHOULDER_SINGULAR = 2  # wrist point on the shoulder-branch boundary; the q1 branches merge
     ELBOW_SINGULAR = 3  # arm stretched or folded (sin q3 ~ 0); the elbow branches merge
     OUT_OF_REACH = 4  # no analytic solution: the position is too far or too close
