@@ -17,33 +17,16 @@ from collections.abc import Callable
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
+from planning.ur5e_kinematics import fk_base_link
 from station.arm_control import make_controller_plant
 from station.clutter import object_poses, place_clutter, settle
 from station.scenario import Scenario, load_scenario
 from station.station_builder import make_station
 
-# UR5e DH parameters (Universal Robots' published values) for the FK check.
-DH_D = (0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996)
-DH_A = (0.0, -0.425, -0.3922, 0.0, 0.0, 0.0)
-DH_ALPHA = (np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0)
-
 
 def dh_tool0_in_base_link(q: np.ndarray) -> np.ndarray:
-    """4x4 X_{base_link, tool0} from standard DH (base_link = DH base rotated pi about z)."""
-    T = np.diag([-1.0, -1.0, 1.0, 1.0])
-    for i in range(6):
-        ct, st = np.cos(q[i]), np.sin(q[i])
-        ca, sa = np.cos(DH_ALPHA[i]), np.sin(DH_ALPHA[i])
-        A = np.array(
-            [
-                [ct, -st * ca, st * sa, DH_A[i] * ct],
-                [st, ct * ca, -ct * sa, DH_A[i] * st],
-                [0.0, sa, ca, DH_D[i]],
-                [0.0, 0.0, 0.0, 1.0],
-            ]
-        )
-        T = T @ A
-    return T
+    """4x4 X_{base_link, tool0} from UR's DH parameters (planning's closed-form FK)."""
+    return fk_base_link(np.asarray(q, dtype=float))
 
 
 def fk_max_error(n: int = 1000, seed: int = 0) -> float:
