@@ -503,12 +503,12 @@ def limit_ratios(
     traj: JointTrajectory,
     vel_limits: ArrayLike,
     acc_limits: ArrayLike,
-    rate_hz: float = 1000.0,
+    rate_hz: float | None = 1000.0,
     points_per_segment: int = 0,
 ) -> tuple[float, float]:
     """Max over samples of |qd|/vel_limit and |qdd|/acc_limit (1.0 = at the limit).
 
-    Samples at ``rate_hz`` from 0 to the duration (end included); with
+    Samples at ``rate_hz`` (None: not at all) from 0 to the duration (end included); with
     ``points_per_segment`` > 0 also that many evenly spaced points inside every segment,
     ends included and evaluated with that segment's polynomial (both one-sided limits).
     """
@@ -518,9 +518,13 @@ def limit_ratios(
     T = traj.duration
     if T <= 0.0:
         return 0.0, 0.0
-    t = np.append(np.arange(0.0, T, 1.0 / rate_hz), T)
-    rv = float(np.max(np.abs(traj.velocity(t)) / vel))
-    ra = float(np.max(np.abs(traj.acceleration(t)) / acc))
+    rv = ra = 0.0
+    if rate_hz is not None:
+        if not (rate_hz > 0.0 and math.isfinite(rate_hz)):
+            raise TimingInputError(f"rate_hz must be finite and > 0 or None, got {rate_hz}")
+        t = np.append(np.arange(0.0, T, 1.0 / rate_hz), T)
+        rv = float(np.max(np.abs(traj.velocity(t)) / vel))
+        ra = float(np.max(np.abs(traj.acceleration(t)) / acc))
     if points_per_segment > 0:
         c1, c2 = traj._c[1], traj._c[2]
         dt = np.diff(traj.breaks)
@@ -547,7 +551,7 @@ def parameterize(
     dedupe_tol: float = DEFAULT_DEDUPE_TOL,
     grid_intervals: int = DEFAULT_GRID_INTERVALS,
     dense_factor: int = 4,
-    check_rate_hz: float = 1000.0,
+    check_points_per_segment: int = 9,
 ) -> TimingResult:
     """Time-parameterize a joint path so it starts and ends at rest, as fast as the limits allow.
 
@@ -560,7 +564,8 @@ def parameterize(
         dedupe_tol: consecutive waypoints closer than this (rad, 2-norm) are merged.
         grid_intervals: minimum number of TOPP-RA grid intervals over the path (>= 2).
         dense_factor: grid refinement of the retry after a TOPP-RA failure (>= 2).
-        check_rate_hz: rate of the final limit check, Hz (> 0).
+        check_points_per_segment: evenly spaced samples per polynomial segment (ends
+            included, >= 2) at which the final limit check evaluates qd and qdd.
 
     Returns:
         A :class:`TimingResult`; it always holds a trajectory that respects the limits at the
@@ -577,8 +582,12 @@ def parameterize(
         raise TimingInputError(f"grid_intervals must be an integer >= 2, got {grid_intervals!r}")
     if not (isinstance(dense_factor, int | np.integer) and dense_factor >= 2):
         raise TimingInputError(f"dense_factor must be an integer >= 2, got {dense_factor!r}")
-    if not (check_rate_hz > 0.0 and math.isfinite(check_rate_hz)):
-        raise TimingInputError(f"check_rate_hz must be finite and > 0, got {check_rate_hz}")
+    if not (
+        isinstance(check_points_per_segment, int | np.integer) and check_points_per_segment >= 2
+    ):
+        raise TimingInputError(
+            f"check_points_per_segment must be an integer >= 2, got {check_points_per_segment!r}"
+        )
     limits = _check_joint_limits(q, joint_limits) if joint_limits is not None else None
 
     notes: set[TimingNote] = set()
@@ -615,7 +624,7 @@ def parameterize(
         attempts.append(f"trapezoidal fallback on {grid.size} gridpoints")
     traj = _compose(spline, grid, sd)
 
-    rv, ra = limit_ratios(traj, vel, acc, check_rate_hz, points_per_segment=5)
+    rv, ra = limit_ratios(traj, vel, acc, None, points_per_segment=check_points_per_segment)
     scale = max(1.0, rv, math.sqrt(ra))
     if scale > 1.0:
         scale *= 1.0 + 1e-9  # land strictly inside the limits despite rounding
