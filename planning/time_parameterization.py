@@ -53,6 +53,8 @@ DEFAULT_GRID_INTERVALS = 100
 _STALL_SD = 1e-6
 # Joint-limit slack for waypoints, rad (numerical noise from IK and YAML round trips).
 _JOINT_LIMIT_TOL = 1e-9
+# Relative margin kept below the limits at the check samples (covers peaks between them).
+_CHECK_MARGIN = 1e-4
 # Duration of the Drake trajectory that stands for a zero-duration (stationary) trajectory.
 _DRAKE_MIN_DURATION = 1e-6
 
@@ -625,9 +627,9 @@ def parameterize(
     traj = _compose(spline, grid, sd)
 
     rv, ra = limit_ratios(traj, vel, acc, None, points_per_segment=check_points_per_segment)
-    scale = max(1.0, rv, math.sqrt(ra))
+    # The check samples finitely many points; the margin covers peaks between them.
+    scale = max(1.0, rv * (1.0 + _CHECK_MARGIN), math.sqrt(ra * (1.0 + _CHECK_MARGIN)))
     if scale > 1.0:
-        scale *= 1.0 + 1e-9  # land strictly inside the limits despite rounding
         traj = traj.time_scaled(scale)
         if scale > 1.0 + 1e-6:
             notes.add(TimingNote.TIME_SCALED)

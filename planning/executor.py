@@ -1,0 +1,428 @@
+"""The trajectory executor: a Drake ``LeafSystem`` that plays a queue of timed arm segments
+and gripper commands.
+
+Ports (n = number of arm joints, 6 for the UR5e):
+
+- input ``arm_measured_state`` (2n: q rad, then v rad/s): optional, for monitoring only
+  (:meth:`TrajectoryExecutor.tracking_error`); no output depends on it, so it can be wired
+  in feedback with the station without an algebraic loop.
+- input ``command`` (abstract :class:`ExecutorCommand`): optional; a supervisor system can
+  append / replace / cancel through it (see below).
+- output ``arm_desired_state`` (2n: q rad, then v rad/s).
+- output ``gripper_command`` (1: desired opening width, m).
+- output ``progress`` (2: [index of the active item in the current plan, fraction of it
+  done in [0, 1]]); when the plan is finished, [number of items in the plan, 1].
+- output ``done`` (1: 1.0 when the plan is finished, else 0.0).
+
+The plan is a sequence of items: arm segments (:class:`JointTrajectory`, or a
+:class:`TimingResult` whose trajectory is taken) and :class:`GripperCommand` values. Items
+run back to back; an item appended while the executor is idle starts at the moment it is
+appended. A gripper command sets the width output when it becomes active and then holds
+the arm still for its dwell time. When the plan is finished the executor holds the last
+desired position at zero velocity and the last width.
+
+Context and caching model: the whole plan lives in one abstract state of the executor's
+context as an immutable value, and every output is a pure function of that state and the
+context time (the outputs declare exactly those prerequisites, so Drake's caches stay
+valid). There are two safe ways to change the plan while a simulation runs:
+
+1. Between ``Simulator.AdvanceTo`` calls, call :meth:`TrajectoryExecutor.append`,
+   :meth:`~TrajectoryExecutor.replace` or :meth:`~TrajectoryExecutor.cancel` with the
+   executor's own mutable context (``executor.GetMyMutableContextFromRoot(root_context)``);
+   they replace the abstract state, which Drake notices and invalidates dependents.
+2. Inside a diagram, connect a supervisor's abstract output to the ``command`` port. A
+   per-step unrestricted-update event applies each command whose ``seq`` is larger than the
+   last applied one, at the start of the next simulator step (time = that step's start; a
+   diagram with no continuous state may take one step per ``AdvanceTo``, so pass
+   ``command_period`` for a fixed latency). A command the executor rejects (bad items) makes
+   the event fail, which stops the simulation with the reason.
+
+Never mutate a plan object in place: they are shared between context clones.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import (
+    BasicVector,
+    Context,
+    EventStatus,
+    LeafSystem,
+    State,
+)
+
+from planning.time_parameterization import JointTrajectory, TimingResult
+from planning.timing_errors import ExecutorError
+
+#: Default tolerance for an arm segment's start to match where the arm will be, rad (inf-norm).
+DEFAULT_POSITION_TOL = 1e-4
+
+
+@dataclass(frozen=True)
+class GripperCommand:
+    """Command the gripper to ``width`` (m, >= 0), then hold the arm still ``dwell`` s (>= 0)."""
+
+    width: float
+    dwell: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.width) and self.width >= 0.0):
+            raise ExecutorError(f"gripper width must be finite and >= 0 m, got {self.width}")
+        if not (math.isfinite(self.dwell) and self.dwell >= 0.0):
+            raise ExecutorError(f"gripper dwell must be finite and >= 0 s, got {self.dwell}")
+
+
+PlanItem = JointTrajectory | GripperCommand
+
+
+class CommandKind(enum.Enum):
+    """What an :class:`ExecutorCommand` does to the plan."""
+
+    APPEND = "append"
+    REPLACE = "replace"
+    CANCEL = "cancel"
+
+
+@dataclass(frozen=True)
+class ExecutorCommand:
+    """A plan change sent through the ``command`` input port.
+
+    ``seq`` must increase for every new command; a value not larger than the last applied
+    ``seq`` is ignored (so a held command is applied once). The default value (seq -1) is a
+    no-op.
+    """
+
+    kind: CommandKind = CommandKind.APPEND
+    items: tuple = ()
+    seq: int = -1
+
+    def __deepcopy__(self, memo: dict) -> ExecutorCommand:
+        return self  # immutable
+
+
+@dataclass(frozen=True)
+class ExecutorStatus:
+    """What the executor commands at one instant.
+
+    Attributes:
+        q: (n,) desired joint positions, rad.
+        v: (n,) desired joint velocities, rad/s.
+        width: desired gripper opening, m.
+        index: index of the active item in the current plan (len(plan) when finished).
+        fraction: fraction of the active item done, in [0, 1] (1 when finished).
+        done: whether the plan is finished.
+    """
+
+    q: NDArray[np.float64]
+    v: NDArray[np.float64]
+    width: float
+    index: int
+    fraction: float
+    done: bool
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """Immutable plan state. items[anchor_index] starts at anchor_time, the rest back to back;
+    before it the arm holds hold_q and the gripper hold_width."""
+
+    items: tuple = ()
+    anchor_index: int = 0
+    anchor_time: float = 0.0
+    hold_q: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
+    hold_width: float = 0.0
+    last_seq: int = -1
+
+    def __deepcopy__(self, memo: dict) -> _Plan:
+        return self  # immutable: shared between context clones
+
+
+def _evaluate(plan: _Plan, t: float) -> ExecutorStatus:
+    cursor = plan.anchor_time
+    q = plan.hold_q
+    width = plan.hold_width
+    zeros = np.zeros_like(q)
+    for i in range(plan.anchor_index, len(plan.items)):
+        item = plan.items[i]
+        if isinstance(item, GripperCommand):
+            width = item.width
+            if t < cursor + item.dwell:
+                frac = (t - cursor) / item.dwell
+                return ExecutorStatus(q, zeros, width, i, max(0.0, frac), False)
+            cursor += item.dwell
+        else:
+            d = item.duration
+            if t < cursor + d:
+                tau = max(0.0, t - cursor)
+                return ExecutorStatus(item.value(tau), item.velocity(tau), width, i, tau / d, False)
+            q = item.end_position
+            cursor += d
+    return ExecutorStatus(q, zeros, width, len(plan.items), 1.0, True)
+
+
+class TrajectoryExecutor(LeafSystem):
+    """Plays a queue of timed arm segments and gripper commands (see the module docstring).
+
+    Args:
+        num_joints: number of arm joints n (6 for the UR5e).
+        initial_q: (n,) position held before any plan, rad (default zeros).
+        initial_width: gripper width commanded before any plan, m (default 0).
+        max_width: optional largest valid gripper width, m; wider commands are rejected.
+        position_tol: largest allowed jump (rad, inf-norm) between where an arm segment starts
+            and where the arm will be when it starts.
+        command_period: None (default) applies ``command`` port values at the start of
+            every simulator step; a period (s, > 0) applies them in a periodic event instead,
+            so they take effect at the next multiple of the period whatever the step size.
+    """
+
+    def __init__(
+        self,
+        num_joints: int = 6,
+        initial_q: ArrayLike | None = None,
+        initial_width: float = 0.0,
+        *,
+        max_width: float | None = None,
+        position_tol: float = DEFAULT_POSITION_TOL,
+        command_period: float | None = None,
+    ) -> None:
+        super().__init__()
+        if not (isinstance(num_joints, int) and num_joints >= 1):
+            raise ExecutorError(f"num_joints must be an integer >= 1, got {num_joints!r}")
+        if not (position_tol >= 0.0):
+            raise ExecutorError(f"position_tol must be >= 0 rad, got {position_tol}")
+        if max_width is not None and not (max_width > 0.0 and math.isfinite(max_width)):
+            raise ExecutorError(f"max_width must be finite and > 0 m, got {max_width}")
+        self._n = num_joints
+        self._tol = float(position_tol)
+        self._max_width = max_width
+        q0 = self._check_q(np.zeros(num_joints) if initial_q is None else initial_q, "initial_q")
+        self._check_width(GripperCommand(float(initial_width)))
+        self._plan_index = self.DeclareAbstractState(
+            AbstractValue.Make(_Plan(hold_q=q0, hold_width=float(initial_width)))
+        )
+        n = num_joints
+        self._measured = self.DeclareVectorInputPort("arm_measured_state", 2 * n)
+        self._command = self.DeclareAbstractInputPort(
+            "command", AbstractValue.Make(ExecutorCommand())
+        )
+        prereqs = {self.time_ticket(), self.abstract_state_ticket(self._plan_index)}
+        self.DeclareVectorOutputPort(
+            "arm_desired_state", 2 * n, self._calc_desired, prerequisites_of_calc=prereqs
+        )
+        self.DeclareVectorOutputPort(
+            "gripper_command", 1, self._calc_gripper, prerequisites_of_calc=prereqs
+        )
+        self.DeclareVectorOutputPort(
+            "progress", 2, self._calc_progress, prerequisites_of_calc=prereqs
+        )
+        self.DeclareVectorOutputPort("done", 1, self._calc_done, prerequisites_of_calc=prereqs)
+        if command_period is None:
+            self.DeclarePerStepUnrestrictedUpdateEvent(self._apply_port_command)
+        elif command_period > 0.0 and math.isfinite(command_period):
+            self.DeclarePeriodicUnrestrictedUpdateEvent(
+                command_period, 0.0, self._apply_port_command
+            )
+        else:
+            raise ExecutorError(f"command_period must be None or > 0 s, got {command_period}")
+
+    # ----------------------------------------------------------------------------- helpers
+    @property
+    def num_joints(self) -> int:
+        """Number of arm joints n."""
+        return self._n
+
+    def _check_q(self, q: ArrayLike, name: str) -> NDArray[np.float64]:
+        arr = np.asarray(q, dtype=float)
+        if arr.shape != (self._n,) or not np.all(np.isfinite(arr)):
+            raise ExecutorError(f"{name} must be finite with shape ({self._n},), got {arr.shape}")
+        return arr.copy()
+
+    def _check_width(self, cmd: GripperCommand) -> None:
+        if self._max_width is not None and cmd.width > self._max_width:
+            raise ExecutorError(
+                f"gripper width {cmd.width} m is wider than max_width {self._max_width} m"
+            )
+
+    def _normalize(self, items: Iterable, q_start: NDArray[np.float64]) -> tuple:
+        """Validate items; arm segments must start where the arm will be (within tol)."""
+        if isinstance(items, JointTrajectory | GripperCommand | TimingResult):
+            items = (items,)
+        out = []
+        q = q_start
+        for k, item in enumerate(items):
+            if isinstance(item, TimingResult):
+                item = item.trajectory
+            if isinstance(item, GripperCommand):
+                self._check_width(item)
+            elif isinstance(item, JointTrajectory):
+                if item.num_joints != self._n:
+                    raise ExecutorError(
+                        f"item {k}: trajectory has {item.num_joints} joints, "
+                        f"the executor drives {self._n}"
+                    )
+                gap = float(np.max(np.abs(item.start_position - q)))
+                if gap > self._tol:
+                    raise ExecutorError(
+                        f"item {k}: arm segment starts {gap:.3g} rad away from where the arm "
+                        f"will be when it starts ({np.round(q, 6).tolist()}); plan from "
+                        f"that position (desired_state()[:n] for replace), tol "
+                        f"{self._tol:g} rad"
+                    )
+                q = item.end_position
+            else:
+                raise ExecutorError(
+                    f"item {k}: expected JointTrajectory, TimingResult or GripperCommand, "
+                    f"got {type(item).__name__}"
+                )
+            out.append(item)
+        return tuple(out)
+
+    @staticmethod
+    def _last_q(plan: _Plan) -> NDArray[np.float64]:
+        for item in reversed(plan.items[plan.anchor_index :]):
+            if isinstance(item, JointTrajectory):
+                return item.end_position
+        return plan.hold_q
+
+    def _plan(self, context: Context) -> _Plan:
+        return context.get_abstract_state(self._plan_index).get_value()
+
+    def _new_plan(self, plan: _Plan, kind: CommandKind, items: Iterable, t: float) -> _Plan:
+        status = _evaluate(plan, t)
+        if kind is CommandKind.CANCEL:
+            return _Plan((), 0, t, status.q, status.width, plan.last_seq)
+        if kind is CommandKind.REPLACE:
+            new = self._normalize(items, status.q)
+            return _Plan(new, 0, t, status.q, status.width, plan.last_seq)
+        if status.done:
+            new = self._normalize(items, status.q)
+            return _Plan(
+                plan.items + new, len(plan.items), t, status.q, status.width, plan.last_seq
+            )
+        new = self._normalize(items, self._last_q(plan))
+        return _Plan(
+            plan.items + new,
+            plan.anchor_index,
+            plan.anchor_time,
+            plan.hold_q,
+            plan.hold_width,
+            plan.last_seq,
+        )
+
+    def _set(self, context: Context, plan: _Plan) -> None:
+        if not isinstance(context, Context):
+            raise ExecutorError("expected the executor's Context")
+        try:
+            self.ValidateContext(context)
+        except RuntimeError as exc:
+            raise ExecutorError(
+                "pass the executor's own context: executor.GetMyMutableContextFromRoot(root)"
+            ) from exc
+        context.SetAbstractState(self._plan_index, plan)
+
+    # ---------------------------------------------------------------------------- public API
+    def append(self, context: Context, items: Iterable | PlanItem | TimingResult) -> None:
+        """Add items to the end of the plan (they start now if the executor is idle).
+
+        ``context`` is the executor's own mutable context. Raises ExecutorError for bad
+        items, e.g. an arm segment that does not start where the arm will be.
+        """
+        self._set(
+            context,
+            self._new_plan(self._plan(context), CommandKind.APPEND, items, context.get_time()),
+        )
+
+    def replace(self, context: Context, items: Iterable | PlanItem | TimingResult) -> None:
+        """Drop the rest of the plan and start ``items`` now, from the current desired state.
+
+        The first arm segment must start at ``desired_state(context)[:n]``; positions stay
+        continuous, the velocity jumps to the new plan's (zero for a plan from
+        :func:`parameterize`) if the arm was moving.
+        """
+        self._set(
+            context,
+            self._new_plan(self._plan(context), CommandKind.REPLACE, items, context.get_time()),
+        )
+
+    def cancel(self, context: Context) -> None:
+        """Drop the plan; hold the current desired position at zero velocity, keep the width."""
+        self._set(
+            context, self._new_plan(self._plan(context), CommandKind.CANCEL, (), context.get_time())
+        )
+
+    def reset(self, context: Context, q: ArrayLike, width: float | None = None) -> None:
+        """Empty the plan and hold ``q`` (n,) rad (and ``width`` m if given) from now on."""
+        plan = self._plan(context)
+        w = plan.hold_width if width is None else float(width)
+        self._check_width(GripperCommand(w))
+        self._set(
+            context,
+            _Plan((), 0, context.get_time(), self._check_q(q, "q"), w, plan.last_seq),
+        )
+
+    def status(self, context: Context) -> ExecutorStatus:
+        """What the executor commands at the context's time."""
+        return _evaluate(self._plan(context), context.get_time())
+
+    def desired_state(self, context: Context) -> NDArray[np.float64]:
+        """(2n,) desired [q rad, v rad/s] at the context's time."""
+        s = self.status(context)
+        return np.concatenate([s.q, s.v])
+
+    def plan_end_position(self, context: Context) -> NDArray[np.float64]:
+        """(n,) rad: where the arm will be when the current plan is finished (plan from here
+        to append)."""
+        return self._last_q(self._plan(context)).copy()
+
+    def is_done(self, context: Context) -> bool:
+        """Whether the plan is finished at the context's time."""
+        return self.status(context).done
+
+    def tracking_error(self, context: Context) -> NDArray[np.float64]:
+        """(2n,) measured minus desired [q, v]; needs ``arm_measured_state`` connected."""
+        port = self.get_input_port(self._measured.get_index())
+        if not port.HasValue(context):
+            raise ExecutorError("tracking_error needs the arm_measured_state input connected")
+        return port.Eval(context) - self.desired_state(context)
+
+    # ------------------------------------------------------------------------------ calcs
+    def _calc_desired(self, context: Context, out: BasicVector) -> None:
+        s = self.status(context)
+        out.SetFromVector(np.concatenate([s.q, s.v]))
+
+    def _calc_gripper(self, context: Context, out: BasicVector) -> None:
+        out.SetFromVector([self.status(context).width])
+
+    def _calc_progress(self, context: Context, out: BasicVector) -> None:
+        s = self.status(context)
+        out.SetFromVector([float(s.index), s.fraction])
+
+    def _calc_done(self, context: Context, out: BasicVector) -> None:
+        out.SetFromVector([1.0 if self.status(context).done else 0.0])
+
+    def _apply_port_command(self, context: Context, state: State) -> EventStatus:
+        port = self.get_input_port(self._command.get_index())
+        if not port.HasValue(context):
+            return EventStatus.DidNothing()
+        cmd = port.Eval(context)
+        if not isinstance(cmd, ExecutorCommand):
+            return EventStatus.Failed(self, f"command port got {type(cmd).__name__}")
+        plan = self._plan(context)
+        if cmd.seq <= plan.last_seq:
+            return EventStatus.DidNothing()
+        try:
+            new = self._new_plan(plan, cmd.kind, cmd.items, context.get_time())
+        except ExecutorError as exc:
+            return EventStatus.Failed(self, f"command seq {cmd.seq} rejected: {exc}")
+        new = _Plan(
+            new.items, new.anchor_index, new.anchor_time, new.hold_q, new.hold_width, cmd.seq
+        )
+        state.get_mutable_abstract_state(self._plan_index).set_value(new)
+        return EventStatus.Succeeded()
