@@ -55,6 +55,8 @@ _STALL_SD = 1e-6
 _JOINT_LIMIT_TOL = 1e-9
 # Relative margin kept below the limits at the check samples (covers peaks between them).
 _CHECK_MARGIN = 1e-4
+# Slow-downs larger than this (relative) are reported with TimingNote.TIME_SCALED.
+_TIME_SCALED_NOTE = 1e-3
 # Duration of the Drake trajectory that stands for a zero-duration (stationary) trajectory.
 _DRAKE_MIN_DURATION = 1e-6
 
@@ -82,7 +84,8 @@ class TimingNote(enum.Enum):
     PATH_VELOCITY_STALLED = "path_velocity_stalled"
     """TOPP-RA's path velocity fell to zero inside the path on at least one grid."""
     TIME_SCALED = "time_scaled"
-    """The trajectory was slowed down uniformly to meet the limits at the check samples."""
+    """The trajectory was slowed down uniformly by more than 0.1% to meet the limits at the
+    check samples (smaller slow-downs, e.g. the 1e-4 safety margin, are only in time_scale)."""
     LEAVES_JOINT_LIMITS = "leaves_joint_limits"
     """The spline between waypoints leaves the given joint limits (waypoints are inside)."""
 
@@ -631,7 +634,7 @@ def parameterize(
     scale = max(1.0, rv * (1.0 + _CHECK_MARGIN), math.sqrt(ra * (1.0 + _CHECK_MARGIN)))
     if scale > 1.0:
         traj = traj.time_scaled(scale)
-        if scale > 1.0 + 1e-6:
+        if scale > 1.0 + _TIME_SCALED_NOTE:
             notes.add(TimingNote.TIME_SCALED)
             attempts.append(f"slowed down by {scale:.6f} to meet the limits")
 
