@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import CubicSpline, PPoly
 
 from planning.timing_errors import TimingInputError
 
@@ -55,8 +55,14 @@ _STALL_SD = 1e-6
 _JOINT_LIMIT_TOL = 1e-9
 # Relative margin kept below the limits at the check samples (covers peaks between them).
 _CHECK_MARGIN = 1e-4
+# Every spline piece gets at least this many TOPP-RA grid intervals.
+_MIN_INTERVALS_PER_PIECE = 4
+# A check slow-down larger than this (relative) triggers the dense-grid TOPP-RA retry.
+_RETRY_SCALE = 0.01
 # Slow-downs larger than this (relative) are reported with TimingNote.TIME_SCALED.
 _TIME_SCALED_NOTE = 1e-3
+# A chord-length spline whose |dq/ds| (2-norm) exceeds this is ill-conditioned.
+_MAX_SPLINE_SPEED = 10.0
 # Duration of the Drake trajectory that stands for a zero-duration (stationary) trajectory.
 _DRAKE_MIN_DURATION = 1e-6
 
@@ -67,9 +73,15 @@ class TimingReason(enum.Enum):
     TOPPRA = "toppra"
     """TOPP-RA solved on the default grid: time-optimal up to discretization."""
     TOPPRA_DENSE_GRID = "toppra_dense_grid"
-    """TOPP-RA failed on the default grid and solved on a denser one."""
+    """TOPP-RA on a denser grid: the default grid failed, or its result had to be slowed down
+    by more than 1% to meet the limits between gridpoints and the denser grid did better."""
     TRAPEZOIDAL_FALLBACK = "trapezoidal_fallback"
     """TOPP-RA failed; a conservative trapezoidal profile along the path is used (slower)."""
+    POLYLINE = "polyline"
+    """Straight joint-space segments between waypoints, each time-optimal rest to rest (the
+    arm stops at every waypoint): asked for with ``interpolation="polyline"``, or used because
+    the spline through the waypoints is ill-conditioned (see TimingNote.ILL_CONDITIONED_SPLINE).
+    """
     STATIONARY = "stationary"
     """The path has a single distinct waypoint: the trajectory stands still (duration 0)."""
 
@@ -86,6 +98,9 @@ class TimingNote(enum.Enum):
     TIME_SCALED = "time_scaled"
     """The trajectory was slowed down uniformly by more than 0.1% to meet the limits at the
     check samples (smaller slow-downs, e.g. the 1e-4 safety margin, are only in time_scale)."""
+    ILL_CONDITIONED_SPLINE = "ill_conditioned_spline"
+    """The spline through the waypoints swings far from them (its speed along the chord
+    length exceeds 10, e.g. from very unevenly spaced waypoints); straight segments were used."""
     LEAVES_JOINT_LIMITS = "leaves_joint_limits"
     """The spline between waypoints leaves the given joint limits (waypoints are inside)."""
 
@@ -349,12 +364,14 @@ def dedupe_waypoints(path_q: ArrayLike, tol: float = DEFAULT_DEDUPE_TOL) -> NDAr
 
 
 def _grid(knots: NDArray[np.float64], n_intervals: int, extra=()) -> NDArray[np.float64]:
-    """Gridpoints containing every knot (and ``extra`` points), spacing <= length/n."""
+    """Gridpoints containing every knot (and ``extra`` points), spacing <= length/n, and at
+    least ``_MIN_INTERVALS_PER_PIECE`` intervals per spline piece (short pieces between close
+    waypoints are where the curvature is largest)."""
     length = knots[-1]
     h = length / n_intervals
     parts = [knots[:1]]
     for a, b in zip(knots[:-1], knots[1:], strict=True):
-        k = max(1, math.ceil((b - a) / h - 1e-9))
+        k = max(_MIN_INTERVALS_PER_PIECE, math.ceil((b - a) / h - 1e-9))
         parts.append(np.linspace(a, b, k + 1)[1:])
     grid = np.concatenate(parts)
     if len(extra):
@@ -369,9 +386,29 @@ def _grid(knots: NDArray[np.float64], n_intervals: int, extra=()) -> NDArray[np.
     return grid
 
 
-def _compose(
-    spline: CubicSpline, grid: NDArray[np.float64], sd: NDArray[np.float64]
-) -> JointTrajectory:
+def _chord_spline(ss: NDArray[np.float64], wp: NDArray[np.float64]) -> PPoly:
+    """The not-a-knot cubic spline through waypoints wp (M, n) at chord lengths ss (M,).
+
+    Coefficients (4, M-1, n), descending powers of (s - ss[piece]). For M = 3 the not-a-knot
+    spline is the interpolating parabola, built here directly (scipy solves a dense system
+    for that case, which is slow when BLAS threads contend).
+    """
+    if wp.shape[0] != 3:
+        return CubicSpline(ss, wp, bc_type="not-a-knot")
+    h0, h1 = ss[1] - ss[0], ss[2] - ss[1]
+    f01 = (wp[1] - wp[0]) / h0
+    f12 = (wp[2] - wp[1]) / h1
+    curv = (f12 - f01) / (h0 + h1)
+    c = np.zeros((4, 2, wp.shape[1]))
+    c[1] = curv
+    c[2, 0] = f01 - curv * h0
+    c[2, 1] = f01 + curv * h0
+    c[3, 0] = wp[0]
+    c[3, 1] = wp[1]
+    return PPoly(c, ss)
+
+
+def _compose(spline: PPoly, grid: NDArray[np.float64], sd: NDArray[np.float64]) -> JointTrajectory:
     """Exact q(s(t)) for constant path acceleration between gridpoints (grid contains knots)."""
     knots = spline.x
     c = spline.c  # (4, P, n), descending powers of (s - knot)
@@ -403,7 +440,7 @@ def _compose(
 class _SplinePath:
     """Adapter exposing a scipy cubic spline q(s) to toppra (its geometric-path protocol)."""
 
-    def __init__(self, spline: CubicSpline) -> None:
+    def __init__(self, spline: PPoly) -> None:
         self._d = (spline, spline.derivative(1), spline.derivative(2))
         self.path_interval = np.array([spline.x[0], spline.x[-1]])
         self.dof = int(spline.c.shape[2])
@@ -425,7 +462,7 @@ def _toppra_constraints(vel: tuple[float, ...], acc: tuple[float, ...]) -> tuple
 
 
 def _toppra_profile(
-    spline: CubicSpline,
+    spline: PPoly,
     grid: NDArray[np.float64],
     vel: NDArray[np.float64],
     acc: NDArray[np.float64],
@@ -448,7 +485,7 @@ def _toppra_profile(
 
 
 def _spline_derivative_bounds(
-    spline: CubicSpline,
+    spline: PPoly,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Exact max |q'(s)| and max |q''(s)| per joint of a cubic spline."""
     knots = spline.x
@@ -471,7 +508,7 @@ def _spline_derivative_bounds(
 
 
 def _trapezoid_profile(
-    spline: CubicSpline, vel: NDArray[np.float64], acc: NDArray[np.float64]
+    spline: PPoly, vel: NDArray[np.float64], acc: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Conservative trapezoidal sd(s) that respects the limits everywhere on the path.
 
@@ -504,18 +541,77 @@ def _trapezoid_profile(
     return grid, sd
 
 
+def _polyline_trajectory(
+    wp: NDArray[np.float64], vel: NDArray[np.float64], acc: NDArray[np.float64]
+) -> JointTrajectory:
+    """Straight segments between waypoints (M, n), each a time-optimal rest-to-rest trapezoid.
+
+    Along q = q_a + u s (unit u), |qd_j| = |u_j| sd and |qdd_j| = |u_j| |sdd|, so the box
+    limits become sd <= min_j vel_j/|u_j| and |sdd| <= min_j acc_j/|u_j|: exact, not
+    conservative.
+    """
+    n = wp.shape[1]
+    breaks = [0.0]
+    coeffs = []
+    for qa, qb in zip(wp[:-1], wp[1:], strict=True):
+        d = qb - qa
+        length = float(np.linalg.norm(d))
+        u = d / length
+        au = np.abs(u)
+        nz = au > 0
+        # (1 - 1e-12): land inside the limits despite rounding.
+        v_max = float(np.min(vel[nz] / au[nz])) * (1.0 - 1e-12)
+        a_max = float(np.min(acc[nz] / au[nz])) * (1.0 - 1e-12)
+        if v_max**2 / a_max >= length:  # triangular: never reaches v_max
+            t_a = math.sqrt(length / a_max)
+            pieces = [(0.0, 0.0, a_max, t_a), (0.5 * length, a_max * t_a, -a_max, t_a)]
+        else:
+            t_a = v_max / a_max
+            s_a = 0.5 * v_max * t_a
+            t_c = (length - 2 * s_a) / v_max
+            pieces = [
+                (0.0, 0.0, a_max, t_a),
+                (s_a, v_max, 0.0, t_c),
+                (length - s_a, v_max, -a_max, t_a),
+            ]
+        for s0, sd0, sdd, dt in pieces:
+            c = np.zeros((3, n))
+            c[0] = qa + u * s0
+            c[1] = u * sd0
+            c[2] = 0.5 * u * sdd
+            coeffs.append(c)
+            breaks.append(breaks[-1] + dt)
+        # Land exactly on the waypoint at the end of the segment.
+        coeffs[-1][0] = qb - coeffs[-1][1] * pieces[-1][3] - coeffs[-1][2] * pieces[-1][3] ** 2
+    return JointTrajectory(np.array(breaks), np.array(coeffs))
+
+
+def _segment_maxima(
+    c: NDArray[np.float64], dt: NDArray[np.float64], frac: NDArray[np.float64], lim
+) -> NDArray[np.float64]:
+    """Per segment, max over tau = frac * dt and joints of |poly(tau)| / lim: (K,)."""
+    tau = (dt[:, None] * frac[None, :])[:, :, None]  # (K, P, 1)
+    out = np.broadcast_to(c[:, None, -1, :], (c.shape[0], frac.size, c.shape[2])).copy()
+    for m in range(c.shape[1] - 2, -1, -1):
+        out = out * tau + c[:, None, m, :]
+    return np.max(np.abs(out) / lim, axis=(1, 2))
+
+
 def limit_ratios(
     traj: JointTrajectory,
     vel_limits: ArrayLike,
     acc_limits: ArrayLike,
     rate_hz: float | None = 1000.0,
     points_per_segment: int = 0,
+    refine_points: int = 33,
 ) -> tuple[float, float]:
     """Max over samples of |qd|/vel_limit and |qdd|/acc_limit (1.0 = at the limit).
 
-    Samples at ``rate_hz`` (None: not at all) from 0 to the duration (end included); with
-    ``points_per_segment`` > 0 also that many evenly spaced points inside every segment,
-    ends included and evaluated with that segment's polynomial (both one-sided limits).
+    Samples at ``rate_hz`` (None: not at all) from 0 to the duration (end included). With
+    ``points_per_segment`` > 0 also that many evenly spaced points inside every segment, ends
+    included and evaluated with that segment's polynomial (both one-sided limits at the
+    breaks); segments whose samples come within 3% of the largest are sampled again at
+    ``refine_points`` points, to catch peaks between samples where the limit is active.
     """
     n = traj.num_joints
     vel = _as_limits(vel_limits, n, "vel_limits")
@@ -527,24 +623,39 @@ def limit_ratios(
     if rate_hz is not None:
         if not (rate_hz > 0.0 and math.isfinite(rate_hz)):
             raise TimingInputError(f"rate_hz must be finite and > 0 or None, got {rate_hz}")
-        t = np.append(np.arange(0.0, T, 1.0 / rate_hz), T)
-        rv = float(np.max(np.abs(traj.velocity(t)) / vel))
-        ra = float(np.max(np.abs(traj.acceleration(t)) / acc))
+        t_all = np.append(np.arange(0.0, T, 1.0 / rate_hz), T)
+        for t in np.array_split(t_all, max(1, t_all.size // 100_000)):  # bounded memory
+            rv = max(rv, float(np.max(np.abs(traj.velocity(t)) / vel)))
+            ra = max(ra, float(np.max(np.abs(traj.acceleration(t)) / acc)))
     if points_per_segment > 0:
-        c1, c2 = traj._c[1], traj._c[2]
         dt = np.diff(traj.breaks)
-        frac = np.linspace(0.0, 1.0, points_per_segment)
-        tau = dt[:, None] * frac[None, :]  # (K, P)
-        for c, lim, is_v in ((c1, vel, True), (c2, acc, False)):
-            out = np.broadcast_to(c[:, None, -1, :], (c.shape[0], frac.size, n)).copy()
-            for m in range(c.shape[1] - 2, -1, -1):
-                out = out * tau[:, :, None] + c[:, None, m, :]
-            r = float(np.max(np.abs(out) / lim))
-            if is_v:
+        frac = np.linspace(0.0, 1.0, max(2, points_per_segment))
+        dense = np.linspace(0.0, 1.0, max(2, refine_points))
+        for order, lim in ((1, vel), (2, acc)):
+            c = traj._c[order]
+            per_seg = _segment_maxima(c, dt, frac, lim)
+            r = float(np.max(per_seg))
+            near = per_seg >= 0.97 * r
+            if refine_points > points_per_segment and np.any(near):
+                r = max(r, float(np.max(_segment_maxima(c[near], dt[near], dense, lim))))
+            if order == 1:
                 rv = max(rv, r)
             else:
                 ra = max(ra, r)
     return rv, ra
+
+
+def _meet_limits(
+    traj: JointTrajectory,
+    vel: NDArray[np.float64],
+    acc: NDArray[np.float64],
+    points_per_segment: int,
+) -> tuple[JointTrajectory, float]:
+    """Slow ``traj`` down uniformly (if needed) so it meets the limits at the check samples,
+    with a small margin for the peaks between samples. Returns (trajectory, factor >= 1)."""
+    rv, ra = limit_ratios(traj, vel, acc, None, points_per_segment)
+    scale = max(1.0, rv * (1.0 + _CHECK_MARGIN), math.sqrt(ra * (1.0 + _CHECK_MARGIN)))
+    return (traj.time_scaled(scale) if scale > 1.0 else traj), scale
 
 
 def parameterize(
@@ -557,6 +668,7 @@ def parameterize(
     grid_intervals: int = DEFAULT_GRID_INTERVALS,
     dense_factor: int = 4,
     check_points_per_segment: int = 9,
+    interpolation: str = "spline",
 ) -> TimingResult:
     """Time-parameterize a joint path so it starts and ends at rest, as fast as the limits allow.
 
@@ -570,7 +682,11 @@ def parameterize(
         grid_intervals: minimum number of TOPP-RA grid intervals over the path (>= 2).
         dense_factor: grid refinement of the retry after a TOPP-RA failure (>= 2).
         check_points_per_segment: evenly spaced samples per polynomial segment (ends
-            included, >= 2) at which the final limit check evaluates qd and qdd.
+            included, >= 2) at which the final limit check evaluates qd and qdd (segments
+            near the limits are then sampled at 33 points).
+        interpolation: "spline" (default: C2 cubic spline through the waypoints, the arm
+            does not stop at them) or "polyline" (straight joint-space segments, the arm
+            stops at every waypoint; exactly the segments a collision checker saw).
 
     Returns:
         A :class:`TimingResult`; it always holds a trajectory that respects the limits at the
@@ -593,6 +709,10 @@ def parameterize(
         raise TimingInputError(
             f"check_points_per_segment must be an integer >= 2, got {check_points_per_segment!r}"
         )
+    if interpolation not in ("spline", "polyline"):
+        raise TimingInputError(
+            f"interpolation must be 'spline' or 'polyline', got {interpolation!r}"
+        )
     limits = _check_joint_limits(q, joint_limits) if joint_limits is not None else None
 
     notes: set[TimingNote] = set()
@@ -609,34 +729,52 @@ def parameterize(
         )
 
     ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp, axis=0), axis=1))])
-    spline = CubicSpline(ss, wp, bc_type="not-a-knot")
     attempts: list[str] = []
-    sd = None
-    reason = TimingReason.TOPPRA
+    spline = None
+    if interpolation == "spline":
+        spline = _chord_spline(ss, wp)
+        speed = float(np.max(np.linalg.norm(spline(_grid(ss, grid_intervals), 1), axis=1)))
+        if speed > _MAX_SPLINE_SPEED:
+            notes.add(TimingNote.ILL_CONDITIONED_SPLINE)
+            attempts.append(f"spline |dq/ds| reaches {speed:.3g}: ill-conditioned")
+            spline = None
+    if spline is None:
+        attempts.append("straight segments, rest to rest")
+        return TimingResult(
+            trajectory=_polyline_trajectory(wp, vel, acc),
+            reason=TimingReason.POLYLINE,
+            notes=frozenset(notes),
+            waypoints=wp,
+            path_length=float(ss[-1]),
+            attempts=tuple(attempts),
+        )
+    # TOPP-RA on the default grid; on failure, or when the grid was too coarse for the path's
+    # curvature (the check then slows the result down a lot), again on a denser grid.
+    best = None
     for k, reason_k in ((1, TimingReason.TOPPRA), (dense_factor, TimingReason.TOPPRA_DENSE_GRID)):
         grid = _grid(ss, grid_intervals * k)
         sd, log = _toppra_profile(spline, grid, vel, acc)
         attempts.append(log)
-        if sd is not None:
-            reason = reason_k
-            break
-        notes.add(
-            TimingNote.PATH_VELOCITY_STALLED if "stalled" in log else TimingNote.TOPPRA_FAILED
-        )
-    if sd is None:
-        grid, sd = _trapezoid_profile(spline, vel, acc)
-        reason = TimingReason.TRAPEZOIDAL_FALLBACK
-        attempts.append(f"trapezoidal fallback on {grid.size} gridpoints")
-    traj = _compose(spline, grid, sd)
-
-    rv, ra = limit_ratios(traj, vel, acc, None, points_per_segment=check_points_per_segment)
-    # The check samples finitely many points; the margin covers peaks between them.
-    scale = max(1.0, rv * (1.0 + _CHECK_MARGIN), math.sqrt(ra * (1.0 + _CHECK_MARGIN)))
-    if scale > 1.0:
-        traj = traj.time_scaled(scale)
+        if sd is None:
+            notes.add(
+                TimingNote.PATH_VELOCITY_STALLED if "stalled" in log else TimingNote.TOPPRA_FAILED
+            )
+            continue
+        traj, scale = _meet_limits(_compose(spline, grid, sd), vel, acc, check_points_per_segment)
         if scale > 1.0 + _TIME_SCALED_NOTE:
-            notes.add(TimingNote.TIME_SCALED)
             attempts.append(f"slowed down by {scale:.6f} to meet the limits")
+        if best is None or traj.duration < best[0].duration:
+            best = (traj, scale, reason_k)
+        if scale <= 1.0 + _RETRY_SCALE:
+            break
+    if best is None:
+        grid, sd = _trapezoid_profile(spline, vel, acc)
+        attempts.append(f"trapezoidal fallback on {grid.size} gridpoints")
+        traj, scale = _meet_limits(_compose(spline, grid, sd), vel, acc, check_points_per_segment)
+        best = (traj, scale, TimingReason.TRAPEZOIDAL_FALLBACK)
+    traj, scale, reason = best
+    if scale > 1.0 + _TIME_SCALED_NOTE:
+        notes.add(TimingNote.TIME_SCALED)
 
     if limits is not None:
         qs = spline(_grid(ss, 4 * grid_intervals))

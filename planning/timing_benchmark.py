@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import PPoly
 
 from planning.time_parameterization import (
     DEFAULT_ACC_LIMIT,
@@ -22,6 +22,7 @@ from planning.time_parameterization import (
     JointTrajectory,
     TimingReason,
     _as_limits,
+    _chord_spline,
     _compose,
     _grid,
     limit_ratios,
@@ -60,7 +61,7 @@ def revolute_chain_plant(num_joints: int = 6):
     return plant
 
 
-def _drake_path(spline: CubicSpline):
+def _drake_path(spline: PPoly):
     """The spline q(s) as a Drake ``PiecewisePolynomial`` (exactly the same polynomials)."""
     from pydrake.polynomial import Polynomial
     from pydrake.trajectories import PiecewisePolynomial
@@ -114,7 +115,7 @@ def compare_with_drake(
     vel = _as_limits(vel_limits, n, "vel_limits")
     acc = _as_limits(acc_limits, n, "acc_limits")
     ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp, axis=0), axis=1))])
-    spline = CubicSpline(ss, wp, bc_type="not-a-knot")
+    spline = _chord_spline(ss, wp)
     plant = plant if plant is not None else revolute_chain_plant(n)
     grid = _grid(ss, grid_intervals)
     t0 = time.perf_counter()
