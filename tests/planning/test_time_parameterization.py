@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import planning.time_parameterization as tp
 from planning.time_parameterization import (
@@ -289,3 +291,83 @@ def test_compare_with_drake_matches_duration():
     # Ours respects the limits; Drake's (same grid) overshoots the acceleration limit near
     # the end, so made feasible it is never faster than ours.
     assert out["ratio_vs_feasible"] <= 1.0 + 1e-6
+
+
+def test_polyline_interpolation_stops_at_each_waypoint_time_optimally():
+    wp = np.array([[0.0, 0, 0, 0, 0, 0], [2.0, 1.0, 0, 0, 0, 0], [2.0, 1.0, 0.2, 0, 0, 0]])
+    res = parameterize(wp, interpolation="polyline")
+    assert res.reason is TimingReason.POLYLINE
+    _assert_good(res, wp)
+    traj = res.trajectory
+    # Segment 1 moves joints 0 and 1 by (2, 1): joint 0 is the bottleneck; its move is a
+    # trapezoid with v = pi, a = 5 (it cruises: 2 rad > pi^2 / 5): T = 2/pi + pi/5.
+    t1 = 2.0 / math.pi + math.pi / 5.0
+    # Segment 2 moves joint 2 by 0.2 rad: triangular, T = 2 sqrt(0.2 / 5).
+    t2 = 2.0 * math.sqrt(0.2 / 5.0)
+    assert traj.duration == pytest.approx(t1 + t2, rel=1e-9)
+    np.testing.assert_allclose(traj.value(t1), wp[1], atol=1e-9)
+    np.testing.assert_allclose(traj.velocity(t1), 0.0, atol=1e-9)
+    # Straight in joint space: joint 1 is always half of joint 0 during segment 1.
+    t = np.linspace(0.0, t1, 100)
+    q = traj.value(t)
+    np.testing.assert_allclose(q[:, 1], 0.5 * q[:, 0], atol=1e-12)
+    with pytest.raises(TimingInputError, match="'spline' or 'polyline'"):
+        parameterize(wp, interpolation="linear")
+
+
+def test_ill_conditioned_spline_falls_back_to_straight_segments():
+    # Two near-duplicate waypoints (about 2e-5 rad apart, above the dedupe tolerance) at a
+    # turn make the not-a-knot spline swing very far (|dq/ds| ~ 1e5): straight segments.
+    wp = np.array(
+        [
+            [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [-1.2, 0.0, 1.6, 0.0, 0.0, 1.1],
+            [-1.2 + 1e-5, 1e-5, 1.6, 0.0, 0.0, 1.1 - 1e-5],
+            [-1.2 + 1e-5, 2e-5, 1.6 + 1e-5, 0.0, 0.0, 1.1],
+            [0.3, 0.9, 1.0, 0.0, 0.0, 0.2],
+            [0.9, 0.1, 0.5, 0.0, 0.0, 1.2],
+        ]
+    )
+    res = parameterize(wp)
+    assert TimingNote.ILL_CONDITIONED_SPLINE in res.notes
+    assert res.reason is TimingReason.POLYLINE
+    _assert_good(res, wp)
+    assert res.duration < 10.0
+    # Well-spaced waypoints keep the spline.
+    ok = parameterize(wp[[0, 1, 4, 5]])
+    assert ok.reason is TimingReason.TOPPRA
+
+
+def test_limit_ratios_refinement_finds_peaks_between_samples():
+    # One segment with qd(t) = 4 t (1 - t): peak 1 at t = 0.5, which 2 samples miss.
+    c = np.zeros((1, 4, 1))
+    c[0, 2, 0] = 2.0
+    c[0, 3, 0] = -4.0 / 3.0
+    traj = JointTrajectory([0.0, 1.0], c)
+    coarse, _ = limit_ratios(traj, 1.0, 100.0, rate_hz=None, points_per_segment=2, refine_points=0)
+    fine, _ = limit_ratios(traj, 1.0, 100.0, rate_hz=None, points_per_segment=2)
+    assert coarse == pytest.approx(0.0, abs=1e-12)  # both ends at rest
+    assert fine == pytest.approx(1.0, abs=1e-12)  # refined 33 points include t = 0.5
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    m=st.integers(2, 7),
+    log_step=st.floats(-6.0, 0.5),
+    vel=st.floats(0.1, 6.0),
+    acc=st.floats(0.1, 40.0),
+)
+def test_property_any_path_is_timed_within_limits(seed, m, log_step, vel, acc):
+    rng = np.random.default_rng(seed)
+    steps = rng.normal(0.0, 10.0**log_step, (m - 1, 6))
+    steps[rng.random(m - 1) < 0.25] = 0.0  # exact duplicates
+    wp = np.vstack([np.zeros(6), np.cumsum(steps, axis=0)])
+    res = parameterize(wp, vel, acc)
+    traj = res.trajectory
+    rv, ra = limit_ratios(traj, vel, acc, rate_hz=1000.0)
+    assert rv <= 1.0 + TOL and ra <= 1.0 + TOL, (rv, ra, res.reason, res.attempts)
+    np.testing.assert_allclose(traj.value(0.0), wp[0], atol=1e-12)
+    np.testing.assert_allclose(traj.end_position, res.waypoints[-1], atol=1e-9)
+    assert np.linalg.norm(res.waypoints[-1] - wp[-1]) <= 1e-6
+    np.testing.assert_allclose(traj.velocity(traj.duration), 0.0, atol=1e-9)
