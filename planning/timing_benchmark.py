@@ -91,7 +91,12 @@ def compare_with_drake(
 
     Returns a dict: ``ours_s``, ``drake_s`` (durations, s; ``drake_s`` is NaN when Drake
     finds no solution), ``ratio`` (ours / Drake's), ``reason`` (ours, a ``TimingReason``
-    value), ``ours_ms``, ``drake_ms`` (wall time of each solve, ms), ``drake_ok`` (bool).
+    value), ``ours_ms``, ``drake_ms`` (wall time of each solve, ms), ``drake_ok`` (bool),
+    ``same_path`` (False when ours used straight segments, ``TimingReason.POLYLINE``, while
+    Drake timed the spline). When Drake solves, also ``drake_limit_ratio`` (max of
+    |qd|/v_lim and |qdd|/a_lim of Drake's trajectory at 1 kHz; above 1 means Drake's result
+    breaks a limit), ``drake_feasible_s`` (Drake's duration after the uniform slow-down that
+    makes it respect the limits) and ``ratio_vs_feasible`` (ours / that).
     """
     from pydrake.multibody.optimization import Toppra
 
@@ -110,8 +115,9 @@ def compare_with_drake(
     wp = res.waypoints
     n = wp.shape[1]
     if res.reason is TimingReason.STATIONARY:
-        out.update(drake_s=0.0, drake_ok=True, ratio=1.0)
+        out.update(drake_s=0.0, drake_ok=True, ratio=1.0, same_path=True)
         return out
+    out["same_path"] = res.reason is not TimingReason.POLYLINE
     vel = _as_limits(vel_limits, n, "vel_limits")
     acc = _as_limits(acc_limits, n, "acc_limits")
     ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp, axis=0), axis=1))])
@@ -162,12 +168,16 @@ def benchmark_toppra(
     """Benchmark :func:`parameterize` against Drake's Toppra on ``n_paths`` random paths.
 
     Returns a dict with ``median_ms`` (our wall time per trajectory, ms), ``p90_ms``,
+    ``median_cpu_ms`` (our process CPU time per trajectory, ms: less sensitive to other load),
     ``duration_ratio_vs_drake`` (median of ours / Drake's duration), ``max_duration_ratio``,
     ``max_limit_violation`` (max over paths of max(|qd|/v_lim, |qdd|/a_lim) - 1, clipped at
     0, sampled at 1 kHz), ``max_limit_ratio`` (the unclipped max),
     ``duration_ratio_vs_drake_feasible`` (median of ours / Drake's slowed to meet the limits),
     ``drake_max_limit_ratio`` (worst limit ratio of Drake's own trajectories), ``drake_median_ms``,
-    ``drake_failures``, ``reasons`` (count per reason) and ``n_paths``.
+    ``drake_failures``, ``not_compared`` (ours used straight segments), ``reasons`` (count per
+    reason) and ``n_paths``.
+
+    Run: ``python -c "from planning import benchmark_toppra; print(benchmark_toppra(200, 0))"``
     """
     if n_paths < 1:
         raise TimingInputError(f"n_paths must be >= 1, got {n_paths}")
@@ -175,13 +185,14 @@ def benchmark_toppra(
     paths = [random_path(rng) for _ in range(n_paths)]
     plant = revolute_chain_plant(6)
     parameterize(paths[0], vel_limits, acc_limits)  # warm up imports and caches
-    ours_ms, drake_ms, ratios, worst = [], [], [], 0.0
+    ours_ms, ours_cpu_ms, drake_ms, ratios, worst = [], [], [], [], 0.0
     feasible_ratios, drake_worst = [], 0.0
     reasons: dict[str, int] = {}
-    failures = 0
+    failures = not_compared = 0
     for p in paths:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = parameterize(p, vel_limits, acc_limits)
+        ours_cpu_ms.append(1e3 * (time.process_time() - c0))
         ours_ms.append(1e3 * (time.perf_counter() - t0))
         reasons[res.reason.value] = reasons.get(res.reason.value, 0) + 1
         traj: JointTrajectory = res.trajectory
@@ -189,17 +200,20 @@ def benchmark_toppra(
         worst = max(worst, rv, ra)
         cmp = compare_with_drake(p, vel_limits, acc_limits, plant=plant)
         drake_ms.append(cmp["drake_ms"])
-        if cmp["drake_ok"]:
+        if not cmp["drake_ok"]:
+            failures += 1
+        elif not cmp["same_path"]:
+            not_compared += 1
+        else:
             ratios.append(cmp["ratio"])
             if "ratio_vs_feasible" in cmp:
                 feasible_ratios.append(cmp["ratio_vs_feasible"])
                 drake_worst = max(drake_worst, cmp["drake_limit_ratio"])
-        else:
-            failures += 1
     return {
         "n_paths": n_paths,
         "median_ms": float(np.median(ours_ms)),
         "p90_ms": float(np.percentile(ours_ms, 90)),
+        "median_cpu_ms": float(np.median(ours_cpu_ms)),
         "duration_ratio_vs_drake": float(np.median(ratios)) if ratios else math.nan,
         "max_duration_ratio": float(np.max(ratios)) if ratios else math.nan,
         "max_limit_violation": max(0.0, worst - 1.0),
@@ -210,14 +224,6 @@ def benchmark_toppra(
         "drake_max_limit_ratio": drake_worst,
         "drake_median_ms": float(np.nanmedian(drake_ms)),
         "drake_failures": failures,
+        "not_compared": not_compared,
         "reasons": reasons,
     }
-
-
-if __name__ == "__main__":
-    import json
-    import sys
-
-    n = int(sys.argv[1]) if len(sys.argv) > 1 else 50
-    s = int(sys.argv[2]) if len(sys.argv) > 2 else 0
-    print(json.dumps(benchmark_toppra(n, s), indent=2))

@@ -260,3 +260,26 @@ def test_stationary_trajectory_and_reset():
     np.testing.assert_allclose(ex.desired_state(ctx), np.concatenate([Q1, np.zeros(6)]))
     assert _out(ex, ctx, "gripper_command")[0] == 0.05
     np.testing.assert_allclose(ex.plan_end_position(ctx), Q1)
+
+
+def test_runs_in_feedback_with_a_plant_stand_in(segs):
+    """Wired in a loop (desired -> 'robot' -> measured), the diagram builds and simulates:
+    the measured-state input has no direct feedthrough, so there is no algebraic loop."""
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import FirstOrderLowPassFilter
+
+    builder = DiagramBuilder()
+    ex = builder.AddSystem(TrajectoryExecutor(6, initial_q=Q0))
+    robot = builder.AddSystem(FirstOrderLowPassFilter(0.01, 12))  # a lagging "arm"
+    builder.Connect(ex.GetOutputPort("arm_desired_state"), robot.get_input_port())
+    builder.Connect(robot.get_output_port(), ex.GetInputPort("arm_measured_state"))
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    root = sim.get_mutable_context()
+    ex_ctx = ex.GetMyMutableContextFromRoot(root)
+    a = segs["01"]
+    ex.append(ex_ctx, a)
+    sim.AdvanceTo(a.duration + 0.2)
+    assert ex.is_done(ex_ctx)
+    np.testing.assert_allclose(ex.tracking_error(ex_ctx)[:6], 0.0, atol=1e-2)
+    assert np.linalg.norm(ex.tracking_error(ex_ctx)[:6]) > 0.0  # the input is really read

@@ -18,7 +18,7 @@ from planning.time_parameterization import (
     limit_ratios,
     parameterize,
 )
-from planning.timing_benchmark import compare_with_drake, random_path
+from planning.timing_benchmark import benchmark_toppra, compare_with_drake, random_path
 from planning.timing_errors import TimingError, TimingInputError
 
 VEL = math.pi
@@ -371,3 +371,14 @@ def test_property_any_path_is_timed_within_limits(seed, m, log_step, vel, acc):
     np.testing.assert_allclose(traj.end_position, res.waypoints[-1], atol=1e-9)
     assert np.linalg.norm(res.waypoints[-1] - wp[-1]) <= 1e-6
     np.testing.assert_allclose(traj.velocity(traj.duration), 0.0, atol=1e-9)
+
+
+def test_benchmark_reports_measurements():
+    out = benchmark_toppra(n_paths=4, seed=3)
+    assert out["n_paths"] == 4
+    assert out["median_ms"] > 0.0 and out["median_cpu_ms"] >= 0.0
+    assert out["max_limit_violation"] == 0.0
+    assert out["max_limit_ratio"] > 0.99  # the limits are really reached
+    assert 0.98 < out["duration_ratio_vs_drake"] <= 1.03
+    assert out["drake_failures"] == 0
+    assert sum(out["reasons"].values()) == 4
