@@ -155,7 +155,7 @@ def _evaluate(plan: _Plan, t: float) -> ExecutorStatus:
             width = item.width
             if t < cursor + item.dwell:
                 frac = (t - cursor) / item.dwell
-                return ExecutorStatus(q, zeros, width, i, max(0.0, frac), False)
+                return ExecutorStatus(q.copy(), zeros, width, i, max(0.0, frac), False)
             cursor += item.dwell
         else:
             d = item.duration
@@ -164,7 +164,7 @@ def _evaluate(plan: _Plan, t: float) -> ExecutorStatus:
                 return ExecutorStatus(item.value(tau), item.velocity(tau), width, i, tau / d, False)
             q = item.end_position
             cursor += d
-    return ExecutorStatus(q, zeros, width, len(plan.items), 1.0, True)
+    return ExecutorStatus(q.copy(), zeros, width, len(plan.items), 1.0, True)
 
 
 class TrajectoryExecutor(LeafSystem):

@@ -466,22 +466,30 @@ def _toppra_profile(
     grid: NDArray[np.float64],
     vel: NDArray[np.float64],
     acc: NDArray[np.float64],
-) -> tuple[NDArray[np.float64] | None, str]:
-    """Run TOPP-RA (seidel); returns (sd at gridpoints, or None, and a log line)."""
+) -> tuple[NDArray[np.float64] | None, TimingNote | None, str]:
+    """Run TOPP-RA (seidel) for zero start and end path velocity.
+
+    Returns (sd at the gridpoints, None, log) on success, or (None, the note saying why it
+    failed, log). Errors raised inside toppra count as failures (the caller falls back).
+    """
     import toppra.algorithm as algo
 
+    where = f"toppra on {grid.size} gridpoints"
     cons = list(_toppra_constraints(tuple(vel.tolist()), tuple(acc.tolist())))
-    inst = algo.TOPPRA(cons, _SplinePath(spline), gridpoints=grid, solver_wrapper="seidel")
-    _, sd, _ = inst.compute_parameterization(0.0, 0.0)
-    code = inst.problem_data.return_code
+    try:
+        inst = algo.TOPPRA(cons, _SplinePath(spline), gridpoints=grid, solver_wrapper="seidel")
+        _, sd, _ = inst.compute_parameterization(0.0, 0.0)
+    except (ValueError, RuntimeError, ArithmeticError, IndexError, np.linalg.LinAlgError) as exc:
+        return None, TimingNote.TOPPRA_FAILED, f"{where}: raised {type(exc).__name__}: {exc}"
     if sd is None:
-        return None, f"toppra on {grid.size} gridpoints: no solution ({code.name})"
+        code = inst.problem_data.return_code
+        return None, TimingNote.TOPPRA_FAILED, f"{where}: no solution ({code.name})"
     sd = np.maximum(np.asarray(sd, dtype=float).reshape(-1), 0.0)
     if sd.shape != grid.shape or not np.all(np.isfinite(sd)):
-        return None, f"toppra on {grid.size} gridpoints: malformed profile"
+        return None, TimingNote.TOPPRA_FAILED, f"{where}: malformed profile"
     if np.any(sd[:-1] + sd[1:] < _STALL_SD):
-        return None, f"toppra on {grid.size} gridpoints: path velocity stalled at zero"
-    return sd, f"toppra on {grid.size} gridpoints: ok"
+        return None, TimingNote.PATH_VELOCITY_STALLED, f"{where}: path velocity stalled at 0"
+    return sd, None, f"{where}: ok"
 
 
 def _spline_derivative_bounds(
@@ -680,7 +688,8 @@ def parameterize(
             must lie inside them.
         dedupe_tol: consecutive waypoints closer than this (rad, 2-norm) are merged.
         grid_intervals: minimum number of TOPP-RA grid intervals over the path (>= 2).
-        dense_factor: grid refinement of the retry after a TOPP-RA failure (>= 2).
+        dense_factor: grid refinement (>= 2) of the TOPP-RA retry, made after a failure or
+            when the result had to be slowed down by more than 1% to meet the limits.
         check_points_per_segment: evenly spaced samples per polynomial segment (ends
             included, >= 2) at which the final limit check evaluates qd and qdd (segments
             near the limits are then sampled at 33 points).
@@ -753,12 +762,10 @@ def parameterize(
     best = None
     for k, reason_k in ((1, TimingReason.TOPPRA), (dense_factor, TimingReason.TOPPRA_DENSE_GRID)):
         grid = _grid(ss, grid_intervals * k)
-        sd, log = _toppra_profile(spline, grid, vel, acc)
+        sd, failure, log = _toppra_profile(spline, grid, vel, acc)
         attempts.append(log)
         if sd is None:
-            notes.add(
-                TimingNote.PATH_VELOCITY_STALLED if "stalled" in log else TimingNote.TOPPRA_FAILED
-            )
+            notes.add(failure)
             continue
         traj, scale = _meet_limits(_compose(spline, grid, sd), vel, acc, check_points_per_segment)
         if scale > 1.0 + _TIME_SCALED_NOTE:

@@ -162,7 +162,7 @@ def test_toppra_failure_retries_on_denser_grid(monkeypatch):
     def fail_first(spline, grid, vel, acc):
         calls.append(grid.size)
         if len(calls) == 1:
-            return None, "toppra: no solution (injected)"
+            return None, TimingNote.TOPPRA_FAILED, "toppra: no solution (injected)"
         return real(spline, grid, vel, acc)
 
     monkeypatch.setattr(tp, "_toppra_profile", fail_first)
@@ -174,8 +174,12 @@ def test_toppra_failure_retries_on_denser_grid(monkeypatch):
     _assert_good(res, wp)
 
 
+def _always_fail(*args):
+    return None, TimingNote.TOPPRA_FAILED, "failed (injected)"
+
+
 def test_toppra_failure_falls_back_to_trapezoid_within_limits(monkeypatch):
-    monkeypatch.setattr(tp, "_toppra_profile", lambda *a: (None, "toppra: failed (injected)"))
+    monkeypatch.setattr(tp, "_toppra_profile", _always_fail)
     for wp in _paths(4, 9):
         res = parameterize(wp)
         assert res.reason is TimingReason.TRAPEZOIDAL_FALLBACK
@@ -186,7 +190,7 @@ def test_toppra_failure_falls_back_to_trapezoid_within_limits(monkeypatch):
         _assert_good(res, wp)
         monkeypatch.undo()
         optimal = parameterize(wp)
-        monkeypatch.setattr(tp, "_toppra_profile", lambda *a: (None, "failed (injected)"))
+        monkeypatch.setattr(tp, "_toppra_profile", _always_fail)
         assert res.duration >= optimal.duration
 
 
@@ -382,3 +386,18 @@ def test_benchmark_reports_measurements():
     assert 0.98 < out["duration_ratio_vs_drake"] <= 1.03
     assert out["drake_failures"] == 0
     assert sum(out["reasons"].values()) == 4
+
+
+def test_error_inside_toppra_falls_back(monkeypatch):
+    import toppra.algorithm as algo
+
+    def boom(self, sd_start, sd_end, return_data=False):
+        raise ValueError("injected solver error")
+
+    monkeypatch.setattr(algo.TOPPRA, "compute_parameterization", boom)
+    wp = _paths(1, 14)[0]
+    res = parameterize(wp)
+    assert res.reason is TimingReason.TRAPEZOIDAL_FALLBACK
+    assert TimingNote.TOPPRA_FAILED in res.notes
+    assert any("injected solver error" in a for a in res.attempts)
+    _assert_good(res, wp)
