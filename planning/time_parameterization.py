@@ -12,12 +12,16 @@ polynomial (degree 6) in time. It can be sampled for q, qd, qdd at arbitrary tim
 converted losslessly to a Drake ``PiecewisePolynomial``.
 
 Failure modes are handled, never passed downstream: near-duplicate consecutive waypoints are
-removed, a single point gives a stationary trajectory, a TOPP-RA failure (no solution, or the
-path velocity stalling at zero) is retried on a denser grid and then replaced by a
-conservative trapezoidal time scaling that provably respects the limits. Finally the
-trajectory is checked at 1 kHz and at points inside every segment, and uniformly slowed down
-if discretization left any limit exceeded. The outcome is described by
-:class:`TimingReason` and :class:`TimingNote` values in the :class:`TimingResult`.
+removed, a single point gives a stationary trajectory, a TOPP-RA failure (no solution, an
+error inside toppra, or the path velocity stalling at zero) is retried on a denser grid and
+then replaced by a conservative trapezoidal time scaling along the spline that provably
+respects the limits. A spline that swings far from its waypoints (very unevenly spaced
+waypoints) is replaced by straight joint-space segments timed rest to rest, which is also
+available on request (``interpolation="polyline"``). Finally the trajectory is checked at
+points inside every segment (denser where it is near a limit) and uniformly slowed down if
+the discretization between gridpoints left a limit exceeded; a slow-down of more than 1%
+triggers the dense-grid retry. The outcome is described by :class:`TimingReason` and
+:class:`TimingNote` values in the :class:`TimingResult`.
 
 Torque limits are not supported (they need a robot model; see ``timing_benchmark`` for the
 comparison with Drake's model-based ``Toppra``).
