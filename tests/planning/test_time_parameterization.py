@@ -354,7 +354,7 @@ def test_limit_ratios_refinement_finds_peaks_between_samples():
     assert fine == pytest.approx(1.0, abs=1e-12)  # refined 33 points include t = 0.5
 
 
-@settings(max_examples=40, deadline=None, database=None)
+@settings(max_examples=40, deadline=None, database=None, derandomize=True)
 @given(
     seed=st.integers(0, 2**32 - 1),
     m=st.integers(2, 7),
