@@ -34,8 +34,14 @@ valid). There are two safe ways to change the plan while a simulation runs:
    per-step unrestricted-update event applies each command whose ``seq`` is larger than the
    last applied one, at the start of the next simulator step (time = that step's start; a
    diagram with no continuous state may take one step per ``AdvanceTo``, so pass
-   ``command_period`` for a fixed latency). A command the executor rejects (bad items) makes
-   the event fail, which stops the simulation with the reason.
+   ``command_period`` for a fixed latency). A command the executor rejects (bad items)
+   raises :class:`ExecutorError` out of ``Simulator.AdvanceTo`` with the reason.
+
+Plan new segments from where the arm will be: ``plan_end_position(context)`` for an append,
+``desired_state(context)[:n]`` for a replace (positions then stay continuous; if the arm
+was moving, the velocity jumps to the new plan's start velocity, zero for plans from
+``parameterize``, so cancel-then-replace or replace-at-rest is gentler). Item indices in
+``progress`` count from the last replace/cancel/reset.
 
 Never mutate a plan object in place: they are shared between context clones.
 """
@@ -413,14 +419,16 @@ class TrajectoryExecutor(LeafSystem):
             return EventStatus.DidNothing()
         cmd = port.Eval(context)
         if not isinstance(cmd, ExecutorCommand):
-            return EventStatus.Failed(self, f"command port got {type(cmd).__name__}")
+            raise ExecutorError(f"command port expects ExecutorCommand, got {type(cmd).__name__}")
         plan = self._plan(context)
         if cmd.seq <= plan.last_seq:
             return EventStatus.DidNothing()
         try:
             new = self._new_plan(plan, cmd.kind, cmd.items, context.get_time())
         except ExecutorError as exc:
-            return EventStatus.Failed(self, f"command seq {cmd.seq} rejected: {exc}")
+            # Raised through Simulator.AdvanceTo. (EventStatus.Failed keeps a raw pointer to
+            # the system, which crashed the interpreter at exit in pydrake 1.51.)
+            raise ExecutorError(f"command seq {cmd.seq} rejected: {exc}") from exc
         new = _Plan(
             new.items, new.anchor_index, new.anchor_time, new.hold_q, new.hold_width, cmd.seq
         )

@@ -283,3 +283,11 @@ def test_runs_in_feedback_with_a_plant_stand_in(segs):
     assert ex.is_done(ex_ctx)
     np.testing.assert_allclose(ex.tracking_error(ex_ctx)[:6], 0.0, atol=1e-2)
     assert np.linalg.norm(ex.tracking_error(ex_ctx)[:6]) > 0.0  # the input is really read
+
+
+def test_rejected_port_command_stops_the_simulation_with_the_reason(segs):
+    ex, ctx, sim = _make()
+    bad = ExecutorCommand(CommandKind.APPEND, (segs["12"],), seq=0)  # starts at Q1, arm at Q0
+    ex.GetInputPort("command").FixValue(ctx, bad)
+    with pytest.raises(ExecutorError, match="command seq 0 rejected: item 0: arm segment"):
+        sim.AdvanceTo(0.1)
