@@ -96,6 +96,7 @@ class ArmCollisionChecker:
             env_collision_padding=padding,
             self_collision_padding=0.0,
         )
+        self._padding = float(padding)
         self._plant = model.plant()
         self._arm = np.asarray(arm_position_indices, dtype=int)
         self._fingers = np.asarray(finger_position_indices, dtype=int)
@@ -105,6 +106,18 @@ class ArmCollisionChecker:
         upper = self._plant.GetPositionUpperLimits()[self._arm]
         self.lower, self.upper = lower, upper
         self.edge_step = float(edge_step)
+
+    @property
+    def padding(self) -> float:
+        """Current robot-environment padding [m]."""
+        return self._padding
+
+    def set_padding(self, padding: float) -> None:
+        """Change the robot-environment padding [m] (e.g. less for the final approach)."""
+        if padding < 0:
+            raise CollisionSetupError(f"padding must be >= 0 m, got {padding}")
+        self._checker.SetPaddingAllRobotEnvironmentPairs(float(padding))
+        self._padding = float(padding)
 
     @property
     def drake_checker(self) -> SceneGraphCollisionChecker:

@@ -41,7 +41,9 @@ class PickConfig:
     close [s]; vel_limits / acc_limits: joint limits for transit [rad/s, rad/s^2];
     slow_factor: share of those limits for the approach and the lift; check_step: the
     largest joint change between densely checked samples of a timed trajectory [rad];
-    max_attempts: reached pre-grasps tried before giving up on the approach.
+    max_attempts: reached pre-grasps tried before giving up on the approach;
+    approach_padding: robot-environment padding [m] of the approach and the lift, which
+    must come close to the table (the transit keeps the checker's own padding).
     """
 
     pregrasp_distance: float = 0.10
@@ -54,6 +56,7 @@ class PickConfig:
     slow_factor: float = 0.25
     check_step: float = 0.01
     max_attempts: int = 6
+    approach_padding: float = 0.002
     rrt: RRTConfig = RRTConfig()
 
 
@@ -146,26 +149,35 @@ def plan_pick(
             )
         k = int(I[transit.goal_index])
         q_pre = transit.path[-1]
-        approach: CartesianResult = straight_line(arm, checker, q_pre, G[k])
+        transit_padding = checker.padding
+        checker.set_padding(config.approach_padding)
+        try:
+            approach: CartesianResult = straight_line(arm, checker, q_pre, G[k])
+            q_grasp = approach.path[-1] if approach.success else None
+            X_lift = G[k].copy()
+            X_lift[2, 3] += config.lift_height
+            lift = straight_line(arm, checker, q_grasp, X_lift) if approach.success else None
+        finally:
+            checker.set_padding(transit_padding)
         if not approach.success:
             last = f"candidate {k}: approach {approach.status.value}"
             Q, I = Q[I != k], I[I != k]
             continue
-        q_grasp = approach.path[-1]
-        X_lift = G[k].copy()
-        X_lift[2, 3] += config.lift_height
-        lift = straight_line(arm, checker, q_grasp, X_lift)
         if not lift.success:
             last = f"candidate {k}: lift {lift.status.value}"
             Q, I = Q[I != k], I[I != k]
             continue
         timings, items = {}, []
-        for name, path, v, a in (
-            ("transit", transit.path, config.vel_limits, config.acc_limits),
-            ("approach", approach.path, slow_v, slow_a),
-            ("lift", lift.path, slow_v, slow_a),
+        for name, path, v, a, pad in (
+            ("transit", transit.path, config.vel_limits, config.acc_limits, transit_padding),
+            ("approach", approach.path, slow_v, slow_a, config.approach_padding),
+            ("lift", lift.path, slow_v, slow_a, config.approach_padding),
         ):
-            timing, how = timed_and_checked(path, checker, v, a, config.check_step)
+            checker.set_padding(pad)
+            try:
+                timing, how = timed_and_checked(path, checker, v, a, config.check_step)
+            finally:
+                checker.set_padding(transit_padding)
             if timing is None:
                 return PickPlan(PickStatus.TRANSIT_FAILED, f"{name}: {how}", k, transit=transit)
             timings[name] = timing
