@@ -255,6 +255,36 @@ def bench_ompl(suite: list[SuiteScene], time_budget: float) -> dict:
     }
 
 
+def bench_toppra(paths: list[np.ndarray], vel: float = np.pi, acc: float = 5.0) -> dict:
+    """TOPP-RA on the planned paths: our time per trajectory, our duration over Drake's
+    Toppra on the same spline, grid and limits, and limit violations sampled at 1 kHz."""
+    from planning.time_parameterization import limit_ratios, parameterize
+    from planning.timing_benchmark import compare_with_drake, revolute_chain_plant
+
+    plant = revolute_chain_plant(6)
+    if paths:
+        parameterize(paths[0], vel, acc)  # warm up
+    ms, ratios, worst, reasons = [], [], 0.0, {}
+    for path in paths:
+        t0 = time.perf_counter()
+        res = parameterize(path, vel, acc)
+        ms.append(1e3 * (time.perf_counter() - t0))
+        reasons[res.reason.value] = reasons.get(res.reason.value, 0) + 1
+        rv, ra = limit_ratios(res.trajectory, vel, acc, rate_hz=1000.0)
+        worst = max(worst, rv, ra)
+        cmp = compare_with_drake(path, vel, acc, plant=plant)
+        if cmp["drake_ok"] and cmp.get("same_path", True) and cmp["drake_s"] > 0:
+            ratios.append(cmp["ratio"])
+    return {
+        "trajectories": len(paths),
+        "median_ms": float(np.median(ms)) if ms else float("nan"),
+        "duration_ratio_vs_drake": float(np.median(ratios)) if ratios else float("nan"),
+        "compared_with_drake": len(ratios),
+        "max_limit_violation": max(0.0, worst - 1.0),
+        "reasons": reasons,
+    }
+
+
 def bench_planning(
     n_scenes: int = 5,
     queries_per_scene: int = 40,
@@ -275,4 +305,6 @@ def bench_planning(
     if with_ompl:
         log("plan: OMPL RRTConnect + simplification ...")
         out["plan"].update(bench_ompl(suite, config.time_budget))
+    log("toppra: the planned paths, ours vs Drake's Toppra ...")
+    out["toppra"] = bench_toppra(paths)
     return out

@@ -80,8 +80,13 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         result = bench_station(
             _load(args), log=lambda m: print(m, file=sys.stderr), quick=args.quick
         )
+    elif args.target == "planning":
+        from station.bench_planning import bench_planning
+
+        scenes, per_scene = (1, 10) if args.quick else (5, 40)
+        result = bench_planning(scenes, per_scene, log=lambda m: print(m, file=sys.stderr))
     else:  # argparse restricts the choices
-        raise StationError(f"unknown benchmark {args.target!r}; valid: station")
+        raise StationError(f"unknown benchmark {args.target!r}; valid: station, planning")
     text = json.dumps(result, indent=2)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -113,7 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
     scen.set_defaults(func=_cmd_scenarios)
 
     bench = sub.add_parser("bench", help="benchmarks with JSON output")
-    bench.add_argument("target", choices=["station"], help="what to measure")
+    bench.add_argument("target", choices=["station", "planning"], help="what to measure")
     _add_scenario_args(bench)
     bench.add_argument("--json", type=Path, default=None, help="also write the JSON here")
     bench.add_argument("--quick", action="store_true", help="short runs (smoke test)")

@@ -62,6 +62,20 @@ def test_bench_station_quick_json(tmp_path):
     assert data["fk_max_error_m"] < 1e-6 and data["objects"] == 6
 
 
+def test_bench_planning_quick_json(tmp_path):
+    path = tmp_path / "planning.json"
+    assert main(["bench", "planning", "--quick", "--json", str(path)]) == 0
+    data = json.loads(path.read_text())
+    assert data["suite"]["queries_per_scene"] == 10
+    for key in ("success_rate", "median_us", "drake_success_rate", "drake_median_us"):
+        assert key in data["ik"]
+    for key in ("success_rate", "median_ms", "p95_ms", "path_length_rad"):
+        assert key in data["plan"]
+    for key in ("median_ms", "duration_ratio_vs_drake", "max_limit_violation"):
+        assert key in data["toppra"]
+    assert data["plan"]["feasible"] > 0 and data["toppra"]["trajectories"] > 0
+
+
 @pytest.mark.parametrize(
     "args, fragment",
     [
