@@ -151,7 +151,7 @@ def _goals(scene: SuiteScene, q: Query) -> GoalSet:
 def bench_plan(suite: list[SuiteScene], config: RRTConfig, seed: int = 0) -> tuple[dict, list]:
     """Our RRT-Connect over the suite. Returns the figures and the successful paths."""
     times, lengths, paths = [], [], []
-    feasible = succeeded = 0
+    feasible = succeeded = direct = 0
     for s, scene in enumerate(suite):
         for i, q in enumerate(scene.queries):
             goals = _goals(scene, q)
@@ -165,6 +165,7 @@ def bench_plan(suite: list[SuiteScene], config: RRTConfig, seed: int = 0) -> tup
             dt = time.perf_counter() - t0
             if r.success:
                 succeeded += 1
+                direct += r.iterations == 0
                 times.append(1e3 * dt)
                 lengths.append(r.length)
                 paths.append(r.path)
@@ -176,6 +177,8 @@ def bench_plan(suite: list[SuiteScene], config: RRTConfig, seed: int = 0) -> tup
         "median_ms": med,
         "p95_ms": p95,
         "path_length_rad": float(np.median(lengths)) if lengths else float("nan"),
+        # Share of successes needing no tree: a straight edge to one of the nearest goals.
+        "direct_share": direct / max(succeeded, 1),
     }, paths
 
 
@@ -189,7 +192,7 @@ def bench_ompl(suite: list[SuiteScene], time_budget: float) -> dict:
     except ImportError:
         return {"ompl_available": False}
     ou.setLogLevel(ou.LOG_ERROR)
-    times, lengths = [], []
+    times, solve_times, lengths = [], [], []
     feasible = succeeded = 0
     for scene in suite:
         cc = scene.checker
@@ -237,6 +240,7 @@ def bench_ompl(suite: list[SuiteScene], time_budget: float) -> dict:
             t0 = time.perf_counter()
             solved = ss.solve(time_budget)
             if solved and ss.haveExactSolutionPath():
+                solve_times.append(1e3 * (time.perf_counter() - t0))
                 ss.simplifySolution()  # OMPL's full simplification (shortcut + smooth)
                 dt = time.perf_counter() - t0
                 path = ss.getSolutionPath()
@@ -251,6 +255,7 @@ def bench_ompl(suite: list[SuiteScene], time_budget: float) -> dict:
         "ompl_success_rate": succeeded / max(feasible, 1),
         "ompl_median_ms": med,
         "ompl_p95_ms": p95,
+        "ompl_solve_median_ms": float(np.median(solve_times)) if solve_times else float("nan"),
         "ompl_path_length_rad": float(np.median(lengths)) if lengths else float("nan"),
     }
 
