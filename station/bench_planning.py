@@ -12,17 +12,15 @@ import time
 from collections.abc import Callable
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
 
 from planning.arm_model import UR5eArm
 from planning.collision import ArmCollisionChecker
 from planning.goals import GoalSet, goal_set
 from planning.numeric_ik import solve_ik_numeric
 from planning.rrt import RRTConfig, plan_rrt_connect
-from station.clutter import place_clutter, settle
+from station.bench_station import settled_clutter
 from station.planning_model import PlanningModel, make_planning_model
 from station.scenario import Scenario, load_scenario
-from station.station_builder import make_station
 
 PREGRASP_HEIGHT = 0.10  # m above the object's top
 
@@ -44,13 +42,8 @@ class SuiteScene:
 
 
 def _settled(scenario: Scenario) -> list:
-    station = make_station(scenario, cameras=False)
-    sim = Simulator(station.diagram)
-    root = sim.get_mutable_context()
-    station.hold_inputs(root)
-    place_clutter(station, root, np.random.default_rng(scenario.random_seed))
-    sim.Initialize()
-    report = settle(station, sim)
+    """(ObjectGeometry, settled X_WO) of every object of the scenario's clutter."""
+    station, _, _, report = settled_clutter(scenario, cameras=False)
     return [(o.geometry, report.poses[o.name]) for o in station.objects]
 
 

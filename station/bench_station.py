@@ -49,7 +49,8 @@ def fk_max_error(n: int = 1000, seed: int = 0) -> float:
     return worst
 
 
-def _settled_clutter(scenario: Scenario, cameras: bool):  # noqa: ANN202
+def settled_clutter(scenario: Scenario, cameras: bool):  # noqa: ANN201
+    """A station with its clutter dropped and settled: (station, simulator, root, report)."""
     station = make_station(scenario, cameras=cameras)
     sim = Simulator(station.diagram)
     root = sim.get_mutable_context()
@@ -62,7 +63,7 @@ def _settled_clutter(scenario: Scenario, cameras: bool):  # noqa: ANN202
 
 def settle_drift(scenario: Scenario, hold_s: float = 5.0) -> tuple[float, int, bool]:
     """(largest displacement [m] over ``hold_s`` at rest, object count, settled?)."""
-    station, sim, root, report = _settled_clutter(scenario, cameras=False)
+    station, sim, root, report = settled_clutter(scenario, cameras=False)
     P0 = object_poses(station, root)
     sim.AdvanceTo(root.get_time() + hold_s)
     P1 = object_poses(station, root)
@@ -86,7 +87,7 @@ def realtime_factor(scenario: Scenario, sim_s: float = 5.0) -> float:
     traj = PiecewisePolynomial.CubicShapePreserving(t, Q, zero_end_point_derivatives=True)
     from pydrake.systems.framework import DiagramBuilder
 
-    _, _, _, report = _settled_clutter(scenario, cameras=False)
+    _, _, _, report = settled_clutter(scenario, cameras=False)
     station = make_station(scenario, cameras=False)
     builder = DiagramBuilder()
     st = builder.AddSystem(station.diagram)
@@ -108,7 +109,7 @@ def realtime_factor(scenario: Scenario, sim_s: float = 5.0) -> float:
 
 def render_ms(scenario: Scenario, frames: int = 20) -> float:
     """Median wall time [ms] of rendering one RGB + depth frame of the first camera."""
-    station, sim, root, _ = _settled_clutter(scenario, cameras=True)
+    station, sim, root, _ = settled_clutter(scenario, cameras=True)
     name = station.cameras[0].name
     rgb = station.diagram.GetOutputPort(f"{name}.rgb_image")
     depth = station.diagram.GetOutputPort(f"{name}.depth_image")

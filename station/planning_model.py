@@ -11,18 +11,16 @@ from __future__ import annotations
 import dataclasses
 
 from pydrake.math import RigidTransform
-from pydrake.multibody.parsing import ProcessModelDirectives
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.planning import RobotDiagram, RobotDiagramBuilder
 
 from perception.gripper import GripperSpec
-from station.arm_control import ARM_JOINTS, ARM_URL
-from station.errors import ScenarioError
-from station.gripper_model import LEFT_JOINT, RIGHT_JOINT, add_gripper
+from station.arm_control import ARM_JOINTS
+from station.gripper_model import LEFT_JOINT, RIGHT_JOINT
 from station.object_geometry import ObjectGeometry, add_object_to_plant
 from station.paths import make_parser
 from station.scenario import Scenario
-from station.station_builder import _directives, gripper_spec_of
+from station.station_builder import add_cell
 
 
 @dataclasses.dataclass
@@ -49,22 +47,7 @@ def make_planning_model(
     builder = RobotDiagramBuilder(time_step=0.0)
     plant = builder.plant()
     parser = make_parser(plant, builder.scene_graph())
-    if scenario.directives:
-        try:
-            ProcessModelDirectives(_directives(scenario), plant, parser)
-        except RuntimeError as e:
-            raise ScenarioError(f"model directives: {e}") from None
-    (arm,) = parser.AddModels(url=ARM_URL)
-    plant.WeldFrames(
-        plant.world_frame(),
-        plant.GetFrameByName("base_link", arm),
-        scenario.arm.X_WB.GetDeterministicValue(),
-    )
-    spec = gripper_spec_of(scenario)
-    gripper = add_gripper(plant, spec, scenario.gripper.force_limit)
-    plant.WeldFrames(
-        plant.GetFrameByName("tool0", arm), plant.GetFrameByName("gripper_base", gripper)
-    )
+    arm, gripper, spec = add_cell(plant, parser, scenario)
     for geometry, X_WO in known_objects or []:
         instance = plant.AddModelInstance(geometry.name)
         body = add_object_to_plant(plant, geometry, instance)

@@ -146,6 +146,34 @@ def make_object_geometries(
     return out
 
 
+def add_cell(
+    plant: MultibodyPlant,
+    parser,
+    scenario: Scenario,  # noqa: ANN001 - pydrake Parser
+) -> tuple[ModelInstanceIndex, ModelInstanceIndex, GripperSpec]:
+    """Add the scenario's fixtures (model directives), the arm welded at ``arm.X_WB`` and the
+    gripper welded to ``tool0`` to an unfinalized plant. Returns (arm, gripper, spec)."""
+    if scenario.directives:
+        try:
+            ProcessModelDirectives(_directives(scenario), plant, parser)
+        except RuntimeError as e:
+            raise ScenarioError(f"model directives: {e}") from None
+    (arm,) = parser.AddModels(url=ARM_URL)
+    plant.WeldFrames(
+        plant.world_frame(),
+        plant.GetFrameByName("base_link", arm),
+        scenario.arm.X_WB.GetDeterministicValue(),
+    )
+    spec = gripper_spec_of(scenario)
+    gripper = add_gripper(
+        plant, spec, scenario.gripper.force_limit, scenario.gripper.kp, scenario.gripper.kd
+    )
+    plant.WeldFrames(
+        plant.GetFrameByName("tool0", arm), plant.GetFrameByName("gripper_base", gripper)
+    )
+    return arm, gripper, spec
+
+
 def make_station(
     scenario: Scenario,
     meshcat: Meshcat | None = None,
@@ -163,25 +191,7 @@ def make_station(
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
     plant.set_name("plant")
     parser = make_parser(plant)
-    if scenario.directives:
-        try:
-            ProcessModelDirectives(_directives(scenario), plant, parser)
-        except RuntimeError as e:
-            raise ScenarioError(f"model directives: {e}") from None
-
-    (arm,) = parser.AddModels(url=ARM_URL)
-    plant.WeldFrames(
-        plant.world_frame(),
-        plant.GetFrameByName("base_link", arm),
-        scenario.arm.X_WB.GetDeterministicValue(),
-    )
-    spec = gripper_spec_of(scenario)
-    gripper = add_gripper(
-        plant, spec, scenario.gripper.force_limit, scenario.gripper.kp, scenario.gripper.kd
-    )
-    plant.WeldFrames(
-        plant.GetFrameByName("tool0", arm), plant.GetFrameByName("gripper_base", gripper)
-    )
+    arm, gripper, spec = add_cell(plant, parser, scenario)
 
     objects: list[StationObject] = []
     for item, X in make_object_geometries(scenario, base_dir):
