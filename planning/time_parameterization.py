@@ -445,6 +445,7 @@ class _SplinePath:
     """Adapter exposing a scipy cubic spline q(s) to toppra (its geometric-path protocol)."""
 
     def __init__(self, spline: PPoly) -> None:
+        self.spline = spline
         self._d = (spline, spline.derivative(1), spline.derivative(2))
         self.path_interval = np.array([spline.x[0], spline.x[-1]])
         self.dof = int(spline.c.shape[2])
@@ -454,13 +455,56 @@ class _SplinePath:
         return self._d[order](s)
 
 
+def _interval_speed_max(spline: PPoly, grid: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(N, n): exact max over each grid interval of |q'_j(s)| (grid contains the knots)."""
+    knots, c = spline.x, spline.c
+    piece = np.clip(
+        np.searchsorted(knots, 0.5 * (grid[:-1] + grid[1:]), side="right") - 1,
+        0,
+        c.shape[1] - 1,
+    )
+    a, b, c1 = 3.0 * c[0, piece], 2.0 * c[1, piece], c[2, piece]  # q' = a u^2 + b u + c1
+    u0 = (grid[:-1] - knots[piece])[:, None]
+    u1 = (grid[1:] - knots[piece])[:, None]
+    best = np.maximum(np.abs((a * u0 + b) * u0 + c1), np.abs((a * u1 + b) * u1 + c1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = np.where(a != 0.0, -b / (2.0 * a), u0)
+    inside = (uv > u0) & (uv < u1)
+    uv = np.where(inside, uv, u0)
+    return np.maximum(best, np.abs((a * uv + b) * uv + c1))
+
+
+def _interval_velocity_constraint(vel: NDArray[np.float64]):
+    """A toppra joint-velocity constraint that holds on the whole path, not just at gridpoints.
+
+    At gridpoint i it bounds x = sd^2 by min_j (v_j / M_ij)^2, M_ij the largest |q'_j| over
+    the grid intervals next to s_i. TOPP-RA's x is linear in s between gridpoints, so on
+    every interval x <= (v_j / max |q'_j|)^2 and |q'_j| sd <= v_j everywhere.
+    """
+    import toppra.constraint as constraint
+
+    class IntervalJointVelocityConstraint(constraint.JointVelocityConstraint):
+        def compute_constraint_params(self, path, gridpoints):
+            if not isinstance(path, _SplinePath):
+                return super().compute_constraint_params(path, gridpoints)
+            m = _interval_speed_max(path.spline, np.asarray(gridpoints, dtype=float))
+            adj = np.maximum(np.vstack([m[:1], m]), np.vstack([m, m[-1:]]))  # (N+1, n)
+            with np.errstate(divide="ignore"):
+                sd_max = np.min(self.vlim[:, 1] / adj, axis=1)
+            x_max = np.minimum(sd_max, 1e8) ** 2  # toppra's own cap on sd
+            xbound = np.column_stack([np.zeros_like(x_max), x_max])
+            return None, None, None, None, None, None, xbound
+
+    return IntervalJointVelocityConstraint(vel)
+
+
 @functools.lru_cache(maxsize=32)
 def _toppra_constraints(vel: tuple[float, ...], acc: tuple[float, ...]) -> tuple:
     """toppra constraint objects for given limits (stateless; cached: they are slow to build)."""
     import toppra.constraint as constraint
 
     return (
-        constraint.JointVelocityConstraint(np.array(vel)),
+        _interval_velocity_constraint(np.array(vel)),
         constraint.JointAccelerationConstraint(np.array(acc)),
     )
 

@@ -401,3 +401,22 @@ def test_error_inside_toppra_falls_back(monkeypatch):
     assert TimingNote.TOPPRA_FAILED in res.notes
     assert any("injected solver error" in a for a in res.attempts)
     _assert_good(res, wp)
+
+
+def test_velocity_bound_holds_between_gridpoints_before_any_slow_down():
+    # A reversal right after two waypoints 1.5e-6 rad apart: |q'| peaks between gridpoints.
+    # The interval velocity constraint bounds sd by the largest |q'| over each interval, so
+    # TOPP-RA's profile itself meets the velocity limit everywhere (no uniform slow-down).
+    wp = np.zeros((5, 6))
+    wp[:, 2] = [0.0, 1.4007607457832454, 1.741561312154305, 1.7415628397573182, 0.5534583]
+    ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp, axis=0), axis=1))])
+    spline = tp._chord_spline(ss, wp)
+    grid = tp._grid(ss, 100)
+    vel, acc = np.full(6, 0.01), np.full(6, 1.0)
+    sd, failure, _ = tp._toppra_profile(spline, grid, vel, acc)
+    assert failure is None
+    rv, _ = limit_ratios(tp._compose(spline, grid, sd), vel, acc, 1000.0, 9, 65)
+    assert rv <= 1.0 + 1e-9
+    assert rv > 0.99
+    res = parameterize(wp, vel, acc)
+    assert res.time_scale <= 1.0 + 2 * tp._CHECK_MARGIN
