@@ -5,6 +5,10 @@ interpolated by a C2 cubic spline q(s) whose parameter s is the cumulative chord
 the waypoints in joint space (rad), so the spline passes exactly through every waypoint.
 TOPP-RA (the ``toppra`` package, seidel solver) then finds the fastest path velocity
 sd(s) >= 0 with zero velocity at both ends under per-joint velocity and acceleration limits.
+The velocity constraint given to TOPP-RA uses the exact largest |dq/ds| over the grid
+intervals next to each gridpoint, so velocity limits hold everywhere, not only at gridpoints;
+acceleration limits hold at gridpoints (toppra's interpolation scheme) and are checked
+between them.
 
 The result is a :class:`JointTrajectory`: q(t) is built exactly from the spline and a path
 parameter s(t) whose acceleration is constant between gridpoints, so every segment is a
