@@ -619,9 +619,9 @@ def _polyline_trajectory(
         u = d / length
         au = np.abs(u)
         nz = au > 0
-        # (1 - 1e-12): land inside the limits despite rounding.
-        v_max = float(np.min(vel[nz] / au[nz])) * (1.0 - 1e-12)
-        a_max = float(np.min(acc[nz] / au[nz])) * (1.0 - 1e-12)
+        # (1 - 1e-9): land inside the limits despite rounding.
+        v_max = float(np.min(vel[nz] / au[nz])) * (1.0 - 1e-9)
+        a_max = float(np.min(acc[nz] / au[nz])) * (1.0 - 1e-9)
         if v_max**2 / a_max >= length:  # triangular: never reaches v_max
             t_a = math.sqrt(length / a_max)
             pieces = [(0.0, 0.0, a_max, t_a), (0.5 * length, a_max * t_a, -a_max, t_a)]
