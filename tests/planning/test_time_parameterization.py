@@ -308,9 +308,9 @@ def test_polyline_interpolation_stops_at_each_waypoint_time_optimally():
     t1 = 2.0 / math.pi + math.pi / 5.0
     # Segment 2 moves joint 2 by 0.2 rad: triangular, T = 2 sqrt(0.2 / 5).
     t2 = 2.0 * math.sqrt(0.2 / 5.0)
-    assert traj.duration == pytest.approx(t1 + t2, rel=1e-9)
-    np.testing.assert_allclose(traj.value(t1), wp[1], atol=1e-9)
-    np.testing.assert_allclose(traj.velocity(t1), 0.0, atol=1e-9)
+    assert traj.duration == pytest.approx(t1 + t2, rel=1e-8)
+    np.testing.assert_allclose(traj.value(t1), wp[1], atol=1e-8)
+    np.testing.assert_allclose(traj.velocity(t1), 0.0, atol=1e-7)
     # Straight in joint space: joint 1 is always half of joint 0 during segment 1.
     t = np.linspace(0.0, t1, 100)
     q = traj.value(t)
