@@ -33,9 +33,11 @@ comparison with Drake's model-based ``Toppra``).
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -69,6 +71,8 @@ _MIN_INTERVALS_PER_PIECE = 4
 _RETRY_SCALE = 0.01
 # Slow-downs larger than this (relative) are reported with TimingNote.TIME_SCALED.
 _TIME_SCALED_NOTE = 1e-3
+# Relative margin kept below the torque limits at the samples.
+_TORQUE_MARGIN = 5e-3
 # A chord-length spline whose |dq/ds| (2-norm) exceeds this is ill-conditioned.
 _MAX_SPLINE_SPEED = 10.0
 # Duration of the Drake trajectory that stands for a zero-duration (stationary) trajectory.
@@ -111,6 +115,10 @@ class TimingNote(enum.Enum):
     length exceeds 10, e.g. from very unevenly spaced waypoints); straight segments were used."""
     LEAVES_JOINT_LIMITS = "leaves_joint_limits"
     """The spline between waypoints leaves the given joint limits (waypoints are inside)."""
+    TORQUE_SCALED = "torque_scaled"
+    """The trajectory was slowed down uniformly to meet the torque limits at the samples."""
+    TORQUE_INFEASIBLE = "torque_infeasible"
+    """Even 10x slower, a torque sample exceeds its limit (gravity alone exceeds it)."""
 
 
 class JointTrajectory:
@@ -458,6 +466,16 @@ class _SplinePath:
     def __call__(self, s: ArrayLike, order: int = 0) -> NDArray[np.float64]:
         return self._d[order](s)
 
+    # The older toppra path interface, used by its torque constraint.
+    def eval(self, s: ArrayLike) -> NDArray[np.float64]:
+        return self._d[0](s)
+
+    def evald(self, s: ArrayLike) -> NDArray[np.float64]:
+        return self._d[1](s)
+
+    def evaldd(self, s: ArrayLike) -> NDArray[np.float64]:
+        return self._d[2](s)
+
 
 def _interval_speed_max(spline: PPoly, grid: NDArray[np.float64]) -> NDArray[np.float64]:
     """(N, n): exact max over each grid interval of |q'_j(s)| (grid contains the knots)."""
@@ -518,6 +536,7 @@ def _toppra_profile(
     grid: NDArray[np.float64],
     vel: NDArray[np.float64],
     acc: NDArray[np.float64],
+    extra: tuple = (),
 ) -> tuple[NDArray[np.float64] | None, TimingNote | None, str]:
     """Run TOPP-RA (seidel) for zero start and end path velocity.
 
@@ -527,7 +546,7 @@ def _toppra_profile(
     import toppra.algorithm as algo
 
     where = f"toppra on {grid.size} gridpoints"
-    cons = list(_toppra_constraints(tuple(vel.tolist()), tuple(acc.tolist())))
+    cons = list(_toppra_constraints(tuple(vel.tolist()), tuple(acc.tolist()))) + list(extra)
     try:
         inst = algo.TOPPRA(cons, _SplinePath(spline), gridpoints=grid, solver_wrapper="seidel")
         _, sd, _ = inst.compute_parameterization(0.0, 0.0)
@@ -718,6 +737,60 @@ def _meet_limits(
     return (traj.time_scaled(scale) if scale > 1.0 else traj), scale
 
 
+def _torque_setup(torque_limits, inverse_dynamics, n: int):  # noqa: ANN001, ANN202
+    """(limits (n,), inverse dynamics, toppra constraint) or None when no torque limits."""
+    if torque_limits is None and inverse_dynamics is None:
+        return None
+    if torque_limits is None or inverse_dynamics is None:
+        raise TimingInputError("torque_limits and inverse_dynamics must be given together")
+    tau = _as_limits(torque_limits, n, "torque_limits")
+    import toppra.constraint as constraint
+
+    def inv_dyn(q, qd, qdd):  # noqa: ANN001, ANN202 - toppra's calling convention
+        return np.asarray(inverse_dynamics(q, qd, qdd), dtype=float)
+
+    cons = constraint.JointTorqueConstraint(inv_dyn, np.c_[-tau, tau], np.zeros(n))
+    return tau, inverse_dynamics, cons
+
+
+def torque_ratio(
+    traj: JointTrajectory, tau: NDArray, inverse_dynamics, samples: int = 400
+) -> float:  # noqa: ANN001
+    """Largest |tau_j(t)| / limit_j over ``samples`` evenly spaced times of ``traj``."""
+    t = np.linspace(0.0, traj.duration, samples)
+    q, qd, qdd = traj.sample(t)
+    worst = 0.0
+    for k in range(len(t)):
+        worst = max(worst, float(np.max(np.abs(inverse_dynamics(q[k], qd[k], qdd[k])) / tau)))
+    return worst
+
+
+def _meet_torque(result: TimingResult, tau: NDArray, inverse_dynamics) -> TimingResult:  # noqa: ANN001
+    traj = result.trajectory
+    if torque_ratio(traj, tau, inverse_dynamics) <= 1.0 - _TORQUE_MARGIN:
+        return result
+    notes = set(result.notes)
+    lo, hi = 1.0, 10.0
+    if torque_ratio(traj.time_scaled(hi), tau, inverse_dynamics) > 1.0:
+        notes.add(TimingNote.TORQUE_INFEASIBLE)
+        return dataclasses.replace(result, notes=frozenset(notes))
+    for _ in range(20):  # bisection on the slow-down factor
+        mid = 0.5 * (lo + hi)
+        # A 0.5% margin covers peaks between the samples.
+        if torque_ratio(traj.time_scaled(mid), tau, inverse_dynamics) > 1.0 - _TORQUE_MARGIN:
+            lo = mid
+        else:
+            hi = mid
+    notes.add(TimingNote.TORQUE_SCALED)
+    return dataclasses.replace(
+        result,
+        trajectory=traj.time_scaled(hi),
+        notes=frozenset(notes),
+        time_scale=result.time_scale * hi,
+        attempts=(*result.attempts, f"slowed down by {hi:.4f} to meet the torque limits"),
+    )
+
+
 def parameterize(
     path_q: ArrayLike,
     vel_limits: ArrayLike = DEFAULT_VEL_LIMIT,
@@ -729,6 +802,8 @@ def parameterize(
     dense_factor: int = 4,
     check_points_per_segment: int = 9,
     interpolation: str = "spline",
+    torque_limits: ArrayLike | None = None,
+    inverse_dynamics: Callable[[NDArray, NDArray, NDArray], NDArray] | None = None,
 ) -> TimingResult:
     """Time-parameterize a joint path so it starts and ends at rest, as fast as the limits allow.
 
@@ -748,6 +823,13 @@ def parameterize(
         interpolation: "spline" (default: C2 cubic spline through the waypoints, the arm
             does not stop at them) or "polyline" (straight joint-space segments, the arm
             stops at every waypoint; exactly the segments a collision checker saw).
+        torque_limits: optional (n,) joint torque limits, N m (> 0), with
+            ``inverse_dynamics(q, qd, qdd) -> tau`` (each (n,)), e.g. from
+            :func:`planning.dynamics.drake_inverse_dynamics`. TOPP-RA then also honours
+            |tau| <= limit; the result is checked along the trajectory and slowed down if a
+            sample exceeds a limit (TimingNote.TORQUE_SCALED), or flagged
+            TimingNote.TORQUE_INFEASIBLE if even a 10x slow-down cannot meet it (gravity alone
+            exceeds the limit).
 
     Returns:
         A :class:`TimingResult`; it always holds a trajectory that respects the limits at the
@@ -775,7 +857,37 @@ def parameterize(
             f"interpolation must be 'spline' or 'polyline', got {interpolation!r}"
         )
     limits = _check_joint_limits(q, joint_limits) if joint_limits is not None else None
+    torque = _torque_setup(torque_limits, inverse_dynamics, n)
+    extra_constraints = () if torque is None else (torque[2],)
+    result = _parameterize_body(
+        q,
+        vel,
+        acc,
+        limits,
+        dedupe_tol,
+        grid_intervals,
+        dense_factor,
+        check_points_per_segment,
+        interpolation,
+        extra_constraints,
+    )
+    if torque is None or result.reason is TimingReason.STATIONARY:
+        return result
+    return _meet_torque(result, torque[0], torque[1])
 
+
+def _parameterize_body(
+    q: NDArray[np.float64],
+    vel: NDArray[np.float64],
+    acc: NDArray[np.float64],
+    limits,  # noqa: ANN001
+    dedupe_tol: float,
+    grid_intervals: int,
+    dense_factor: int,
+    check_points_per_segment: int,
+    interpolation: str,
+    extra_constraints: tuple,
+) -> TimingResult:
     notes: set[TimingNote] = set()
     wp = dedupe_waypoints(q, dedupe_tol)
     if wp.shape[0] < q.shape[0]:
@@ -814,7 +926,7 @@ def parameterize(
     best = None
     for k, reason_k in ((1, TimingReason.TOPPRA), (dense_factor, TimingReason.TOPPRA_DENSE_GRID)):
         grid = _grid(ss, grid_intervals * k)
-        sd, failure, log = _toppra_profile(spline, grid, vel, acc)
+        sd, failure, log = _toppra_profile(spline, grid, vel, acc, extra_constraints)
         attempts.append(log)
         if sd is None:
             notes.add(failure)

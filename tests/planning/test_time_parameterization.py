@@ -159,11 +159,11 @@ def test_toppra_failure_retries_on_denser_grid(monkeypatch):
     real = tp._toppra_profile
     calls = []
 
-    def fail_first(spline, grid, vel, acc):
+    def fail_first(spline, grid, vel, acc, extra=()):
         calls.append(grid.size)
         if len(calls) == 1:
             return None, TimingNote.TOPPRA_FAILED, "toppra: no solution (injected)"
-        return real(spline, grid, vel, acc)
+        return real(spline, grid, vel, acc, extra)
 
     monkeypatch.setattr(tp, "_toppra_profile", fail_first)
     wp = _paths(1, 8)[0]

@@ -195,3 +195,36 @@ def test_failure_reasons_in_the_cell(cell):
         assert r.status is PlanStatus.BUDGET_EXHAUSTED
     finally:
         checker.clear_perceived()
+
+
+def test_torque_limited_timing_respects_the_torques():
+    from perception import robotiq_2f85
+    from planning import TimingNote, parameterize
+    from planning.dynamics import drake_inverse_dynamics
+    from planning.time_parameterization import torque_ratio
+    from station.arm_control import make_controller_plant
+
+    spec = robotiq_2f85()
+    tau_of = drake_inverse_dynamics(make_controller_plant(spec))
+    path = np.array([[0.0, -1.57, 1.57, -1.57, -1.57, 0.0], [1.5, -0.6, 0.4, -1.2, -1.0, 1.0]])
+    free = parameterize(path)
+    need = np.abs(
+        np.array(
+            [
+                tau_of(*s)
+                for s in zip(
+                    *free.trajectory.sample(np.linspace(0, free.duration, 200)), strict=True
+                )
+            ]
+        )
+    ).max(axis=0)
+    # Limits below what the unconstrained trajectory needs, above what holding it up needs.
+    limits = np.maximum(0.6 * need, 1.2 * np.abs(tau_of(path[0], np.zeros(6), np.zeros(6))) + 1.0)
+    limits = np.maximum(limits, 1.2 * np.abs(tau_of(path[1], np.zeros(6), np.zeros(6))) + 1.0)
+    timed = parameterize(path, torque_limits=limits, inverse_dynamics=tau_of)
+    assert TimingNote.TORQUE_INFEASIBLE not in timed.notes
+    assert torque_ratio(timed.trajectory, limits, tau_of, samples=1000) <= 1.0 + 1e-6
+    assert timed.duration > free.duration
+    # A limit below gravity's hold torque cannot be met by going slower.
+    weak = parameterize(path, torque_limits=np.full(6, 0.5), inverse_dynamics=tau_of)
+    assert TimingNote.TORQUE_INFEASIBLE in weak.notes
