@@ -7,6 +7,7 @@ so any grasp source can drive it. It never imports ``station`` or ``perception``
 from planning.arm_model import UR5eArm
 from planning.cartesian import CartesianResult, CartesianStatus, interpolate_poses, straight_line
 from planning.collision import ArmCollisionChecker, CollisionSetupError, voxelize
+from planning.dynamics import drake_inverse_dynamics
 from planning.errors import InvalidInputError, PlanningError
 from planning.executor import (
     CommandKind,
@@ -29,6 +30,7 @@ from planning.time_parameterization import (
     dedupe_waypoints,
     limit_ratios,
     parameterize,
+    torque_ratio,
 )
 from planning.timing_benchmark import benchmark_toppra, compare_with_drake
 from planning.timing_errors import ExecutorError, TimingError, TimingInputError
@@ -100,6 +102,7 @@ __all__ = [
     "benchmark_toppra",
     "compare_with_drake",
     "dedupe_waypoints",
+    "drake_inverse_dynamics",
     "fk",
     "fk_base_link",
     "goal_set",
@@ -120,5 +123,6 @@ __all__ = [
     "shortcut",
     "solve_ik_numeric",
     "straight_line",
+    "torque_ratio",
     "voxelize",
 ]
