@@ -57,9 +57,9 @@ def scene(labels) -> EvalScene:
     return EvalScene("world", (SceneObject("box", box(), np.eye(4), 0),), labels=labels)
 
 
-def one_grasp(t, R=np.eye(3), depth=0.02, width=0.05, score=1.0, frame="world") -> GraspSet:
+def one_grasp(t, R=None, depth=0.02, width=0.05, score=1.0, frame="world") -> GraspSet:
     X = np.eye(4)
-    X[:3, :3], X[:3, 3] = R, t
+    X[:3, :3], X[:3, 3] = (np.eye(3) if R is None else R), t
     return GraspSet.from_matrices(X[None], width, frame=frame, depths=depth, scores=score)
 
 
@@ -83,7 +83,9 @@ def test_flipped_copy_matches_but_other_half_turns_do_not(labels):
     # A half turn about z swaps the approach direction: a different grasp (same closing
     # centre when depth = 0, so only the rotation can reject it).
     zturn = np.diag([-1.0, -1.0, 1.0])
-    about_z = dataclasses.replace(labels, rotations=labels.rotations @ zturn, depths=labels.depths * 0)
+    about_z = dataclasses.replace(
+        labels, rotations=labels.rotations @ zturn, depths=labels.depths * 0
+    )
     lab0 = dataclasses.replace(labels, depths=labels.depths * 0)
     assert not rule_match(about_z[:1], lab0[:1]).prediction_matched.any()
 
