@@ -63,3 +63,20 @@ __all__ = [
     "sample_drop_poses",
     "settle",
 ]
+
+# Grasp evaluation in a scene (appended; see station/eval_grasps.py).
+from station.eval_grasps import (  # noqa: E402
+    StationEvalScene,
+    default_trial_fn,
+    evaluate_scene_grasps,
+    scene_from_dataset,
+    scene_from_scenario,
+)
+
+__all__ += [
+    "StationEvalScene",
+    "default_trial_fn",
+    "evaluate_scene_grasps",
+    "scene_from_dataset",
+    "scene_from_scenario",
+]

@@ -1,0 +1,217 @@
+"""Grasp evaluation in a settled scenario, a (fake) dataset scene, and the eval CLI."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib.util
+import json
+import sys
+import types
+
+import cv2
+import numpy as np
+import pytest
+import trimesh
+
+from perception.grasp_eval import GraspEvalConfig
+from perception.grasp_set import GraspSet
+from station import eval_grasps as eg
+from station.cli_eval import main, register
+from station.scenario import load_scenario
+
+TEXT = (
+    "{clutter: {settle_time: 0.3}, simulation_duration: 0.3, "
+    "objects: [{category: cuboid}, {category: soda_can}]}"
+)
+NO_NMS = GraspEvalConfig(apply_nms=False)
+
+
+@pytest.fixture(scope="module")
+def scene() -> eg.StationEvalScene:
+    s = eg.scene_from_scenario(load_scenario(scenario_text=TEXT))
+    assert [o.object_id for o in s.objects] == [0, 1] and s.camera is not None
+    assert set(np.unique(s.labels.object_ids)) == {0, 1} and len(s.labels) > 50
+    return s
+
+
+def test_settled_scenario_labels_score_themselves_perfectly(scene):
+    r = eg.evaluate_scene_grasps(scene.labels, scene, NO_NMS)
+    assert r.rule_success_at[100] == 1.0 and r.coverage_at[100] == 1.0
+    assert r.ap > 0.8 and r.collision_rate < 0.05
+    assert r.sim_success_at is None and "grasp_trial" in r.unavailable["sim"]
+    # Labels live on the objects' posed meshes, above the table.
+    for o in scene.objects:
+        lab = scene.labels[scene.labels.object_ids == o.object_id]
+        centre = lab.translations + lab.depths[:, None] * lab.approaches
+        assert (
+            np.all(centre[:, 2] > 0) and np.linalg.norm(centre - o.X_WO[:3, 3], axis=1).max() < 0.2
+        )
+
+
+def test_injected_trials_see_the_kept_world_grasps(scene):
+    seen: list[GraspSet] = []
+
+    def trials(s: eg.StationEvalScene, kept: GraspSet) -> np.ndarray:
+        assert s is scene
+        seen.append(kept)
+        return kept.object_ids == 0  # only the cuboid's grasps "succeed"
+
+    r = eg.evaluate_scene_grasps(scene.labels, scene, trial_fn=trials)
+    (kept,) = seen
+    assert kept.frame == "world" and len(kept) == r.num_kept < len(scene.labels)
+    assert np.all(np.diff(kept.scores) <= 0)
+    assert r.sim_success_at[100] == pytest.approx(np.mean(kept.object_ids == 0))
+    no = eg.evaluate_scene_grasps(scene.labels, scene, trial_fn=trials, run_sim=False)
+    assert no.sim_success_at is None and "--no-sim" in no.unavailable["sim"]
+
+    def broken(s, kept):
+        raise eg.TrialsUnavailable("the trial runner is down")
+
+    rb = eg.evaluate_scene_grasps(scene.labels, scene, trial_fn=broken)
+    assert rb.sim_success_at is None and rb.unavailable["sim"] == "the trial runner is down"
+
+
+def test_default_trials_call_run_grasp_trials_per_object(scene, monkeypatch):
+    calls = []
+
+    def run_grasp_trials(geometry, X_WO, grasps, *, spec, seed, obstacles):
+        calls.append((geometry.name, X_WO.GetAsMatrix4(), grasps, len(obstacles), seed))
+        return types.SimpleNamespace(success=np.full(len(grasps), geometry.name == "cuboid_0"))
+
+    fake = types.ModuleType("station.grasp_trial")
+    fake.run_grasp_trials = run_grasp_trials
+    monkeypatch.setitem(sys.modules, "station.grasp_trial", fake)
+    lab = scene.labels
+    top = GraspSet.concatenate([lab[lab.object_ids == k].top_k(20) for k in (0, 1)])
+    r = eg.evaluate_scene_grasps(top, scene, NO_NMS)
+    assert sorted(c[0] for c in calls) == ["cuboid_0", "soda_can_0"]
+    for name, X, g, n_obstacles, _ in calls:
+        obj = next(o for o in scene.objects if o.name == name)
+        np.testing.assert_allclose(X, obj.X_WO)
+        assert g.frame == "world" and np.all(g.object_ids == obj.object_id)
+        assert n_obstacles == 1
+    # Every label closes on its own object, so success = "is a cuboid grasp".
+    assert r.sim_success_at[100] == pytest.approx(np.mean(top.object_ids == 0))
+
+    def wrong_signature(geometry, X_WO, grasps, config):
+        raise AssertionError("not reached")
+
+    fake.run_grasp_trials = wrong_signature
+    r2 = eg.evaluate_scene_grasps(top, scene, NO_NMS)
+    assert r2.sim_success_at is None
+    assert "does not take the call" in r2.unavailable["sim"]
+
+
+# ----------------------------------------------------------------------------- dataset
+
+
+class FakeDataset:
+    """The SceneDatasetReader contract: two boxes side by side, labels on each."""
+
+    def __init__(self):
+        self.mesh = trimesh.creation.box((0.04, 0.06, 0.08))
+        self.mesh.apply_translation([0, 0, 0.04])
+        self.poses = {3: _at([0.5, 0.0, 0.0]), 7: _at([0.5, 0.2, 0.0])}
+
+    def scene(self, i):
+        if i != 0:
+            raise IndexError(f"scene {i} out of range (1 scene)")
+        objs = [types.SimpleNamespace(object_id=k, X_WO=X) for k, X in self.poses.items()]
+        return types.SimpleNamespace(objects=objs)
+
+    def labels_world(self, i):
+        from perception.antipodal import AntipodalSamplerConfig, sample_antipodal_grasps
+        from perception.gripper import robotiq_2f85
+
+        cfg = AntipodalSamplerConfig(num_contact_samples=100, num_rotations=4)
+        sets = [
+            sample_antipodal_grasps(
+                self.mesh, robotiq_2f85(), np.random.default_rng(k), cfg, object_id=k
+            ).transformed(X, "world")
+            for k, X in self.poses.items()
+        ]
+        return GraspSet.concatenate(sets)
+
+    def object_mesh(self, i, object_id):
+        return self.mesh
+
+
+def _at(p) -> np.ndarray:
+    X = np.eye(4)
+    X[:3, 3] = p
+    return X
+
+
+def test_dataset_scene_through_the_adapter():
+    ds = FakeDataset()
+    s = eg.scene_from_dataset(ds, 0)
+    assert [o.object_id for o in s.objects] == [3, 7] and s.camera is None
+    r = eg.evaluate_scene_grasps(s.labels, s, NO_NMS)
+    assert r.rule_success_at[100] == 1.0 and r.coverage_at[100] == 1.0 and r.ap > 0.8
+    moved = dataclasses.replace(s.labels, translations=s.labels.translations + [0, 0, 0.3])
+    assert eg.evaluate_scene_grasps(moved, s, NO_NMS).rule_success_at[100] == 0.0
+    with pytest.raises(eg.StationError, match="scene 5"):
+        eg.scene_from_dataset(ds, 5)
+    ds.labels_world = lambda i: GraspSet.empty("camera")
+    with pytest.raises(eg.StationError, match="frame 'world'"):
+        eg.scene_from_dataset(ds, 0)
+
+
+# ----------------------------------------------------------------------------- CLI
+
+
+def test_cli_scores_a_camera_frame_npy(tmp_path, scene, capsys):
+    cam = tmp_path / "scene_camera_camera.json"
+    cam.write_text(json.dumps({"X_WC": scene.camera.X_WC.tolist()}))
+    grasps = tmp_path / "g.npy"
+    scene.labels.transformed(np.linalg.inv(scene.camera.X_WC), "camera").save_npy(grasps)
+    out, png = tmp_path / "report.json", tmp_path / "grasps.png"
+    argv = ["eval", "grasps", "--grasps", str(grasps), "--frame", "camera"]
+    argv += ["--camera-pose", str(cam), "--scenario-text", TEXT, "--json", str(out)]
+    assert main([*argv, "--png", str(png), "--no-sim", "--per-grasp"]) == 0
+    text = capsys.readouterr().out
+    assert "rule success: @10% 100.0%" in text and "--no-sim" in text
+    data = json.loads(out.read_text())
+    assert data["rule_success_at"]["100"] == 1.0 and data["sim_success_at"] is None
+    assert len(data["per_grasp"]["rule_matched"]) == data["num_kept"]
+    img = cv2.imread(str(png))[:, :, ::-1]
+    green = np.all(img == (40, 200, 60), axis=2) | (
+        (img[:, :, 1] > 150) & (img[:, :, 0] < 90) & (img[:, :, 2] < 110)
+    )
+    assert green.sum() > 200
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--grasps", "missing.npy", "--scenario-text", "{}"], "does not exist"),
+        (["--grasps", "G", "--dataset", "D", "--scene", "0", "--scenario-text", "{}"], "not both"),
+        (["--grasps", "G", "--dataset", "D"], "go together"),
+        (["--grasps", "G", "--dataset", "D", "--scene", "0"], "scene_dataset"),
+        (["--grasps", "BAD"], "(N, 17)"),
+    ],
+)
+def test_cli_bad_input_is_one_line(tmp_path, capsys, extra, message):
+    if message == "scene_dataset" and importlib.util.find_spec("perception.scene_dataset"):
+        pytest.skip("perception.scene_dataset exists now; the dataset path is tested above")
+    g = tmp_path / "g.npy"
+    GraspSet.empty("world").save_npy(g)
+    bad = tmp_path / "bad.npy"
+    np.save(bad, np.zeros((3, 5)))
+    (tmp_path / "D").mkdir()
+    extra = [{"G": str(g), "BAD": str(bad), "D": str(tmp_path / "D")}.get(a, a) for a in extra]
+    assert main(["eval", "grasps", *extra]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("pickstation: error:") and message in err
+
+
+def test_register_plugs_into_the_main_parser():
+    from station.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    if "eval" not in sub.choices:  # until the integrator wires it
+        register(sub)
+    args = parser.parse_args(["eval", "grasps", "--grasps", "g.npy", "--no-sim"])
+    assert args.func.__name__ == "cmd_eval_grasps" and args.no_sim and args.frame == "world"
