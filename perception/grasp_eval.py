@@ -23,17 +23,21 @@ default, or the grasp point ``t`` with ``CentreConvention.GRASP_POINT``. Rule su
 the share of the top k% predictions that match at least one label; coverage@k% is the share
 of labels matched by at least one of the top k% predictions.
 
-Force-closure AP (graspnetAPI's definition): take the top ``K = 50`` kept grasps by score
-(fewer when fewer exist). Grasp i is *correct at mu* when it is collision-free (see below) and
-force closure at friction mu, i.e. its graspnetAPI score s_i (the smallest mu' in
-{0.2, 0.4, ..., 1.2} with force closure, ``grasp_quality.NO_FORCE_CLOSURE`` when none) obeys
-``0 < s_i <= mu``. For each mu, ``P_mu(k) = #{correct at mu among the first min(k, n)} / k``
-for k = 1..K (the denominator stays k when fewer than k grasps exist, as in graspnetAPI, so
-too few grasps cost precision), ``AP_mu = mean_k P_mu(k)``, and ``AP = mean_mu AP_mu``.
-AP_0.4 and AP_0.8 are reported too. Force closure uses the jaw contacts on the one object
-the jaws close on: both jaw contacts must be the first surfaces met in the whole scene and
-lie on the same object (``assign_grasps_to_objects``); contacts on two objects, or none,
-fail.
+Force-closure AP (graspnetAPI's definition): every kept grasp belongs to the object whose
+surface is nearest its grasp point t; per object only its best ``ap_max_per_object = 10``
+grasps stay in the running (graspnetAPI's cap, which rewards spreading grasps over the
+objects); of those, take the top ``K = 50`` by score (n <= K of them). Grasp i is *correct
+at mu* when it is collision-free (see below) and force closure at friction mu, i.e. its
+graspnetAPI score s_i (the smallest mu' in {0.2, 0.4, ..., 1.2} with force closure,
+``grasp_quality.NO_FORCE_CLOSURE`` when none) obeys ``0 < s_i <= mu``. For each mu,
+``P_mu(k) = #{correct at mu among the first min(k, n)} / k`` for k = 1..K (the denominator
+stays k when fewer than k grasps exist, as in graspnetAPI, so too few grasps cost
+precision), ``AP_mu = mean_k P_mu(k)``, and ``AP = mean_mu AP_mu``; AP_0.4 and AP_0.8 are
+reported too. A single object can therefore reach at most mean_k min(k, 10) / k = 0.51.
+Force closure uses the jaw contacts on the one object the jaws close on: both jaw contacts
+must be the first surfaces met in the whole scene and lie on the same object
+(``assign_grasps_to_objects``); contacts on two objects, or none, fail (graspnetAPI tests
+its assigned object alone and relies on the collision test for the others).
 
 Collision rate: the share of kept grasps whose gripper boxes (``GripperBoxModel``,
 graspnetAPI's by default) hit the scene: any object mesh (``MeshCollisionChecker``) or the
@@ -82,6 +86,9 @@ SUCCESS_PERCENTS = (10, 30, 50, 100)
 
 AP_TOP_K = 50
 """graspnetAPI ranks this many grasps per scene for AP."""
+
+AP_MAX_PER_OBJECT = 10
+"""graspnetAPI ranks at most this many grasps per object for AP."""
 
 RULE_TRANSLATION = 0.025
 """GPNet's rule: label and prediction centres at most this far apart [m]."""
@@ -209,6 +216,9 @@ class GraspEvalConfig:
       rule_translation, rule_rotation_rad: GPNet's matching thresholds (inclusive).
       centre: the point the rule compares.
       ap_top_k: K of graspnetAPI's AP.
+      ap_max_per_object: graspnetAPI ranks at most this many grasps per object (each grasp
+        belongs to the object with the surface point nearest its grasp point t) before taking
+        the scene's top K; None = no cap.
       ap_frictions: the mu of AP, ascending (graspnetAPI's 0.2..1.2).
       box_model: gripper boxes for collisions.
       collision_source: what the boxes are tested against.
@@ -226,6 +236,7 @@ class GraspEvalConfig:
     rule_rotation_rad: float = RULE_ROTATION_RAD
     centre: CentreConvention = CentreConvention.CLOSING_CENTRE
     ap_top_k: int = AP_TOP_K
+    ap_max_per_object: int | None = AP_MAX_PER_OBJECT
     ap_frictions: tuple[float, ...] = GRASPNET_FRICTION_GRID
     box_model: GripperBoxModel = GRASPNET_BOX_MODEL
     collision_source: CollisionSource = CollisionSource.AUTO
@@ -255,6 +266,11 @@ class GraspEvalConfig:
         if not (isinstance(self.ap_top_k, (int, np.integer)) and self.ap_top_k >= 1):
             raise InvalidParameterError(
                 f"GraspEvalConfig.ap_top_k must be an integer >= 1, got {self.ap_top_k!r}"
+            )
+        cap = self.ap_max_per_object
+        if cap is not None and not (isinstance(cap, (int, np.integer)) and cap >= 1):
+            raise InvalidParameterError(
+                f"GraspEvalConfig.ap_max_per_object must be an integer >= 1 or None, got {cap!r}"
             )
         mus = tuple(float(m) for m in self.ap_frictions)
         if (
@@ -463,6 +479,42 @@ def graspnet_scores_in_scene(
     return score, owner
 
 
+def nearest_objects(
+    points: np.ndarray, objects: Sequence[SceneObject], spacing: float = 0.002
+) -> np.ndarray:
+    """(P,) index of the object whose surface is nearest each point (graspnetAPI's grasp
+    assignment), from its vertices plus area samples every ``spacing`` [m] (at most 20000)."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if not objects:
+        return np.full(len(p), NO_OBJECT, dtype=np.int64)
+    clouds, owner = [], []
+    for j, obj in enumerate(objects):
+        q = MeshQuery(obj.mesh_in_scene())
+        count = int(min(20_000, math.ceil(q.area / spacing**2)))
+        samples, _, _ = q.sample_surface(count, np.random.default_rng(j))
+        cloud = np.concatenate([q.vertices, samples])
+        clouds.append(cloud)
+        owner.append(np.full(len(cloud), j, dtype=np.int64))
+    if len(p) == 0:
+        return np.zeros(0, dtype=np.int64)
+    _, idx = cKDTree(np.concatenate(clouds)).query(p)
+    return np.concatenate(owner)[idx]
+
+
+def ap_candidates(
+    ranked_owner: np.ndarray, top_k: int = AP_TOP_K, max_per_object: int | None = None
+) -> np.ndarray:
+    """Indices (into a best-first ranking) of the grasps graspnetAPI's AP ranks: at most
+    ``max_per_object`` per owner, then the first ``top_k``."""
+    o = np.asarray(ranked_owner, dtype=np.int64)
+    keep = np.ones(len(o), dtype=bool)
+    if max_per_object is not None:
+        for j in np.unique(o):
+            idx = np.flatnonzero(o == j)
+            keep[idx[max_per_object:]] = False
+    return np.flatnonzero(keep)[:top_k]
+
+
 def force_closure_ap(
     ranked_graspnet_scores: np.ndarray,
     ranked_collision: np.ndarray,
@@ -561,9 +613,10 @@ class PerGraspResults:
       collision: (N,) bool, or None when not computed.
       rule_matched: (N,) bool, or None without labels.
       sim_success: (N,) bool, or None without trials.
-      graspnet_score: (N,) smallest force-closure mu for the top ``ap_top_k``, NaN below
-        them, or None without meshes.
-      owner: (N,) object index the jaws close on (-1 none) for the top ``ap_top_k``, or None.
+      graspnet_score: (N,) smallest force-closure mu of the grasps AP ranks, NaN for the
+        others, or None without meshes.
+      owner: (N,) object index the jaws close on (-1 none) for the grasps AP ranks, or None.
+      ap_ranked: indices (into ``grasps``) of the grasps AP ranks, best first, or None.
     """
 
     grasps: GraspSet
@@ -573,6 +626,7 @@ class PerGraspResults:
     sim_success: np.ndarray | None = None
     graspnet_score: np.ndarray | None = None
     owner: np.ndarray | None = None
+    ap_ranked: np.ndarray | None = None
 
 
 def _nan_to_none(x: float | None) -> float | None:
@@ -599,7 +653,7 @@ class GraspEvalReport:
       sim_success_at, rule_success_at, coverage_at, collision_rate_at: {k: share} at k%.
       collision_rate: share of all kept grasps that collide (= collision_rate_at[100]).
       ap: mean over mu of ``ap_by_friction``; ap_by_friction: {mu: AP_mu}.
-      ap_top_k: K of the AP.
+      ap_top_k: K of the AP; ap_max_per_object: its per-object cap (None = none).
       unavailable: {metric: why it was not computed}.
       per_grasp: the per-grasp outcomes (not in ``to_json`` unless asked).
     """
@@ -618,6 +672,7 @@ class GraspEvalReport:
     ap: float | None
     ap_by_friction: dict[float, float] | None
     ap_top_k: int
+    ap_max_per_object: int | None
     unavailable: dict[str, str]
     per_grasp: PerGraspResults | None = dataclasses.field(default=None, repr=False)
 
@@ -663,6 +718,7 @@ class GraspEvalReport:
             if self.ap_by_friction is None
             else {f"{m:g}": v for m, v in self.ap_by_friction.items()},
             "ap_top_k": self.ap_top_k,
+            "ap_max_per_object": self.ap_max_per_object,
             "unavailable": dict(self.unavailable),
         }
         if include_per_grasp and self.per_grasp is not None:
@@ -703,8 +759,9 @@ class GraspEvalReport:
         if self.ap is None:
             lines.append(f"force-closure AP: n/a ({self.unavailable.get('ap', 'not computed')})")
         else:
+            cap = "" if self.ap_max_per_object is None else f", <= {self.ap_max_per_object}/object"
             lines.append(
-                f"force-closure AP (top {self.ap_top_k}): {100 * self.ap:.1f} "
+                f"force-closure AP (top {self.ap_top_k}{cap}): {100 * self.ap:.1f} "
                 f"(AP0.4 {100 * (self.ap_04 or 0):.1f}, AP0.8 {100 * (self.ap_08 or 0):.1f})"
             )
         if self.collision_rate is None:
@@ -817,14 +874,18 @@ def evaluate_grasp_set(
     elif collision is None:
         unavailable["ap"] = "AP needs the collision test: " + unavailable["collision"]
     else:
-        top = min(n, cfg.ap_top_k)
+        near = nearest_objects(ranked.translations, scene.objects)
+        cand = ap_candidates(near, cfg.ap_top_k, cfg.ap_max_per_object)
         s_top, owner = graspnet_scores_in_scene(
-            ranked[:top], scene.objects, cfg.quality, cfg.ap_frictions
+            ranked[cand], scene.objects, cfg.quality, cfg.ap_frictions
         )
-        ap_by = force_closure_ap(s_top, collision[:top], cfg.ap_frictions, cfg.ap_top_k)
+        ap_by = force_closure_ap(s_top, collision[cand], cfg.ap_frictions, cfg.ap_top_k)
         ap = float(np.mean(list(ap_by.values())))
-        pg["graspnet_score"] = np.concatenate([s_top, np.full(n - top, np.nan)])
-        pg["owner"] = np.concatenate([owner, np.full(n - top, NO_OBJECT)])
+        pg["graspnet_score"] = np.full(n, np.nan)
+        pg["graspnet_score"][cand] = s_top
+        pg["owner"] = np.full(n, NO_OBJECT, dtype=np.int64)
+        pg["owner"][cand] = owner
+        pg["ap_ranked"] = cand
 
     return GraspEvalReport(
         frame=scene.frame,
@@ -841,6 +902,7 @@ def evaluate_grasp_set(
         ap=ap,
         ap_by_friction=ap_by,
         ap_top_k=cfg.ap_top_k,
+        ap_max_per_object=cfg.ap_max_per_object,
         unavailable=unavailable,
         per_grasp=PerGraspResults(ranked, kept, **pg),
     )

@@ -195,17 +195,30 @@ def test_force_closure_ap_by_hand():
 
 def test_ap_of_antipodal_labels_is_high_and_of_empty_air_zero(scene, labels):
     top = labels.top_k(50)
-    r = evaluate_grasp_set(top, scene, NO_NMS)
+    uncapped = dataclasses.replace(NO_NMS, ap_max_per_object=None)
+    r = evaluate_grasp_set(top, scene, uncapped)
     assert r.ap > 0.8 and r.ap_08 > 0.9 and r.ap_04 <= r.ap_08
     assert r.collision_rate == 0.0
     air = dataclasses.replace(top, translations=top.translations + [0.0, 0.0, 0.5])
-    ra = evaluate_grasp_set(air, scene, NO_NMS)
+    ra = evaluate_grasp_set(air, scene, uncapped)
     assert ra.ap == 0.0 and ra.collision_rate == 0.0
     assert np.all(ra.per_grasp.owner == NO_OBJECT)
     # The same good grasps with the table raised through them collide, so AP drops to 0.
     raised = dataclasses.replace(scene, plane_z=0.2)
-    rr = evaluate_grasp_set(top, raised, NO_NMS)
+    rr = evaluate_grasp_set(top, raised, uncapped)
     assert rr.collision_rate == 1.0 and rr.ap == 0.0
+
+
+def test_ap_ranks_at_most_ten_grasps_per_object(scene, labels):
+    # graspnetAPI's cap: one object contributes its best 10, so even perfect grasps score
+    # at most mean_k min(k, 10) / k over k = 1..50.
+    top = labels.top_k(50)
+    r = evaluate_grasp_set(top, scene, NO_NMS)
+    k = np.arange(1, 51)
+    bound = float(np.mean(np.minimum(k, 10) / k))
+    assert r.ap_08 == pytest.approx(bound)
+    assert r.per_grasp.ap_ranked.tolist() == list(range(10))
+    assert r.to_json()["ap_max_per_object"] == 10
 
 
 def test_contacts_on_two_objects_are_no_grasp():

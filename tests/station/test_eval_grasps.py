@@ -24,7 +24,7 @@ TEXT = (
     "{clutter: {settle_time: 0.3}, simulation_duration: 0.3, "
     "objects: [{category: cuboid}, {category: soda_can}]}"
 )
-NO_NMS = GraspEvalConfig(apply_nms=False)
+NO_NMS = GraspEvalConfig(apply_nms=False, ap_max_per_object=None)
 
 
 @pytest.fixture(scope="module")
