@@ -687,15 +687,20 @@ class GraspEvalReport:
             f"AP was computed at mu in {sorted(self.ap_by_friction)}, not {mu}"
         )
 
+    def _ap_if_computed(self, mu: float) -> float | None:
+        if self.ap_by_friction is None or not any(abs(m - mu) < 1e-9 for m in self.ap_by_friction):
+            return None
+        return self.ap_at(mu)
+
     @property
     def ap_04(self) -> float | None:
-        """AP at mu = 0.4."""
-        return self.ap_at(0.4)
+        """AP at mu = 0.4 (None when AP was not computed at 0.4)."""
+        return self._ap_if_computed(0.4)
 
     @property
     def ap_08(self) -> float | None:
-        """AP at mu = 0.8."""
-        return self.ap_at(0.8)
+        """AP at mu = 0.8 (None when AP was not computed at 0.8)."""
+        return self._ap_if_computed(0.8)
 
     def to_json(self, include_per_grasp: bool = False) -> dict[str, Any]:
         """A JSON-ready dict (NaN becomes null; percent and friction keys become strings)."""
@@ -712,8 +717,8 @@ class GraspEvalReport:
             "collision_rate": _nan_to_none(self.collision_rate),
             "collision_rate_at": _pct_json(self.collision_rate_at),
             "ap": _nan_to_none(self.ap),
-            "ap_0.4": _nan_to_none(self.ap_04) if self.ap_by_friction else None,
-            "ap_0.8": _nan_to_none(self.ap_08) if self.ap_by_friction else None,
+            "ap_0.4": _nan_to_none(self.ap_04),
+            "ap_0.8": _nan_to_none(self.ap_08),
             "ap_by_friction": None
             if self.ap_by_friction is None
             else {f"{m:g}": v for m, v in self.ap_by_friction.items()},
@@ -760,10 +765,13 @@ class GraspEvalReport:
             lines.append(f"force-closure AP: n/a ({self.unavailable.get('ap', 'not computed')})")
         else:
             cap = "" if self.ap_max_per_object is None else f", <= {self.ap_max_per_object}/object"
-            lines.append(
-                f"force-closure AP (top {self.ap_top_k}{cap}): {100 * self.ap:.1f} "
-                f"(AP0.4 {100 * (self.ap_04 or 0):.1f}, AP0.8 {100 * (self.ap_08 or 0):.1f})"
-            )
+            parts = [
+                f"AP{mu:g} {100 * v:.1f}"
+                for mu, v in (self.ap_by_friction or {}).items()
+                if min(abs(mu - 0.4), abs(mu - 0.8)) < 1e-9
+            ]
+            extra = f" ({', '.join(parts)})" if parts else ""
+            lines.append(f"force-closure AP (top {self.ap_top_k}{cap}): {100 * self.ap:.1f}{extra}")
         if self.collision_rate is None:
             lines.append(
                 f"collision rate: n/a ({self.unavailable.get('collision', 'not computed')})"

@@ -305,3 +305,53 @@ def test_config_errors_say_what_is_valid():
         GraspEvalConfig(ap_frictions=(0.4, 0.2))
     with pytest.raises(InvalidParameterError, match="CentreConvention"):
         GraspEvalConfig(centre="t")
+
+
+def _naive_rule(pred: GraspSet, lab: GraspSet, t_thr: float, r_thr: float):
+    """O(P L) reference of GPNet's rule on closing centres, modulo the jaw swap."""
+    cp = pred.translations + pred.depths[:, None] * pred.approaches
+    cl = lab.translations + lab.depths[:, None] * lab.approaches
+    match = np.zeros((len(pred), len(lab)), dtype=bool)
+    for i in range(len(pred)):
+        for j in range(len(lab)):
+            angles = [
+                np.linalg.norm(Rotation.from_matrix(pred.rotations[i].T @ R).as_rotvec())
+                for R in (lab.rotations[j], lab.rotations[j] @ FLIP)
+            ]
+            match[i, j] = np.linalg.norm(cp[i] - cl[j]) <= t_thr and min(angles) <= r_thr
+    return match
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_rule_match_equals_brute_force_and_is_frame_invariant(seed):
+    rng = np.random.default_rng(seed)
+    n_lab, n_pred = 40, 60
+    lab = GraspSet.from_matrices(_random_poses(n_lab, rng, 0.05), 0.05, frame="world")
+    # Predictions: noisy copies of labels (some match, some do not) plus random ones.
+    src = rng.integers(0, n_lab, n_pred)
+    X = lab.as_matrices()[src]
+    noise = Rotation.from_rotvec(rng.normal(0, 0.35, (n_pred, 3))).as_matrix()
+    X[:, :3, :3] = X[:, :3, :3] @ noise
+    X[:, :3, 3] += rng.normal(0, 0.015, (n_pred, 3))
+    flip = rng.random(n_pred) < 0.5
+    X[flip, :3, :3] = X[flip, :3, :3] @ FLIP
+    pred = GraspSet.from_matrices(X, 0.05, frame="world", depths=rng.uniform(0, 0.04, n_pred))
+    want = _naive_rule(pred, lab, 0.025, math.radians(30))
+    assert 0 < want.any(axis=1).sum() < n_pred  # the case has both outcomes
+    got = rule_match(pred, lab)
+    np.testing.assert_array_equal(got.prediction_matched, want.any(axis=1))
+    first = np.where(want.any(axis=0), want.argmax(axis=0), n_pred)
+    np.testing.assert_array_equal(got.first_match, first)
+    # Moving both sets by one rigid transform changes nothing.
+    T = np.eye(4)
+    T[:3, :3] = Rotation.random(random_state=seed).as_matrix()
+    T[:3, 3] = rng.normal(size=3)
+    moved = rule_match(pred.transformed(T, "other"), lab.transformed(T, "other"))
+    np.testing.assert_array_equal(moved.prediction_matched, got.prediction_matched)
+
+
+def _random_poses(n: int, rng: np.random.Generator, spread: float) -> np.ndarray:
+    X = np.tile(np.eye(4), (n, 1, 1))
+    X[:, :3, :3] = Rotation.random(n, random_state=int(rng.integers(1 << 30))).as_matrix()
+    X[:, :3, 3] = rng.uniform(-spread, spread, (n, 3))
+    return X
