@@ -70,6 +70,7 @@ from station.eval_grasps import (  # noqa: E402
     default_trial_fn,
     evaluate_scene_grasps,
     scene_from_dataset,
+    scene_from_objects,
     scene_from_scenario,
 )
 
@@ -78,5 +79,6 @@ __all__ += [
     "default_trial_fn",
     "evaluate_scene_grasps",
     "scene_from_dataset",
+    "scene_from_objects",
     "scene_from_scenario",
 ]

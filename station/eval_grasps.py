@@ -239,6 +239,32 @@ def scene_from_scenario(
     )
 
 
+def scene_from_objects(
+    placed: Sequence[tuple[ObjectGeometry, Any]],
+    *,
+    gripper: GripperSpec | None = None,
+    seed: int = 0,
+    label_config: AntipodalSamplerConfig | None = None,
+) -> StationEvalScene:
+    """A scene of objects at given poses, no simulation (e.g. one singulated object).
+
+    Args:
+      placed: (geometry, X_WO) pairs; X_WO a 4x4 array or RigidTransform, resting on the
+        table z = 0 for the support-plane checks to mean something.
+      gripper: the labels' gripper (default Robotiq 2F-85).
+      seed: seeds the labels.
+    """
+    objects = []
+    for i, (geometry, X) in enumerate(placed):
+        M = X.GetAsMatrix4() if hasattr(X, "GetAsMatrix4") else np.asarray(X, dtype=float)
+        objects.append(EvalObject(geometry.name, i, geometry.surface_mesh(), M, geometry))
+    spec = gripper or robotiq_2f85()
+    labels = label_objects(objects, spec, np.random.default_rng([seed, 1]), label_config)
+    return StationEvalScene(
+        tuple(objects), labels, spec, int(seed), f"{len(objects)} placed objects, seed {seed}"
+    )
+
+
 # --------------------------------------------------------------------------- dataset scenes
 
 
@@ -476,5 +502,6 @@ __all__ = [
     "label_objects",
     "open_dataset",
     "scene_from_dataset",
+    "scene_from_objects",
     "scene_from_scenario",
 ]

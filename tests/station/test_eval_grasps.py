@@ -103,6 +103,25 @@ def test_default_trials_call_run_grasp_trials_per_object(scene, monkeypatch):
     assert "does not take the call" in r2.unavailable["sim"]
 
 
+def test_singulated_object_without_simulation():
+    from station.object_library import make_object
+
+    mug = make_object("mug", "mug_0", np.random.default_rng(2))
+    X = np.eye(4)
+    X[:3, 3] = [0.5, 0.1, 0.0]
+    s = eg.scene_from_objects([(mug, X)], seed=3)
+    assert len(s.objects) == 1 and len(s.labels) > 20 and np.all(s.labels.object_ids == 0)
+    r = eg.evaluate_scene_grasps(s.labels, s, NO_NMS, run_sim=False)
+    assert r.rule_success_at[100] == 1.0 and r.ap > 0.5
+    # Labels are above the table and near the mug.
+    c = s.labels.translations + s.labels.depths[:, None] * s.labels.approaches
+    assert np.all(c[:, 2] > 0) and np.all(np.linalg.norm(c[:, :2] - [0.5, 0.1], axis=1) < 0.1)
+    # Grasps of the wrong object (shifted 10 cm) miss the labels and the mug.
+    off = dataclasses.replace(s.labels, translations=s.labels.translations + [0.0, 0.1, 0.0])
+    r_off = eg.evaluate_scene_grasps(off, s, NO_NMS, run_sim=False)
+    assert r_off.rule_success_at[100] == 0.0 and r_off.ap == 0.0
+
+
 # ----------------------------------------------------------------------------- dataset
 
 
