@@ -37,7 +37,11 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p = targets.add_parser(
         "grasps",
         help="score a graspnetAPI .npy grasp file on a scenario or dataset scene",
-        description=(__doc__ or "").split("\n\n")[0],
+        description=(
+            "Score graspnetAPI grasps on a settled scenario or a dataset scene: simulated "
+            "success@k%, GPNet rule success and coverage@k%, graspnetAPI force-closure AP "
+            "(AP0.4, AP0.8) and the collision rate (definitions: perception/grasp_eval.py)."
+        ),
     )
     p.add_argument("--grasps", type=Path, required=True, help="graspnetAPI (N, 17) .npy file")
     p.add_argument(

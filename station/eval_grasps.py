@@ -122,8 +122,8 @@ def label_objects(
     """Antipodal labels of every object, sampled on its mesh posed in W.
 
     Sampling on the posed mesh lets the sampler drop grasps through the table (its support
-    plane is z = ``plane_z`` of W); ``drop_scene_collisions`` also drops labels whose gripper
-    boxes hit another object.
+    plane is z = ``plane_z`` of W); ``drop_scene_collisions`` then drops labels whose gripper
+    boxes hit any object or the table by the evaluator's test (``scene_collisions``).
     """
     base = config or AntipodalSamplerConfig()
     cfg = dataclasses.replace(base, plane_z=plane_z, check_support_plane=True)
@@ -137,21 +137,16 @@ def label_objects(
             )
         )
     labels = GraspSet.concatenate(sets, frame=WORLD)
-    if drop_scene_collisions and len(objects) > 1 and len(labels):
-        keep = np.ones(len(labels), dtype=bool)
-        for o in objects:
-            others = [p for p in objects if p is not o]
-            mine = np.flatnonzero(labels.object_ids == o.object_id)
-            if len(mine) == 0:
-                continue
-            scene = EvalScene(
-                WORLD,
-                tuple(SceneObject(p.name, p.mesh, p.X_WO, p.object_id) for p in others),
-                plane_z=None,
-            )
-            hit, _ = scene_collisions(labels[mine], scene, GraspEvalConfig(box_model=cfg.box_model))
-            keep[mine[hit]] = False
-        labels = labels[keep]
+    if drop_scene_collisions and len(labels):
+        # The evaluator's own test (every object and the table), so labels never count as
+        # collisions when scored against themselves.
+        scene = EvalScene(
+            WORLD,
+            tuple(SceneObject(p.name, p.mesh, p.X_WO, p.object_id) for p in objects),
+            plane_z=plane_z,
+        )
+        hit, _ = scene_collisions(labels, scene, GraspEvalConfig(box_model=cfg.box_model))
+        labels = labels[~hit]
     return labels
 
 

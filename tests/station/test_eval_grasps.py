@@ -38,7 +38,7 @@ def scene() -> eg.StationEvalScene:
 def test_settled_scenario_labels_score_themselves_perfectly(scene):
     r = eg.evaluate_scene_grasps(scene.labels, scene, NO_NMS)
     assert r.rule_success_at[100] == 1.0 and r.coverage_at[100] == 1.0
-    assert r.ap > 0.8 and r.collision_rate < 0.05
+    assert r.ap > 0.8 and r.collision_rate == 0.0
     assert r.sim_success_at is None and "grasp_trial" in r.unavailable["sim"]
     # Labels live on the objects' posed meshes, above the table.
     for o in scene.objects:
