@@ -49,6 +49,18 @@ def test_settled_scenario_labels_score_themselves_perfectly(scene):
         )
 
 
+def test_scenario_scene_is_the_scene_job_episode(tmp_path, scene):
+    from station.scene_job import run_scene
+
+    scenario = load_scenario(scenario_text=TEXT)
+    result = run_scene(scenario, tmp_path, replay=False, show_progress=False)
+    for o in scene.objects:
+        X = result.report.poses[o.name].GetAsMatrix4()
+        np.testing.assert_allclose(o.X_WO, X, atol=1e-9)
+    cam = json.loads((tmp_path / "scene_camera_camera.json").read_text())
+    np.testing.assert_allclose(scene.camera.X_WC, cam["X_WC"], atol=1e-12)
+
+
 def test_injected_trials_see_the_kept_world_grasps(scene):
     seen: list[GraspSet] = []
 
