@@ -66,6 +66,7 @@ from perception.grasp_nms import nms_indices, symmetric_rotation_distance
 from perception.grasp_quality import (
     GRASPNET_FRICTION_GRID,
     NO_FORCE_CLOSURE,
+    GraspContacts,
     GraspQualityConfig,
     closing_centres,
     evaluate_grasps,
@@ -389,6 +390,14 @@ def rule_match(
             f"predictions are in frame {predictions.frame!r} but the labels in "
             f"{labels.frame!r}; transform one into the other's frame first"
         )
+    if not (math.isfinite(translation_threshold) and translation_threshold >= 0):
+        raise InvalidParameterError(
+            f"translation_threshold must be a length >= 0 [m], got {translation_threshold}"
+        )
+    if not 0 <= rotation_threshold_rad <= math.pi:
+        raise InvalidParameterError(
+            f"rotation_threshold_rad must lie in [0, pi], got {rotation_threshold_rad}"
+        )
     p, n_lab = len(predictions), len(labels)
     matched = np.zeros(p, dtype=bool)
     first = np.full(n_lab, p, dtype=np.int64)
@@ -397,7 +406,7 @@ def rule_match(
     cp = grasp_centres(predictions, centre)
     cl = grasp_centres(labels, centre)
     tree = cKDTree(cl)
-    # angle <= thr  <=>  arccos(...) <= thr; compare in angle space with a hair of slack.
+    # Inclusive thresholds; a hair of slack so an exact 30 degrees survives round-off.
     for s in range(0, p, block):
         near = tree.query_ball_point(cp[s : s + block], r=translation_threshold)
         counts = np.fromiter((len(x) for x in near), dtype=np.int64, count=len(near))
@@ -417,7 +426,7 @@ def rule_match(
 
 def assign_grasps_to_objects(
     grasps: GraspSet, objects: Sequence[SceneObject]
-) -> tuple[np.ndarray, list[Any]]:
+) -> tuple[np.ndarray, list[GraspContacts]]:
     """Which object each grasp's jaws close on, and the per-object contacts.
 
     A grasp is assigned to object j when its jaws (closed along the line through
