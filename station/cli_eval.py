@@ -104,6 +104,8 @@ def cmd_eval_grasps(args: argparse.Namespace) -> int:
         raise StationError("give either --scenario-... or --dataset DIR --scene I, not both")
     if (args.dataset is None) != (args.scene is None):
         raise StationError("--dataset DIR and --scene I go together")
+    if args.dataset is not None and args.png is not None:
+        raise StationError("--png needs a rendered camera view; dataset scenes have none yet")
     if not args.grasps.is_file():
         raise StationError(f"grasp file {str(args.grasps)!r} does not exist")
     if args.max_grasps is not None and args.max_grasps < 1:

@@ -219,6 +219,7 @@ def test_cli_scores_a_camera_frame_npy(tmp_path, scene, capsys):
         (["--grasps", "missing.npy", "--scenario-text", "{}"], "does not exist"),
         (["--grasps", "G", "--dataset", "D", "--scene", "0", "--scenario-text", "{}"], "not both"),
         (["--grasps", "G", "--dataset", "D"], "go together"),
+        (["--grasps", "G", "--dataset", "D", "--scene", "0", "--png", "p.png"], "--png"),
         (["--grasps", "G", "--dataset", "D", "--scene", "0"], "scene_dataset"),
         (["--grasps", "BAD"], "(N, 17)"),
     ],
