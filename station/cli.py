@@ -123,6 +123,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", type=Path, default=None, help="also write the JSON here")
     bench.add_argument("--quick", action="store_true", help="short runs (smoke test)")
     bench.set_defaults(func=_cmd_bench)
+
+    from station.cli_eval import register as register_eval
+
+    register_eval(sub)
     return parser
 
 

@@ -18,13 +18,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from perception.errors import PerceptionError
 from station.errors import StationError
 
 EXIT_BAD_INPUT = 2
@@ -149,27 +147,3 @@ def cmd_eval_grasps(args: argparse.Namespace) -> int:
         write_png(args.png, evaluation_picture(scene.camera, report))
         print(f"picture: {args.png}")
     return 0
-
-
-class _Parser(argparse.ArgumentParser):
-    """One-line argparse errors with exit code 2, as ``station.cli`` does."""
-
-    def error(self, message: str) -> None:  # noqa: D401
-        sys.stderr.write(f"pickstation: error: {message} (see '{self.prog} --help')\n")
-        sys.exit(EXIT_BAD_INPUT)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Standalone entry point with ``station.cli.main``'s error handling."""
-    parser = _Parser(prog="pickstation")
-    register(parser.add_subparsers(dest="command", required=True, parser_class=_Parser))
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except (StationError, PerceptionError) as e:
-        sys.stderr.write(f"pickstation: error: {e}\n")
-        return EXIT_BAD_INPUT
-
-
-if __name__ == "__main__":
-    sys.exit(main())

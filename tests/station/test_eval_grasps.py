@@ -17,7 +17,8 @@ import trimesh
 from perception.grasp_eval import GraspEvalConfig
 from perception.grasp_set import GraspSet
 from station import eval_grasps as eg
-from station.cli_eval import main, register
+from station.cli import main
+from station.cli_eval import register
 from station.scenario import load_scenario
 
 TEXT = (
