@@ -88,3 +88,28 @@ __all__ = [
     "support_plane_collision",
     "symmetric_rotation_distance",
 ]
+
+# The scene dataset format and its reader.
+from perception.scene_dataset import (  # noqa: E402
+    FORMAT_VERSION as SCENE_DATASET_FORMAT_VERSION,
+)
+from perception.scene_dataset import (  # noqa: E402
+    DatasetFormatError,
+    ObjectRecord,
+    ObjectSample,
+    SceneDataset,
+    SceneRecord,
+    ViewRecord,
+    depth_to_points,
+)
+
+__all__ += [
+    "SCENE_DATASET_FORMAT_VERSION",
+    "DatasetFormatError",
+    "ObjectRecord",
+    "ObjectSample",
+    "SceneDataset",
+    "SceneRecord",
+    "ViewRecord",
+    "depth_to_points",
+]

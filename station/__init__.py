@@ -63,3 +63,33 @@ __all__ = [
     "sample_drop_poses",
     "settle",
 ]
+
+# Data generation (grasp data engine) and the batch runner.
+from station.batch_runner import BatchError, BatchResult, TaskResult, run_batch  # noqa: E402
+from station.datagen import (  # noqa: E402
+    DatagenConfig,
+    DatagenError,
+    DatagenSummary,
+    SceneOutcome,
+    generate_dataset,
+    generate_scene,
+    load_datagen_config,
+)
+from station.scene_labels import LabelConfig  # noqa: E402
+from station.scene_views import ViewSampling  # noqa: E402
+
+__all__ += [
+    "BatchError",
+    "BatchResult",
+    "DatagenConfig",
+    "DatagenError",
+    "DatagenSummary",
+    "LabelConfig",
+    "SceneOutcome",
+    "TaskResult",
+    "ViewSampling",
+    "generate_dataset",
+    "generate_scene",
+    "load_datagen_config",
+    "run_batch",
+]

@@ -1,0 +1,130 @@
+"""Grasp labels of a settled clutter scene: antipodal labels per object, moved into the world
+and filtered against the rest of the scene.
+
+Per object (frames: O the object, W the world, z up, table top z = 0; units m):
+  1. sample antipodal labels on the object's surface mesh in O (``perception``'s sampler;
+     the support-plane test is off there because a settled object need not rest on its
+     mesh's z = 0);
+  2. move them to W with the settled pose X_WO;
+  3. drop those whose gripper boxes reach below the table (z = 0 of W) or collide with
+     another object's mesh (``perception.MeshCollisionChecker`` per other object, in W);
+  4. keep at most ``per_object`` of the survivors (a uniform random subset, best first).
+"""
+
+import dataclasses
+
+import numpy as np
+import trimesh
+
+from perception.antipodal import AntipodalSamplerConfig, sample_antipodal_grasps
+from perception.grasp_set import GraspSet
+from perception.gripper import GripperSpec
+from perception.gripper_geometry import (
+    GRASPNET_BOX_MODEL,
+    GripperBoxModel,
+    MeshCollisionChecker,
+    support_plane_collision,
+)
+from station.errors import ScenarioError
+
+BOX_MODELS = ("spec", "graspnet")
+TABLE_Z = 0.0
+
+
+@dataclasses.dataclass
+class LabelConfig:
+    """Antipodal label sampling per object (SI units).
+
+    per_object: most labels kept per object after filtering; friction: mu of the antipodal
+    test and of the force-closure check; num_contact_samples: first contacts drawn per
+    object; num_rotations: approach angles about each contact axis; depths: grasp depths
+    [m]; box_model: gripper boxes for every collision test, ``spec`` (the station gripper's
+    fingers and housing) or ``graspnet`` (graspnetAPI's evaluator boxes);
+    collision_spacing: surface sample spacing of the mesh collision tests [m].
+    """
+
+    per_object: int = 64
+    friction: float = 0.5
+    num_contact_samples: int = 200
+    num_rotations: int = 8
+    depths: list[float] = dataclasses.field(default_factory=lambda: [0.01, 0.02, 0.03])
+    box_model: str = "spec"
+    collision_spacing: float = 0.003
+
+
+def box_model_of(cfg: LabelConfig, spec: GripperSpec) -> GripperBoxModel:
+    """The gripper box model named by ``cfg.box_model``."""
+    if cfg.box_model == "spec":
+        return GripperBoxModel.from_spec(spec)
+    if cfg.box_model == "graspnet":
+        return GRASPNET_BOX_MODEL
+    raise ScenarioError(
+        f"labels.box_model {cfg.box_model!r} is not known; valid: {', '.join(BOX_MODELS)}"
+    )
+
+
+@dataclasses.dataclass
+class ObjectLabels:
+    """Labels of one object in W and the counts behind them."""
+
+    grasps: GraspSet
+    sampled: int
+    dropped_table: int
+    dropped_objects: int
+
+
+def world_mesh(mesh: trimesh.Trimesh, X_WO: np.ndarray) -> trimesh.Trimesh:
+    """A copy of an object-frame mesh posed in W."""
+    m = mesh.copy()
+    m.apply_transform(np.asarray(X_WO, dtype=float))
+    return m
+
+
+def scene_collision_free(
+    grasps_W: GraspSet,
+    obstacles_W: list[MeshCollisionChecker],
+    model: GripperBoxModel,
+    table_z: float = TABLE_Z,
+) -> tuple[np.ndarray, int, int]:
+    """(N,) bool: the gripper clears the table plane and every obstacle; and the numbers
+    dropped for the table and for the obstacles."""
+    on_table = support_plane_collision(grasps_W, model, table_z)
+    ok = ~on_table
+    todo = np.flatnonzero(ok)
+    for checker in obstacles_W:
+        if len(todo) == 0:
+            break
+        hit = checker.collides(grasps_W[todo], model)
+        ok[todo[hit]] = False
+        todo = todo[~hit]
+    return ok, int(on_table.sum()), int((~on_table).sum() - ok.sum())
+
+
+def label_object(
+    mesh_O: trimesh.Trimesh,
+    X_WO: np.ndarray,
+    object_id: int,
+    obstacles_W: list[MeshCollisionChecker],
+    spec: GripperSpec,
+    cfg: LabelConfig,
+    rng: np.random.Generator,
+) -> ObjectLabels:
+    """Labels of one object in W (see the module docstring); ``rng`` is the only
+    randomness."""
+    model = box_model_of(cfg, spec)
+    sampler = AntipodalSamplerConfig(
+        friction=cfg.friction,
+        num_contact_samples=cfg.num_contact_samples,
+        num_rotations=cfg.num_rotations,
+        depths=tuple(float(d) for d in cfg.depths),
+        box_model=model,
+        check_support_plane=False,
+        collision_spacing=cfg.collision_spacing,
+    )
+    grasps_O = sample_antipodal_grasps(mesh_O, spec, rng, sampler, object_id=object_id)
+    grasps_W = grasps_O.transformed(X_WO, "world")
+    ok, table, objects = scene_collision_free(grasps_W, obstacles_W, model)
+    kept = np.flatnonzero(ok)
+    if len(kept) > cfg.per_object:
+        kept = np.sort(rng.choice(kept, size=cfg.per_object, replace=False))
+    return ObjectLabels(grasps_W[kept], len(grasps_W), table, objects)
