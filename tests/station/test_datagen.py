@@ -86,6 +86,7 @@ def test_round_trip_write_read(dataset):
         labels = ds.labels_world(i)
         assert labels.frame == "world" and len(labels) == rec.num_labels
         assert sorted(set(labels.object_ids.tolist())) <= [0, 1]
+        assert np.all(labels.scores > 0)  # force closure (Ferrari-Canny epsilon > 0)
         # The stored objects are the scenario's: same meshes, same names.
         scenario = scene_scenario(_tiny(), i)
         assert scenario.random_seed == rec.meta["scenario_seed"]
