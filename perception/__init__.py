@@ -135,3 +135,28 @@ __all__ += [
     "success_at_k",
     "top_count",
 ]
+
+# The scene dataset format and its reader.
+from perception.scene_dataset import (  # noqa: E402
+    FORMAT_VERSION as SCENE_DATASET_FORMAT_VERSION,
+)
+from perception.scene_dataset import (  # noqa: E402
+    DatasetFormatError,
+    ObjectRecord,
+    ObjectSample,
+    SceneDataset,
+    SceneRecord,
+    ViewRecord,
+    depth_to_points,
+)
+
+__all__ += [
+    "SCENE_DATASET_FORMAT_VERSION",
+    "DatasetFormatError",
+    "ObjectRecord",
+    "ObjectSample",
+    "SceneDataset",
+    "SceneRecord",
+    "ViewRecord",
+    "depth_to_points",
+]
