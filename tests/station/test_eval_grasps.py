@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib.util
 import json
 import sys
 import types
@@ -221,13 +220,10 @@ def test_cli_scores_a_camera_frame_npy(tmp_path, scene, capsys):
         (["--grasps", "G", "--dataset", "D", "--scene", "0", "--scenario-text", "{}"], "not both"),
         (["--grasps", "G", "--dataset", "D"], "go together"),
         (["--grasps", "G", "--dataset", "D", "--scene", "0", "--png", "p.png"], "--png"),
-        (["--grasps", "G", "--dataset", "D", "--scene", "0"], "scene_dataset"),
         (["--grasps", "BAD"], "(N, 17)"),
     ],
 )
 def test_cli_bad_input_is_one_line(tmp_path, capsys, extra, message):
-    if message == "scene_dataset" and importlib.util.find_spec("perception.scene_dataset"):
-        pytest.skip("perception.scene_dataset exists now; the dataset path is tested above")
     g = tmp_path / "g.npy"
     GraspSet.empty("world").save_npy(g)
     bad = tmp_path / "bad.npy"
@@ -248,3 +244,31 @@ def test_register_plugs_into_the_main_parser():
         register(sub)
     args = parser.parse_args(["eval", "grasps", "--grasps", "g.npy", "--no-sim"])
     assert args.func.__name__ == "cmd_eval_grasps" and args.no_sim and args.frame == "world"
+
+
+def test_a_generated_dataset_scene_scores_its_own_labels(tmp_path):
+    """The real pipeline: datagen writes a scene, the reader loads it, the evaluator scores
+    the scene's labels against themselves."""
+    from perception.scene_dataset import SceneDataset
+    from station.datagen import generate_dataset, load_datagen_config
+
+    cfg = load_datagen_config(
+        text="num_scenes: 1\nobjects_per_scene: 2\nsettle_time: 1.0\nimage_size: [160, 120]\n"
+        "views: {count: 0}\nlabels: {per_object: 12, num_contact_samples: 60, num_rotations: 4,"
+        " depths: [0.02], box_model: graspnet}\nseed: 2\n"
+    )
+    summary = generate_dataset(cfg, tmp_path / "ds", workers=1, progress=False)
+    assert summary.written == 1
+    ds = SceneDataset(tmp_path / "ds")
+    scene = eg.scene_from_dataset(ds, 0)
+    labels = ds.labels_world(0)
+    assert len(labels) > 0
+    report = eg.evaluate_scene_grasps(
+        labels, scene, GraspEvalConfig(apply_nms=False), run_sim=False
+    )
+    assert report.rule_success_at[100] == 1.0 and report.coverage_at[100] == 1.0
+    far = labels.transformed(
+        np.array([[1, 0, 0, 0.5], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]]), "world"
+    )
+    miss = eg.evaluate_scene_grasps(far, scene, GraspEvalConfig(apply_nms=False), run_sim=False)
+    assert miss.rule_success_at[100] == 0.0
