@@ -1,0 +1,764 @@
+"""Simulated grasp trials in Drake, the GPNet protocol.
+
+A free-floating gripper (the station's gripper model, generated from a ``GripperSpec``) starts
+at the pre-grasp pose ``approach_distance`` back along the grasp's approach axis, moves in
+along it, closes with its force limit, lifts, then shakes. A trial succeeds when the object is
+still held between both fingers and lifted at the end.
+
+Frames and conventions: grasps follow graspnetAPI (rotation columns x = approach, y =
+closing; the jaws close on the line through t + depth * x), so the gripper's ``tcp`` frame is
+placed at ``t + depth * x`` with the grasp's rotation. World W is z up; the support plane (a
+table patch) has its top at z = 0. SI units throughout.
+
+The gripper is "free floating": its ``gripper_base`` hangs from the world through six joints
+(prismatic x, y, z along W, then revolute about the TCP's x, y, z axes, all zero at the
+pre-grasp pose) driven by SAP's implicit PD actuators, which track a smooth TCP trajectory.
+Gravity is off for the gripper model instance (a perfectly gravity-compensated arm); the
+object and the table feel gravity.
+
+Speed: ``TrialConfig.batch_size`` trials share one plant, each copy of object + gripper +
+table patch (+ obstacles) ``slot_spacing`` metres from the others, so nothing in one slot can
+touch another. Contact is local, so a batch gives the same outcomes as running the trials one
+by one (SAP's convergence check is over the whole batch, so states agree to solver tolerance,
+not bit for bit). Start-pose collisions are found before simulating, with a signed-distance
+query in a geometry-only plant, and those trials are not simulated.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from pydrake.geometry import (
+    AddRigidHydroelasticProperties,
+    Box,
+    ProximityProperties,
+    SceneGraph,
+)
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    CoulombFriction,
+    MultibodyPlant,
+    MultibodyPlantConfig,
+)
+from pydrake.multibody.tree import (
+    BodyIndex,
+    FixedOffsetFrame,
+    JointActuatorIndex,
+    ModelInstanceIndex,
+    PdControllerGains,
+    PrismaticJoint,
+    RevoluteJoint,
+    RigidBody,
+    SpatialInertia,
+    UnitInertia,
+)
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from perception.grasp_set import GraspSet
+from perception.gripper import GripperSpec
+from station.errors import ScenarioError
+from station.gripper_model import LEFT_JOINT, RIGHT_JOINT, add_gripper
+from station.object_geometry import ObjectGeometry, add_object_to_plant
+
+MOUNT_JOINTS = ("mount_x", "mount_y", "mount_z", "mount_rx", "mount_ry", "mount_rz")
+"""The free-floating gripper's six joints: TCP displacement along W x, y, z from the
+pre-grasp pose [m], then rotations about the TCP's own x, y, z axes [rad]."""
+
+CONTACT_MODELS = ("hydroelastic_with_fallback", "point")
+
+
+class TrialOutcome(enum.IntEnum):
+    """How one simulated grasp trial ended."""
+
+    SUCCESS = 0
+    """The object is held between both fingers and lifted at the end of the shake."""
+    DROPPED = 1
+    """Both fingers held the object after closing, but it fell out during lift or shake."""
+    MISSED = 2
+    """When the lift began, the fingers were not both on the object (closed on nothing, on
+    the table, or on one side only)."""
+    START_IN_COLLISION = 3
+    """At the pre-grasp pose the open gripper penetrates the object, table or an obstacle
+    (signed-distance query, before simulating)."""
+    UNSTABLE = 4
+    """The state became non-finite, a body moved implausibly fast, or the solver failed."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TrialConfig:
+    """Parameters of a grasp trial (SI units).
+
+    Timeline: approach (``approach_distance`` along the grasp's approach axis at an average
+    ``approach_speed``, smooth start and stop), close (fingers' width set point ramps to 0
+    at ``close_speed``; the lift starts ``close_time`` after closing began; the PD force
+    saturates at the force limit, which is the squeeze), lift (``lift_height`` straight up
+    in W over ``lift_time``, smooth), shake (``shake_duration`` at ``shake_frequency``: a
+    displacement ``shake_amplitude * sin^3(2 pi f t)`` along W x and a rotation
+    ``shake_angle * sin^3(2 pi f t)`` about the grasp's z axis, zero velocity at both ends
+    when the duration is whole periods).
+
+    Attributes:
+      approach_distance: pre-grasp offset back along -x of the grasp [m].
+      approach_speed: average approach speed [m/s].
+      close_speed: closing speed of the width set point [m/s]; None = the spec's max_speed.
+      close_time: time from the start of closing to the start of the lift [s].
+      lift_height, lift_time: [m], [s].
+      shake_amplitude: [m]; shake_angle: [rad]; shake_frequency: [Hz]; shake_duration: [s].
+      open_width_margin: the fingers start open at the grasp width plus this [m], clipped to
+        the gripper's max_opening; ``open_to_max`` opens them fully instead.
+      force_limit: grip force per finger [N]; None = the spec's force_limit.
+      time_step: plant step [s] (0.002 like the station; see the module's evidence notes).
+      contact_model: ``hydroelastic_with_fallback`` (like the station) or ``point``.
+      gravity: gravity on for the object (the gripper is gravity compensated).
+      support_plane: a rigid table patch (top at z = 0 of W) under the object.
+      table_size: table patch extent in x and y [m], centred under the object.
+      table_friction: Coulomb friction of the table.
+      object_friction, pad_friction: overrides of the object's and the pads' friction; None
+        keeps ``ObjectGeometry.friction`` and ``GripperSpec.pad_friction``.
+      finger_kp, finger_kd: finger PD gains [N/m], [N s/m] (implicit PD, stable at any gain;
+        stiff so the force limit is reached within a few mm of squeeze).
+      mount_kp, mount_kd: translational gains of the floating mount [N/m], [N s/m].
+      mount_kp_rot, mount_kd_rot: rotational gains [N m/rad], [N m s/rad].
+      lift_fraction: the object must have risen by this share of ``lift_height``.
+      min_width: a final opening below this means the fingers closed on nothing [m].
+      start_tolerance: penetration allowed at the start pose before it counts as a
+        collision [m].
+      max_speed: any body faster than this is UNSTABLE [m/s].
+      batch_size: trials simulated together in one plant.
+      slot_spacing: distance between the trials' copies in one plant [m].
+    """
+
+    approach_distance: float = 0.05
+    approach_speed: float = 0.25
+    close_speed: float | None = None
+    close_time: float = 0.25
+    lift_height: float = 0.10
+    lift_time: float = 0.3
+    shake_amplitude: float = 0.03
+    shake_angle: float = math.radians(5.0)
+    shake_frequency: float = 2.0
+    shake_duration: float = 0.5
+    open_width_margin: float = 0.0
+    open_to_max: bool = False
+    force_limit: float | None = None
+    time_step: float = 0.002
+    contact_model: str = "hydroelastic_with_fallback"
+    gravity: bool = True
+    support_plane: bool = True
+    table_size: float = 1.0
+    table_friction: float = 0.5
+    object_friction: float | None = None
+    pad_friction: float | None = None
+    finger_kp: float = 2.0e4
+    finger_kd: float = 100.0
+    mount_kp: float = 2.0e4
+    mount_kd: float = 300.0
+    mount_kp_rot: float = 200.0
+    mount_kd_rot: float = 4.0
+    lift_fraction: float = 0.5
+    min_width: float = 0.001
+    start_tolerance: float = 5.0e-4
+    max_speed: float = 10.0
+    batch_size: int = 8
+    slot_spacing: float = 3.0
+
+    def __post_init__(self) -> None:
+        positive = (
+            "approach_speed close_time lift_height lift_time shake_frequency time_step "
+            "table_size table_friction finger_kp mount_kp mount_kp_rot lift_fraction "
+            "max_speed slot_spacing"
+        ).split()
+        for name in positive:
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ScenarioError(f"TrialConfig.{name} must be a finite number > 0, got {v!r}")
+        non_negative = (
+            "approach_distance shake_amplitude shake_angle shake_duration open_width_margin "
+            "finger_kd mount_kd mount_kd_rot min_width start_tolerance"
+        ).split()
+        for name in non_negative:
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ScenarioError(f"TrialConfig.{name} must be a finite number >= 0, got {v!r}")
+        for name in ("close_speed", "force_limit", "object_friction", "pad_friction"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ScenarioError(f"TrialConfig.{name} must be > 0 or None, got {v!r}")
+        if self.contact_model not in CONTACT_MODELS:
+            raise ScenarioError(
+                f"TrialConfig.contact_model must be one of {', '.join(CONTACT_MODELS)}, got "
+                f"{self.contact_model!r}"
+            )
+        if not (isinstance(self.batch_size, (int, np.integer)) and self.batch_size >= 1):
+            raise ScenarioError(
+                f"TrialConfig.batch_size must be an integer >= 1, got {self.batch_size!r}"
+            )
+        if self.lift_fraction > 1:
+            raise ScenarioError(
+                f"TrialConfig.lift_fraction must be in (0, 1], got {self.lift_fraction}"
+            )
+        if self.slot_spacing < self.table_size + 0.5:
+            raise ScenarioError(
+                "TrialConfig.slot_spacing must exceed table_size + 0.5 m so the trials' copies "
+                f"cannot touch, got {self.slot_spacing} with table_size {self.table_size}"
+            )
+
+    @property
+    def approach_time(self) -> float:
+        """Duration of the approach [s]."""
+        return self.approach_distance / self.approach_speed
+
+    @property
+    def lift_start(self) -> float:
+        """Time the lift begins [s]."""
+        return self.approach_time + self.close_time
+
+    @property
+    def duration(self) -> float:
+        """Total simulated time of a trial [s]."""
+        return self.lift_start + self.lift_time + self.shake_duration
+
+
+@dataclasses.dataclass(frozen=True)
+class TrialResult:
+    """Per-grasp results of ``run_grasp_trials`` (arrays of length N, grasp order).
+
+    Attributes:
+      outcomes: (N,) int8 ``TrialOutcome`` values.
+      success: (N,) bool, outcome == SUCCESS.
+      final_widths: (N,) opening between the pads at the end [m] (NaN when not simulated).
+      grasp_widths: (N,) opening between the pads when the lift began [m] (NaN likewise).
+      object_lift: (N,) rise of the object's origin from start to end [m] (NaN likewise).
+      config: the configuration used.
+    """
+
+    outcomes: np.ndarray
+    success: np.ndarray
+    final_widths: np.ndarray
+    grasp_widths: np.ndarray
+    object_lift: np.ndarray
+    config: TrialConfig
+
+    def __len__(self) -> int:
+        return len(self.outcomes)
+
+    def counts(self) -> dict[str, int]:
+        """Number of trials per outcome name."""
+        return {o.name: int(np.sum(self.outcomes == o)) for o in TrialOutcome}
+
+    def success_rate(self) -> float:
+        """Share of successful trials (0 for an empty result)."""
+        return float(self.success.mean()) if len(self.success) else 0.0
+
+    def summary(self) -> str:
+        """One line: trial count, success rate and the count of every outcome."""
+        parts = ", ".join(f"{k.lower()} {v}" for k, v in self.counts().items() if v)
+        return f"{len(self)} trials, success rate {self.success_rate():.2f} ({parts or 'none'})"
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _as_matrix(X: Any, name: str) -> np.ndarray:
+    if isinstance(X, RigidTransform):
+        return X.GetAsMatrix4()
+    M = np.asarray(X, dtype=float)
+    if M.shape != (4, 4) or not np.all(np.isfinite(M)):
+        raise ScenarioError(f"{name} must be a 4x4 pose or a RigidTransform, got shape {M.shape}")
+    return M
+
+
+def _smoothstep(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """3 s^2 - 2 s^3 and its derivative, s clipped to [0, 1]."""
+    s = np.clip(s, 0.0, 1.0)
+    return 3 * s**2 - 2 * s**3, 6 * s - 6 * s**2
+
+
+@dataclasses.dataclass(frozen=True)
+class _TrialPlan:
+    """One trial's poses: TCP at the grasp, start opening (derived from a grasp)."""
+
+    X_WT_grasp: np.ndarray  # 4x4 TCP pose at the grasp (closing line centre)
+    p_WT_start: np.ndarray  # TCP position at the pre-grasp
+    open_width: float  # [m]
+
+
+def _plans(grasps: GraspSet, spec: GripperSpec, config: TrialConfig) -> list[_TrialPlan]:
+    out = []
+    for i in range(len(grasps)):
+        R = grasps.rotations[i]
+        p = grasps.translations[i] + grasps.depths[i] * R[:, 0]
+        X = np.eye(4)
+        X[:3, :3], X[:3, 3] = R, p
+        w = spec.max_opening if config.open_to_max else grasps.widths[i] + config.open_width_margin
+        out.append(_TrialPlan(X, p - config.approach_distance * R[:, 0], spec.clamp_width(w)))
+    return out
+
+
+def _mount_trajectory(
+    plan: _TrialPlan, config: TrialConfig, close_speed: float, order: Sequence[int]
+) -> PiecewisePolynomial:
+    """Set points of [q_mount (6), q_left, q_right] over the trial as a cubic Hermite spline,
+    rows permuted by ``order`` (row a of the result is coordinate ``order[a]``).
+
+    Mount coordinates are relative to the pre-grasp TCP pose: displacement in W [m] and
+    rotation about the TCP axes [rad]."""
+    c = config
+    dt = min(0.01, c.time_step * 5)
+    t = np.arange(0.0, c.duration + 0.5 * dt, dt)
+    t[-1] = c.duration
+    approach = plan.X_WT_grasp[:3, 0]
+    q = np.zeros((8, len(t)))
+    v = np.zeros((8, len(t)))
+    # Approach.
+    if c.approach_time > 0:
+        s, ds = _smoothstep(t / c.approach_time)
+        q[:3] += np.outer(approach, s * c.approach_distance)
+        v[:3] += np.outer(approach, ds * c.approach_distance / c.approach_time)
+    else:
+        q[:3] += approach[:, None] * c.approach_distance
+    # Lift straight up in W.
+    s, ds = _smoothstep((t - c.lift_start) / c.lift_time)
+    q[2] += c.lift_height * s
+    v[2] += c.lift_height * ds / c.lift_time
+    # Shake: sin^3 along W x and about the grasp's z axis (= the TCP's z).
+    t0 = c.lift_start + c.lift_time
+    ts = np.clip(t - t0, 0.0, c.shake_duration)
+    active = (t > t0) & (t < t0 + c.shake_duration)
+    w = 2 * np.pi * c.shake_frequency
+    sn, cs = np.sin(w * ts), np.cos(w * ts)
+    shape, dshape = sn**3, np.where(active, 3 * sn**2 * cs * w, 0.0)
+    q[0] += c.shake_amplitude * shape
+    v[0] += c.shake_amplitude * dshape
+    q[5] += c.shake_angle * shape
+    v[5] += c.shake_angle * dshape
+    # Fingers: each half the width set point, ramping to 0 at the closing speed.
+    closing = t >= c.approach_time
+    half = 0.5 * np.maximum(plan.open_width - close_speed * (t - c.approach_time), 0.0)
+    q[6] = q[7] = np.where(closing, half, 0.5 * plan.open_width)
+    v[6] = v[7] = np.where(closing & (half > 0), -0.5 * close_speed, 0.0)
+    rows = list(order)
+    return PiecewisePolynomial.CubicHermite(t, q[rows], v[rows])
+
+
+@dataclasses.dataclass
+class _Slot:
+    """Handles of one trial's copy in the batch plant."""
+
+    gripper: ModelInstanceIndex
+    object_body: RigidBody
+    left: RigidBody
+    right: RigidBody
+    left_joint: Any
+    right_joint: Any
+    order: list[int]  # desired-state index per actuator of the gripper instance
+    bodies: list[RigidBody]
+
+
+def _add_box(
+    plant: MultibodyPlant,
+    name: str,
+    size: tuple[float, float, float],
+    X_WB: RigidTransform,
+    friction: float,
+) -> None:
+    props = ProximityProperties()
+    from pydrake.geometry import AddContactMaterial
+
+    AddContactMaterial(friction=CoulombFriction(friction, friction), properties=props)
+    AddRigidHydroelasticProperties(resolution_hint=1.0, properties=props)
+    plant.RegisterCollisionGeometry(plant.world_body(), X_WB, Box(*size), name, props)
+
+
+def _small_inertia(mass: float = 0.01) -> SpatialInertia:
+    return SpatialInertia(mass, np.zeros(3), UnitInertia(1e-4, 1e-4, 1e-4))
+
+
+def _add_mount(
+    plant: MultibodyPlant,
+    instance: ModelInstanceIndex,
+    p_WT0: np.ndarray,
+    R_WT: np.ndarray,
+    config: TrialConfig,
+) -> None:
+    """Hang ``gripper_base`` of ``instance`` from the world by the six mount joints."""
+    world = plant.world_frame()
+    origin = plant.AddFrame(FixedOffsetFrame("mount_origin", world, RigidTransform(p_WT0), instance))
+    parent = origin
+    links = [plant.AddRigidBody(f"mount_link{i}", instance, _small_inertia()) for i in range(5)]
+    children = [lk.body_frame() for lk in links]
+    tcp = plant.GetFrameByName("tcp", instance)
+    children.append(tcp)
+    axes = np.eye(3)
+    for i, name in enumerate(MOUNT_JOINTS):
+        child = children[i]
+        if i < 3:
+            joint = plant.AddJoint(PrismaticJoint(name, parent, child, axes[i], -10.0, 10.0, 0.0))
+            gains = PdControllerGains(p=config.mount_kp, d=config.mount_kd)
+        else:
+            if i == 3:
+                # Rotational joints act about the TCP axes at the pre-grasp orientation.
+                parent = plant.AddFrame(
+                    FixedOffsetFrame(
+                        "mount_tcp_axes", parent, RigidTransform(RotationMatrix(R_WT), [0, 0, 0])
+                    )
+                )
+            joint = plant.AddJoint(RevoluteJoint(name, parent, child, axes[i - 3], 0.0))
+            gains = PdControllerGains(p=config.mount_kp_rot, d=config.mount_kd_rot)
+        actuator = plant.AddJointActuator(f"{name}_actuator", joint)
+        actuator.set_controller_gains(gains)
+        parent = child if i != 5 else parent
+
+
+def _friction_override(geometry: ObjectGeometry, friction: float | None) -> ObjectGeometry:
+    return geometry if friction is None else dataclasses.replace(geometry, friction=friction)
+
+
+def _plant_config(config: TrialConfig, time_step: float) -> MultibodyPlantConfig:
+    return MultibodyPlantConfig(
+        time_step=time_step,
+        contact_model=config.contact_model,
+        discrete_contact_approximation="sap",
+    )
+
+
+@dataclasses.dataclass
+class _Scene:
+    """A built batch: plant, diagram handles and per-slot bodies."""
+
+    builder_plant: MultibodyPlant
+    scene_graph: SceneGraph
+    slots: list[_Slot]
+    offsets: list[np.ndarray]
+    body_of_geometry: dict[Any, int]
+
+
+def _build_scene(
+    builder: DiagramBuilder,
+    geometry: ObjectGeometry,
+    X_WO: np.ndarray,
+    obstacles: Sequence[tuple[ObjectGeometry, np.ndarray]],
+    spec: GripperSpec,
+    plans: Sequence[_TrialPlan],
+    config: TrialConfig,
+    time_step: float,
+) -> _Scene:
+    plant, scene_graph = AddMultibodyPlant(_plant_config(config, time_step), builder)
+    if spec_pad := config.pad_friction:
+        spec = dataclasses.replace(spec, pad_friction=spec_pad)
+    geometry = _friction_override(geometry, config.object_friction)
+    slots, offsets = [], []
+    for k, plan in enumerate(plans):
+        offset = np.array([k * config.slot_spacing, 0.0, 0.0])
+        offsets.append(offset)
+        shift = np.eye(4)
+        shift[:3, 3] = offset
+        obj_inst = plant.AddModelInstance(f"object_{k}")
+        body = add_object_to_plant(plant, geometry, obj_inst)
+        X = shift @ X_WO
+        plant.SetDefaultFloatingBaseBodyPose(body, RigidTransform(X))
+        if config.support_plane:
+            s = config.table_size
+            _add_box(
+                plant,
+                f"table_{k}",
+                (s, s, 0.05),
+                RigidTransform([X[0, 3], X[1, 3], -0.025]),
+                config.table_friction,
+            )
+        for j, (og, X_WB) in enumerate(obstacles):
+            inst = plant.AddModelInstance(f"obstacle_{k}_{j}")
+            ob = add_object_to_plant(plant, og, inst)
+            plant.WeldFrames(plant.world_frame(), ob.body_frame(), RigidTransform(shift @ X_WB))
+        gi = add_gripper(
+            plant, spec, config.force_limit, config.finger_kp, config.finger_kd, f"gripper_{k}"
+        )
+        _add_mount(plant, gi, plan.p_WT_start + offset, plan.X_WT_grasp[:3, :3], config)
+        plant.set_gravity_enabled(gi, False)
+        slots.append(
+            _Slot(
+                gi,
+                body,
+                plant.GetBodyByName("left_finger", gi),
+                plant.GetBodyByName("right_finger", gi),
+                plant.GetJointByName(LEFT_JOINT, gi),
+                plant.GetJointByName(RIGHT_JOINT, gi),
+                [],
+                [],
+            )
+        )
+    if not config.gravity:
+        plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
+    plant.Finalize()
+    names = [*MOUNT_JOINTS, LEFT_JOINT, RIGHT_JOINT]
+    for slot in slots:
+        order = []
+        for a in plant.GetJointActuatorIndices(slot.gripper):
+            order.append(
+                names.index(plant.get_joint_actuator(JointActuatorIndex(a)).joint().name())
+            )
+        slot.order = order
+        slot.bodies = [plant.get_body(b) for b in plant.GetBodyIndices(slot.gripper)] + [
+            slot.object_body
+        ]
+    body_of_geometry = {
+        gid: int(b)
+        for b in range(plant.num_bodies())
+        for gid in plant.GetCollisionGeometriesForBody(plant.get_body(BodyIndex(b)))
+    }
+    return _Scene(plant, scene_graph, slots, offsets, body_of_geometry)
+
+
+# --------------------------------------------------------------------------- start check
+
+
+def _start_collisions(
+    geometry: ObjectGeometry,
+    X_WO: np.ndarray,
+    obstacles: Sequence[tuple[ObjectGeometry, np.ndarray]],
+    spec: GripperSpec,
+    plans: Sequence[_TrialPlan],
+    config: TrialConfig,
+) -> np.ndarray:
+    """(N,) True where the open gripper at the pre-grasp pose penetrates anything by more
+    than ``config.start_tolerance`` (signed distance, one geometry-only plant)."""
+    if not plans:
+        return np.zeros(0, dtype=bool)
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.0), builder)
+    body = add_object_to_plant(plant, geometry, plant.AddModelInstance("object"))
+    plant.WeldFrames(plant.world_frame(), body.body_frame(), RigidTransform(X_WO))
+    if config.support_plane:
+        s = config.table_size
+        _add_box(
+            plant, "table", (s, s, 0.05), RigidTransform([X_WO[0, 3], X_WO[1, 3], -0.025]), 0.5
+        )
+    for j, (og, X_WB) in enumerate(obstacles):
+        ob = add_object_to_plant(plant, og, plant.AddModelInstance(f"obstacle_{j}"))
+        plant.WeldFrames(plant.world_frame(), ob.body_frame(), RigidTransform(X_WB))
+    gi = add_gripper(plant, spec, None, name="gripper")
+    plant.Finalize()
+    diagram = builder.Build()
+    ctx = diagram.CreateDefaultContext()
+    pctx = plant.GetMyMutableContextFromRoot(ctx)
+    sgctx = scene_graph.GetMyContextFromRoot(ctx)
+    base = plant.GetBodyByName("gripper_base", gi)
+    gripper_geoms = set()
+    for b in plant.GetBodyIndices(gi):
+        gripper_geoms.update(plant.GetCollisionGeometriesForBody(plant.get_body(b)))
+    X_TB = np.linalg.inv(spec.X_BT())
+    left, right = plant.GetJointByName(LEFT_JOINT, gi), plant.GetJointByName(RIGHT_JOINT, gi)
+    out = np.zeros(len(plans), dtype=bool)
+    for i, plan in enumerate(plans):
+        X_WT = plan.X_WT_grasp.copy()
+        X_WT[:3, 3] = plan.p_WT_start
+        plant.SetFreeBodyPose(pctx, base, RigidTransform(X_WT @ X_TB))
+        left.set_translation(pctx, 0.5 * plan.open_width)
+        right.set_translation(pctx, 0.5 * plan.open_width)
+        query = scene_graph.get_query_output_port().Eval(sgctx)
+        for pair in query.ComputeSignedDistancePairwiseClosestPoints(0.0):
+            if (pair.id_A in gripper_geoms) != (pair.id_B in gripper_geoms):
+                if pair.distance < -config.start_tolerance:
+                    out[i] = True
+                    break
+    return out
+
+
+# --------------------------------------------------------------------------- simulation
+
+
+@dataclasses.dataclass
+class _BatchOutput:
+    outcomes: np.ndarray
+    final_widths: np.ndarray
+    grasp_widths: np.ndarray
+    object_lift: np.ndarray
+
+
+def _touching(plant: MultibodyPlant, pctx, scene: _Scene) -> np.ndarray:  # noqa: ANN001
+    """(K, 2) whether the left / right finger of each slot touches that slot's object."""
+    results = plant.get_contact_results_output_port().Eval(pctx)
+    pairs: set[tuple[int, int]] = set()
+    for i in range(results.num_point_pair_contacts()):
+        info = results.point_pair_contact_info(i)
+        a, b = int(info.bodyA_index()), int(info.bodyB_index())
+        pairs.add((min(a, b), max(a, b)))
+    for i in range(results.num_hydroelastic_contacts()):
+        surface = results.hydroelastic_contact_info(i).contact_surface()
+        a, b = scene.body_of_geometry[surface.id_M()], scene.body_of_geometry[surface.id_N()]
+        pairs.add((min(a, b), max(a, b)))
+    out = np.zeros((len(scene.slots), 2), dtype=bool)
+    for k, s in enumerate(scene.slots):
+        o = int(s.object_body.index())
+        for j, f in enumerate((s.left, s.right)):
+            fi = int(f.index())
+            out[k, j] = (min(o, fi), max(o, fi)) in pairs
+    return out
+
+
+class _SolverFailure(Exception):
+    """The discrete solver failed (for example SAP did not converge)."""
+
+
+def _advance(sim: Simulator, t: float) -> None:
+    try:
+        sim.AdvanceTo(t)
+    except RuntimeError as e:
+        raise _SolverFailure(str(e)) from e
+
+
+def _simulate_batch(
+    geometry: ObjectGeometry,
+    X_WO: np.ndarray,
+    obstacles: Sequence[tuple[ObjectGeometry, np.ndarray]],
+    spec: GripperSpec,
+    plans: Sequence[_TrialPlan],
+    config: TrialConfig,
+) -> _BatchOutput:
+    """Simulate ``plans`` side by side in one plant; raises _SolverFailure if the solver fails."""
+    c = config
+    builder = DiagramBuilder()
+    scene = _build_scene(builder, geometry, X_WO, obstacles, spec, plans, c, c.time_step)
+    plant = scene.builder_plant
+    close_speed = spec.max_speed if c.close_speed is None else c.close_speed
+    for slot, plan in zip(scene.slots, plans, strict=True):
+        # Set points in the plant's actuator order of this gripper instance.
+        traj = _mount_trajectory(plan, c, close_speed, slot.order)
+        src = builder.AddSystem(TrajectorySource(traj, output_derivative_order=1))
+        builder.Connect(src.get_output_port(), plant.get_desired_state_input_port(slot.gripper))
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    root = sim.get_mutable_context()
+    pctx = plant.GetMyMutableContextFromRoot(root)
+    for slot, plan in zip(scene.slots, plans, strict=True):
+        slot.left_joint.set_translation(pctx, 0.5 * plan.open_width)
+        slot.right_joint.set_translation(pctx, 0.5 * plan.open_width)
+    z0 = np.array([s.object_body.EvalPoseInWorld(pctx).translation()[2] for s in scene.slots])
+    sim.Initialize()
+
+    def widths() -> np.ndarray:
+        return np.array(
+            [
+                s.left_joint.get_translation(pctx) + s.right_joint.get_translation(pctx)
+                for s in scene.slots
+            ]
+        )
+
+    def unstable() -> np.ndarray:
+        bad = np.zeros(len(scene.slots), dtype=bool)
+        for k, s in enumerate(scene.slots):
+            for b in s.bodies:
+                V = b.EvalSpatialVelocityInWorld(pctx)
+                x = b.EvalPoseInWorld(pctx).translation()
+                speed = np.linalg.norm(V.translational())
+                if not (np.all(np.isfinite(x)) and np.isfinite(speed)) or speed > c.max_speed:
+                    bad[k] = True
+                    break
+        return bad
+
+    _advance(sim, c.lift_start)
+    grasp_w = widths()
+    held_at_lift = _touching(plant, pctx, scene).all(axis=1) & (grasp_w > c.min_width)
+    bad = unstable()
+    _advance(sim, c.duration)
+    bad |= unstable()
+    final_w = widths()
+    z1 = np.array([s.object_body.EvalPoseInWorld(pctx).translation()[2] for s in scene.slots])
+    lift = z1 - z0
+    held_at_end = (
+        _touching(plant, pctx, scene).all(axis=1)
+        & (final_w > c.min_width)
+        & (lift >= c.lift_fraction * c.lift_height)
+    )
+    outcomes = np.where(
+        held_at_end,
+        TrialOutcome.SUCCESS,
+        np.where(held_at_lift, TrialOutcome.DROPPED, TrialOutcome.MISSED),
+    ).astype(np.int8)
+    outcomes[bad] = TrialOutcome.UNSTABLE
+    return _BatchOutput(outcomes, final_w, grasp_w, lift)
+
+
+def run_grasp_trials(
+    geometry: ObjectGeometry,
+    X_WO: Any,
+    grasps: GraspSet,
+    spec: GripperSpec,
+    config: TrialConfig | None = None,
+    seed: int = 0,
+    obstacles: Sequence[tuple[ObjectGeometry, Any]] = (),
+) -> TrialResult:
+    """Simulate one GPNet-protocol trial per grasp (see the module docstring).
+
+    Args:
+      geometry: the object to grasp; X_WO its pose in W (4x4 or RigidTransform), resting on
+        the support plane z = 0 when ``config.support_plane``.
+      grasps: grasps in frame ``world`` (graspnetAPI convention).
+      spec: the gripper.
+      config: trial parameters; default ``TrialConfig()``.
+      seed: recorded for reproducibility; the trial itself is deterministic (no sampling),
+        so the same inputs give the same result whatever the seed.
+      obstacles: other objects of the scene, welded in place at their poses in W.
+    Returns: a ``TrialResult`` in grasp order.
+    """
+    c = TrialConfig() if config is None else config
+    if grasps.frame != "world":
+        raise ScenarioError(
+            f"run_grasp_trials needs grasps in frame 'world', got {grasps.frame!r}; use "
+            "GraspSet.transformed(X_WF, 'world')"
+        )
+    if not isinstance(seed, (int, np.integer)):
+        raise ScenarioError(f"seed must be an integer, got {seed!r}")
+    X = _as_matrix(X_WO, "X_WO")
+    obs = [(g, _as_matrix(Xo, f"obstacle {j} pose")) for j, (g, Xo) in enumerate(obstacles)]
+    plans = _plans(grasps, spec, c)
+    n = len(plans)
+    outcomes = np.full(n, TrialOutcome.START_IN_COLLISION, dtype=np.int8)
+    final_w = np.full(n, np.nan)
+    grasp_w = np.full(n, np.nan)
+    lift = np.full(n, np.nan)
+    collide = _start_collisions(geometry, X, obs, spec, plans, c)
+    todo = np.flatnonzero(~collide)
+    for start in range(0, len(todo), c.batch_size):
+        idx = todo[start : start + c.batch_size]
+        out = _run_robust(geometry, X, obs, spec, [plans[i] for i in idx], c)
+        outcomes[idx], final_w[idx], grasp_w[idx], lift[idx] = (
+            out.outcomes,
+            out.final_widths,
+            out.grasp_widths,
+            out.object_lift,
+        )
+    return TrialResult(outcomes, outcomes == TrialOutcome.SUCCESS, final_w, grasp_w, lift, c)
+
+
+def _run_robust(
+    geometry: ObjectGeometry,
+    X_WO: np.ndarray,
+    obstacles: Sequence[tuple[ObjectGeometry, np.ndarray]],
+    spec: GripperSpec,
+    plans: Sequence[_TrialPlan],
+    config: TrialConfig,
+) -> _BatchOutput:
+    """A batch; if the solver fails, each trial alone (a failing one is UNSTABLE)."""
+    try:
+        return _simulate_batch(geometry, X_WO, obstacles, spec, plans, config)
+    except _SolverFailure:
+        if len(plans) == 1:
+            nan = np.array([np.nan])
+            return _BatchOutput(np.array([TrialOutcome.UNSTABLE], np.int8), nan, nan, nan)
+    parts = [_run_robust(geometry, X_WO, obstacles, spec, [p], config) for p in plans]
+    return _BatchOutput(
+        *(
+            np.concatenate([getattr(p, f.name) for p in parts])
+            for f in dataclasses.fields(_BatchOutput)
+        )
+    )
