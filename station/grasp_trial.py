@@ -392,7 +392,9 @@ def _add_mount(
 ) -> None:
     """Hang ``gripper_base`` of ``instance`` from the world by the six mount joints."""
     world = plant.world_frame()
-    origin = plant.AddFrame(FixedOffsetFrame("mount_origin", world, RigidTransform(p_WT0), instance))
+    origin = plant.AddFrame(
+        FixedOffsetFrame("mount_origin", world, RigidTransform(p_WT0), instance)
+    )
     parent = origin
     links = [plant.AddRigidBody(f"mount_link{i}", instance, _small_inertia()) for i in range(5)]
     children = [lk.body_frame() for lk in links]

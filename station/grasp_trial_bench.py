@@ -1,0 +1,125 @@
+"""How often analytic grasp labels survive a simulated trial, and how fast trials run.
+
+``label_trial_agreement`` samples force-closure antipodal labels
+(``perception.sample_antipodal_grasps``, Ferrari-Canny epsilon > 0 at the sampler's friction)
+on a fixed, seeded set of procedural objects resting upright on the table at the origin, runs
+one GPNet-protocol trial per label (``station.grasp_trial``) and reports the share that
+succeed. ``benchmark_trials`` adds the trial rate per core.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from perception.antipodal import AntipodalSamplerConfig, sample_antipodal_grasps
+from perception.gripper import GripperSpec
+from station.errors import ScenarioError
+from station.grasp_trial import TrialConfig, TrialOutcome, TrialResult, run_grasp_trials
+from station.object_library import make_object
+
+BENCH_CATEGORIES = ("cuboid", "cylinder", "soda_can")
+"""The procedural categories of the fixed benchmark set."""
+
+
+@dataclasses.dataclass(frozen=True)
+class LabelAgreement:
+    """Simulated outcomes of analytic force-closure labels.
+
+    Attributes:
+      share: successful trials / force-closure labels tried (0 when none).
+      labels: number of labels simulated.
+      successes: number of successful trials.
+      per_category: category -> (labels, successes).
+      outcome_counts: outcome name -> count over all labels.
+      cpu_s: process CPU time spent in ``run_grasp_trials`` [s].
+    """
+
+    share: float
+    labels: int
+    successes: int
+    per_category: dict[str, tuple[int, int]]
+    outcome_counts: dict[str, int]
+    cpu_s: float
+
+
+def bench_objects(seed: int, categories: Sequence[str] = BENCH_CATEGORIES) -> list:
+    """One seeded procedural object per category (object frame = world: upright at the
+    origin on the table z = 0). Returns a list of ObjectGeometry."""
+    rng = np.random.default_rng(seed)
+    return [make_object(cat, f"{cat}_{i}", rng) for i, cat in enumerate(categories)]
+
+
+def label_trial_agreement(
+    labels_per_object: int = 30,
+    seed: int = 0,
+    *,
+    spec: GripperSpec | None = None,
+    categories: Sequence[str] = BENCH_CATEGORIES,
+    sampler: AntipodalSamplerConfig | None = None,
+    config: TrialConfig | None = None,
+) -> LabelAgreement:
+    """Share of force-closure antipodal labels that also succeed in simulation.
+
+    Args:
+      labels_per_object: labels drawn (uniformly, seeded) from each object's force-closure
+        set; fewer when the sampler found fewer.
+      seed: fixes the objects, the labels and the subsets.
+      spec: the gripper (default 2F-85 class).
+      categories: one object per category.
+      sampler: antipodal sampler parameters (force closure required by default).
+      config: trial parameters.
+    """
+    if labels_per_object < 1:
+        raise ScenarioError(f"labels_per_object must be >= 1, got {labels_per_object}")
+    spec = GripperSpec() if spec is None else spec
+    sampler = AntipodalSamplerConfig() if sampler is None else sampler
+    rng = np.random.default_rng(seed + 1)
+    per_category: dict[str, tuple[int, int]] = {}
+    counts = dict.fromkeys((o.name for o in TrialOutcome), 0)
+    cpu = 0.0
+    for geometry in bench_objects(seed, categories):
+        labels = sample_antipodal_grasps(geometry.surface_mesh(), spec, rng, sampler)
+        if len(labels) > labels_per_object:
+            labels = labels[np.sort(rng.choice(len(labels), labels_per_object, replace=False))]
+        world = labels.transformed(np.eye(4), "world")
+        t0 = time.process_time()
+        result: TrialResult = run_grasp_trials(geometry, np.eye(4), world, spec, config, seed)
+        cpu += time.process_time() - t0
+        per_category[geometry.category] = (len(result), int(result.success.sum()))
+        for k, v in result.counts().items():
+            counts[k] += v
+    n = sum(a for a, _ in per_category.values())
+    s = sum(b for _, b in per_category.values())
+    return LabelAgreement(s / n if n else 0.0, n, s, per_category, counts, cpu)
+
+
+def benchmark_trials(n: int = 90, seed: int = 0, config: TrialConfig | None = None) -> dict:
+    """Trial rate and label agreement on the fixed seeded set.
+
+    ``n`` labels in all, split evenly over ``BENCH_CATEGORIES``. ``trials_per_s`` is trials
+    per second of this process's CPU time (``time.process_time``) spent in
+    ``run_grasp_trials``, i.e. per core: the simulation is single threaded, and CPU time is
+    not inflated by other load on a shared machine. Pin the process (``taskset -c 1``) for a
+    steady figure. Start-pose collisions are counted as trials (they are checked, not
+    simulated); ``simulated_trials_per_s`` excludes them.
+    """
+    per = max(1, n // len(BENCH_CATEGORIES))
+    agreement = label_trial_agreement(per, seed, config=config)
+    simulated = agreement.labels - agreement.outcome_counts["START_IN_COLLISION"]
+    cpu = max(agreement.cpu_s, 1e-9)
+    return {
+        "trials": agreement.labels,
+        "trials_per_s": agreement.labels / cpu,
+        "simulated_trials_per_s": simulated / cpu,
+        "cpu_s": agreement.cpu_s,
+        "label_trial_agreement": agreement.share,
+        "per_category": {
+            k: {"labels": a, "successes": b} for k, (a, b) in agreement.per_category.items()
+        },
+        "outcomes": agreement.outcome_counts,
+        "seed": seed,
+    }
