@@ -34,9 +34,12 @@ from typing import Any
 
 import numpy as np
 from pydrake.geometry import (
+    AddCompliantHydroelasticProperties,
+    AddContactMaterial,
     AddRigidHydroelasticProperties,
     Box,
     ProximityProperties,
+    RoleAssign,
     SceneGraph,
 )
 from pydrake.math import RigidTransform, RotationMatrix
@@ -67,13 +70,19 @@ from perception.grasp_set import GraspSet
 from perception.gripper import GripperSpec
 from station.errors import ScenarioError
 from station.gripper_model import LEFT_JOINT, RIGHT_JOINT, add_gripper
-from station.object_geometry import ObjectGeometry, add_object_to_plant
+from station.object_geometry import (
+    HUNT_CROSSLEY_DISSIPATION,
+    OBJECT_HYDRO_MODULUS,
+    ObjectGeometry,
+    add_object_to_plant,
+)
 
 MOUNT_JOINTS = ("mount_x", "mount_y", "mount_z", "mount_rx", "mount_ry", "mount_rz")
 """The free-floating gripper's six joints: TCP displacement along W x, y, z from the
 pre-grasp pose [m], then rotations about the TCP's own x, y, z axes [rad]."""
 
 CONTACT_MODELS = ("hydroelastic_with_fallback", "point")
+OBJECT_COMPLIANCE = ("compliant", "rigid")
 
 
 class TrialOutcome(enum.IntEnum):
@@ -118,6 +127,10 @@ class TrialConfig:
       force_limit: grip force per finger [N]; None = the spec's force_limit.
       time_step: plant step [s] (0.002 like the station; see the module's evidence notes).
       contact_model: ``hydroelastic_with_fallback`` (like the station) or ``point``.
+      object_compliance: ``compliant``: the object is compliant hydroelastic (10 MPa, like
+        the station) on a rigid table; ``rigid``: the object is rigid hydroelastic and the
+        table is compliant (10 MPa), so the soft pads and the table give the contact
+        patches (fewer contact polygons, faster).
       gravity: gravity on for the object (the gripper is gravity compensated).
       support_plane: a rigid table patch (top at z = 0 of W) under the object.
       table_size: table patch extent in x and y [m], centred under the object.
@@ -152,6 +165,7 @@ class TrialConfig:
     force_limit: float | None = None
     time_step: float = 0.002
     contact_model: str = "hydroelastic_with_fallback"
+    object_compliance: str = "compliant"
     gravity: bool = True
     support_plane: bool = True
     table_size: float = 1.0
@@ -193,6 +207,11 @@ class TrialConfig:
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise ScenarioError(f"TrialConfig.{name} must be > 0 or None, got {v!r}")
+        if self.object_compliance not in OBJECT_COMPLIANCE:
+            raise ScenarioError(
+                f"TrialConfig.object_compliance must be one of {', '.join(OBJECT_COMPLIANCE)}, "
+                f"got {self.object_compliance!r}"
+            )
         if self.contact_model not in CONTACT_MODELS:
             raise ScenarioError(
                 f"TrialConfig.contact_model must be one of {', '.join(CONTACT_MODELS)}, got "
@@ -364,19 +383,42 @@ class _Slot:
     bodies: list[RigidBody]
 
 
-def _add_box(
+def _add_table(
     plant: MultibodyPlant,
     name: str,
     size: tuple[float, float, float],
     X_WB: RigidTransform,
     friction: float,
+    compliant: bool = False,
 ) -> None:
+    """A static box on the world body: rigid, or compliant like the objects (10 MPa)."""
     props = ProximityProperties()
-    from pydrake.geometry import AddContactMaterial
-
-    AddContactMaterial(friction=CoulombFriction(friction, friction), properties=props)
-    AddRigidHydroelasticProperties(resolution_hint=1.0, properties=props)
+    AddContactMaterial(
+        dissipation=HUNT_CROSSLEY_DISSIPATION,
+        friction=CoulombFriction(friction, friction),
+        properties=props,
+    )
+    if compliant:
+        AddCompliantHydroelasticProperties(
+            resolution_hint=1.0, hydroelastic_modulus=OBJECT_HYDRO_MODULUS, properties=props
+        )
+    else:
+        AddRigidHydroelasticProperties(resolution_hint=1.0, properties=props)
     plant.RegisterCollisionGeometry(plant.world_body(), X_WB, Box(*size), name, props)
+
+
+def _make_rigid(plant: MultibodyPlant, scene_graph: SceneGraph, body: RigidBody) -> None:
+    """Turn ``body``'s compliant hydroelastic collision geometry rigid hydroelastic."""
+    inspector = scene_graph.model_inspector()
+    for gid in plant.GetCollisionGeometriesForBody(body):
+        props = ProximityProperties(inspector.GetProximityProperties(gid))
+        if not props.HasProperty("hydroelastic", "compliance_type"):
+            continue  # a sphere: point contact
+        for name in ("compliance_type", "hydroelastic_modulus", "resolution_hint"):
+            if props.HasProperty("hydroelastic", name):
+                props.RemoveProperty("hydroelastic", name)
+        AddRigidHydroelasticProperties(resolution_hint=0.01, properties=props)
+        scene_graph.AssignRole(plant.get_source_id(), gid, props, RoleAssign.kReplace)
 
 
 def _small_inertia(mass: float = 0.01) -> SpatialInertia:
@@ -466,20 +508,26 @@ def _build_scene(
         shift[:3, 3] = offset
         obj_inst = plant.AddModelInstance(f"object_{k}")
         body = add_object_to_plant(plant, geometry, obj_inst)
+        rigid = config.object_compliance == "rigid"
+        if rigid:
+            _make_rigid(plant, scene_graph, body)
         X = shift @ X_WO
         plant.SetDefaultFloatingBaseBodyPose(body, RigidTransform(X))
         if config.support_plane:
             s = config.table_size
-            _add_box(
+            _add_table(
                 plant,
                 f"table_{k}",
                 (s, s, 0.05),
                 RigidTransform([X[0, 3], X[1, 3], -0.025]),
                 config.table_friction,
+                compliant=rigid,
             )
         for j, (og, X_WB) in enumerate(obstacles):
             inst = plant.AddModelInstance(f"obstacle_{k}_{j}")
             ob = add_object_to_plant(plant, og, inst)
+            if rigid:
+                _make_rigid(plant, scene_graph, ob)
             plant.WeldFrames(plant.world_frame(), ob.body_frame(), RigidTransform(shift @ X_WB))
         gi = add_gripper(
             plant, spec, config.force_limit, config.finger_kp, config.finger_kd, f"gripper_{k}"
@@ -541,7 +589,7 @@ def _start_collisions(
     plant.WeldFrames(plant.world_frame(), body.body_frame(), RigidTransform(X_WO))
     if config.support_plane:
         s = config.table_size
-        _add_box(
+        _add_table(
             plant, "table", (s, s, 0.05), RigidTransform([X_WO[0, 3], X_WO[1, 3], -0.025]), 0.5
         )
     for j, (og, X_WB) in enumerate(obstacles):

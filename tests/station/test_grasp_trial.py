@@ -1,0 +1,145 @@
+"""Simulated grasp trials (GPNet protocol): outcomes, determinism, batching."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform
+
+from perception.grasp_set import GraspSet
+from perception.gripper import GripperSpec
+from station.errors import ScenarioError
+from station.grasp_trial import TrialConfig, TrialOutcome, run_grasp_trials
+from station.object_geometry import ObjectGeometry, Piece, mass_properties_of_pieces, pose_matrix
+
+SPEC = GripperSpec()
+
+
+def _box(name: str, size: tuple[float, float, float], density: float) -> ObjectGeometry:
+    """A box resting on z = 0 (object frame at its bottom centre)."""
+    pieces = [Piece("box", size, pose_matrix(xyz=(0, 0, size[2] / 2)))]
+    mass, com, inertia = mass_properties_of_pieces(pieces, density)
+    return ObjectGeometry(name, "cuboid", pieces, mass, com, inertia, dimensions={"z": size[2]})
+
+
+BOX = _box("box", (0.05, 0.08, 0.04), 600.0)  # 96 g wooden block
+BAR = _box("bar", (0.04, 0.16, 0.06), 2700.0)  # 1.04 kg aluminium bar
+
+
+def _top_down(p_centre, closing=(1.0, 0.0, 0.0), width=0.06, depth=0.02) -> np.ndarray:
+    """A graspnetAPI pose approaching straight down whose jaws close on p_centre."""
+    x = np.array([0.0, 0.0, -1.0])
+    y = np.asarray(closing, dtype=float)
+    X = np.eye(4)
+    X[:3, :3] = np.c_[x, y, np.cross(x, y)]
+    X[:3, 3] = np.asarray(p_centre, dtype=float) - depth * x
+    return X
+
+
+def _grasps(*poses, width=0.06) -> GraspSet:
+    return GraspSet.from_matrices(np.array(poses), width, frame="world", depths=0.02)
+
+
+GOOD = _top_down((0.0, 0.0, 0.02))  # across the 50 mm side, at mid height
+IN_AIR = _top_down((0.0, 0.15, 0.02))  # 15 cm beside the box
+
+
+def test_antipodal_grasp_on_a_box_succeeds():
+    r = run_grasp_trials(BOX, np.eye(4), _grasps(GOOD), SPEC)
+    assert r.outcomes.tolist() == [TrialOutcome.SUCCESS]
+    assert r.success.tolist() == [True]
+    # Held across the 50 mm side, squeezed a little into the compliant pads and box.
+    assert 0.045 < r.final_widths[0] < 0.0502
+    assert r.object_lift[0] == pytest.approx(0.10, abs=0.005)
+    assert "success 1" in r.summary()
+
+
+def test_grasp_in_empty_air_is_missed():
+    r = run_grasp_trials(BOX, RigidTransform(), _grasps(IN_AIR), SPEC)
+    assert r.outcomes.tolist() == [TrialOutcome.MISSED]
+    assert abs(r.object_lift[0]) < 1e-3, "the box stays on the table"
+
+
+def test_fingers_starting_inside_the_object_are_start_in_collision():
+    # The pre-grasp (5 cm back along the approach) puts the nearly closed fingers in the box.
+    inside = _top_down((0.0, 0.0, 0.02 - 0.05))
+    ok = _top_down((0.0, 0.0, 0.02))
+    r = run_grasp_trials(BOX, np.eye(4), _grasps(inside, ok, width=0.02), SPEC)
+    assert r.outcomes[0] == TrialOutcome.START_IN_COLLISION
+    assert np.isnan(r.final_widths[0]), "not simulated"
+    assert r.outcomes[1] != TrialOutcome.START_IN_COLLISION
+
+
+def test_obstacle_at_the_start_pose_is_start_in_collision():
+    # A second box welded where the gripper's housing would start.
+    X_obstacle = pose_matrix(xyz=(0.0, 0.0, 0.12))
+    r = run_grasp_trials(BOX, np.eye(4), _grasps(GOOD), SPEC, obstacles=[(BOX, X_obstacle)])
+    assert r.outcomes.tolist() == [TrialOutcome.START_IN_COLLISION]
+
+
+def test_heavy_slippery_bar_squeezed_softly_drops():
+    # 1.04 kg bar, pads and bar at mu 0.2, 15 N per finger: friction 2 * 0.2 * 15 = 6 N
+    # cannot carry its 10.2 N weight, so it slides out during the lift. With the default
+    # pads (mu 1.0 on the bar's 0.6: 0.75 combined) and 100 N the same grasp holds.
+    grasp = _grasps(_top_down((0.0, 0.0, 0.03)), width=0.05)
+    weak = TrialConfig(force_limit=15.0, pad_friction=0.2, object_friction=0.2)
+    r = run_grasp_trials(BAR, np.eye(4), grasp, SPEC, weak)
+    assert r.outcomes.tolist() == [TrialOutcome.DROPPED]
+    assert r.object_lift[0] < 0.05
+    strong = run_grasp_trials(BAR, np.eye(4), grasp, SPEC)
+    assert strong.outcomes.tolist() == [TrialOutcome.SUCCESS]
+
+
+def test_same_seed_same_result():
+    g = _grasps(GOOD, IN_AIR)
+    a = run_grasp_trials(BOX, np.eye(4), g, SPEC, seed=3)
+    b = run_grasp_trials(BOX, np.eye(4), g, SPEC, seed=3)
+    for field in ("outcomes", "final_widths", "grasp_widths", "object_lift"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+
+
+def test_batch_equals_singles():
+    inside = _top_down((0.0, 0.0, 0.02 - 0.05))
+    corner = _top_down((0.0, 0.035, 0.02))  # the pads catch only the box's end
+    g = GraspSet.concatenate([_grasps(GOOD, IN_AIR, corner), _grasps(inside, width=0.02)])
+    batch = run_grasp_trials(BOX, np.eye(4), g, SPEC, TrialConfig(batch_size=4))
+    singles = run_grasp_trials(BOX, np.eye(4), g, SPEC, TrialConfig(batch_size=1))
+    np.testing.assert_array_equal(batch.outcomes, singles.outcomes)
+    np.testing.assert_allclose(batch.final_widths, singles.final_widths, atol=2e-4)
+    np.testing.assert_allclose(batch.object_lift, singles.object_lift, atol=2e-3)
+    assert batch.outcomes[1] == TrialOutcome.MISSED
+    assert batch.outcomes[3] == TrialOutcome.START_IN_COLLISION
+
+
+def test_object_pose_off_the_origin():
+    # The object and grasp moved together give the same outcome.
+    X_WO = pose_matrix((0, 0, 0.7), (0.4, -0.2, 0.0))
+    g = _grasps(GOOD).transformed(X_WO, "world")
+    r = run_grasp_trials(BOX, RigidTransform(X_WO), g, SPEC)
+    assert r.outcomes.tolist() == [TrialOutcome.SUCCESS]
+
+
+def test_bad_input_says_what_is_valid():
+    with pytest.raises(ScenarioError, match="frame 'world'"):
+        run_grasp_trials(BOX, np.eye(4), dataclasses.replace(_grasps(GOOD), frame="camera"), SPEC)
+    with pytest.raises(ScenarioError, match="time_step must be"):
+        TrialConfig(time_step=0.0)
+    with pytest.raises(ScenarioError, match="contact_model must be one of"):
+        TrialConfig(contact_model="soft")
+    with pytest.raises(ScenarioError, match="4x4"):
+        run_grasp_trials(BOX, np.eye(3), _grasps(GOOD), SPEC)
+
+
+def test_empty_grasp_set():
+    r = run_grasp_trials(BOX, np.eye(4), GraspSet.empty("world"), SPEC)
+    assert len(r) == 0 and r.success_rate() == 0.0
+
+
+@pytest.mark.slow
+def test_benchmark_reports_rate_and_agreement():
+    from station.grasp_trial_bench import benchmark_trials
+
+    out = benchmark_trials(n=9, seed=0)
+    assert out["trials"] == 9
+    assert out["trials_per_s"] > 0
+    assert 0.0 <= out["label_trial_agreement"] <= 1.0
