@@ -8,6 +8,8 @@ from station.errors import (
     SimulationError,
     StationError,
 )
+from station.grasp_trial import TrialConfig, TrialOutcome, TrialResult, run_grasp_trials
+from station.grasp_trial_bench import LabelAgreement, benchmark_trials, label_trial_agreement
 from station.mesh_import import mesh_object
 from station.object_geometry import ObjectGeometry, Piece, add_object_to_plant
 from station.object_library import CATEGORIES, make_object
@@ -62,4 +64,11 @@ __all__ = [
     "run_scene",
     "sample_drop_poses",
     "settle",
+    "LabelAgreement",
+    "TrialConfig",
+    "TrialOutcome",
+    "TrialResult",
+    "benchmark_trials",
+    "label_trial_agreement",
+    "run_grasp_trials",
 ]
