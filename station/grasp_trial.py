@@ -151,7 +151,7 @@ class TrialConfig:
     """
 
     approach_distance: float = 0.05
-    approach_speed: float = 0.25
+    approach_speed: float = 0.5
     close_speed: float | None = None
     close_time: float = 0.25
     lift_height: float = 0.10
@@ -182,7 +182,7 @@ class TrialConfig:
     min_width: float = 0.001
     start_tolerance: float = 5.0e-4
     max_speed: float = 10.0
-    batch_size: int = 8
+    batch_size: int = 4
     slot_spacing: float = 3.0
 
     def __post_init__(self) -> None:
@@ -230,6 +230,12 @@ class TrialConfig:
                 "TrialConfig.slot_spacing must exceed table_size + 0.5 m so the trials' copies "
                 f"cannot touch, got {self.slot_spacing} with table_size {self.table_size}"
             )
+
+    @classmethod
+    def fast(cls, **overrides: Any) -> TrialConfig:
+        """The defaults with 5 ms steps (about 2.4x faster; see the module's evidence notes),
+        then ``overrides``."""
+        return cls(**{"time_step": 0.005, **overrides})
 
     @property
     def approach_time(self) -> float:
