@@ -22,6 +22,31 @@ touch another. Contact is local, so a batch gives the same outcomes as running t
 by one (SAP's convergence check is over the whole batch, so states agree to solver tolerance,
 not bit for bit). Start-pose collisions are found before simulating, with a signed-distance
 query in a geometry-only plant, and those trials are not simulated.
+
+Evidence behind the settings (2-core development machine, trials per second of process CPU
+time, pinned with ``taskset -c 1``; 16 top-down grasps on a 68 mm wooden block unless noted):
+
+- Contact: hydroelastic like the station (compliant objects 10 MPa, compliant pads 5 MPa,
+  rigid table). Point contact ran 3.6x faster at 2 ms (7.3 vs 2.0 trials/s) but the held
+  block slid 3-8 mm in the pads during lift and shake (object lift 0.092-0.097 m instead of
+  0.100 m), and at 5 ms 15 of 16 grasps dropped it; hydroelastic held all 16 at 2 and 5 ms.
+- Time step: 2 ms, as the station. 5 ms (``TrialConfig.fast()``) is 2.0-2.4x faster; on the
+  fixed benchmark set (90 force-closure labels) it gave 72 successes against 71, and on the
+  same objects with object friction 0.25 (60 labels) 58 of 60 outcomes equal to 2 ms.
+- ``object_compliance="rigid"`` (rigid object, compliant table) is 1.4x faster but changed
+  6 of those 60 outcomes (more drops on the block), so it is not the default.
+- Batch size: K trials per plant, 16 trials: K=1 1.6, K=4 1.9, K=16 1.3 trials/s. Each
+  contact's Jacobian spans every velocity of the plant (perf: zeroing in
+  ``CalcJacobianTranslationalVelocity``), so per-trial cost grows with K; 4 is the default.
+- Profile (perf, 2 ms, K=8): 68% of the time is SAP's step: 23% contact surfaces (18%
+  compliant pad on compliant object), 15% contact pairs and their Jacobians, 25% the SAP
+  solve. No Python runs inside a step (trajectories are C++ ``TrajectorySource`` splines,
+  two ``AdvanceTo`` calls per batch). Without any contact a step still costs about 75 us per
+  trial, i.e. 47 ms per 1.15 s trial at 2 ms: 20 trials/s per core is out of reach with SAP
+  and physically credible contact; 2.4 (2 ms) and 4.9 (5 ms) trials/s were measured.
+- Pad friction 0.2, object friction 0.2, 15 N per finger on a 1.04 kg bar: friction
+  2 * 0.2 * 15 = 6 N < 10.2 N weight, dropped; at 25 N (10 N, at the weight) it held
+  after slipping 8 mm; at 40 N it held: the simulated grip follows Coulomb's law.
 """
 
 from __future__ import annotations
@@ -264,6 +289,7 @@ class TrialResult:
       grasp_widths: (N,) opening between the pads when the lift began [m] (NaN likewise).
       object_lift: (N,) rise of the object's origin from start to end [m] (NaN likewise).
       config: the configuration used.
+      seed: the seed passed in (the trials are deterministic; it is recorded).
     """
 
     outcomes: np.ndarray
@@ -272,6 +298,7 @@ class TrialResult:
     grasp_widths: np.ndarray
     object_lift: np.ndarray
     config: TrialConfig
+    seed: int = 0
 
     def __len__(self) -> int:
         return len(self.outcomes)
@@ -793,7 +820,9 @@ def run_grasp_trials(
             out.grasp_widths,
             out.object_lift,
         )
-    return TrialResult(outcomes, outcomes == TrialOutcome.SUCCESS, final_w, grasp_w, lift, c)
+    return TrialResult(
+        outcomes, outcomes == TrialOutcome.SUCCESS, final_w, grasp_w, lift, c, int(seed)
+    )
 
 
 def _run_robust(

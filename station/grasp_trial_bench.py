@@ -123,3 +123,28 @@ def benchmark_trials(n: int = 90, seed: int = 0, config: TrialConfig | None = No
         "outcomes": agreement.outcome_counts,
         "seed": seed,
     }
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m station.grasp_trial_bench [--n N] [--seed S] [--fast] [--json PATH]``."""
+    import argparse
+    import json
+
+    parser = argparse.ArgumentParser(description="Grasp-trial rate and label agreement")
+    parser.add_argument("--n", type=int, default=90, help="labels in all (default 90)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--fast", action="store_true", help="TrialConfig.fast(): 5 ms steps")
+    parser.add_argument("--json", help="also write the figures to this file")
+    args = parser.parse_args(argv)
+    config = TrialConfig.fast() if args.fast else TrialConfig()
+    out = benchmark_trials(args.n, args.seed, config)
+    text = json.dumps(out, indent=2)
+    print(text)
+    if args.json:
+        with open(args.json, "w") as f:
+            f.write(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
