@@ -31,8 +31,10 @@ time, pinned with ``taskset -c 1``; 16 top-down grasps on a 68 mm wooden block u
   block slid 3-8 mm in the pads during lift and shake (object lift 0.092-0.097 m instead of
   0.100 m), and at 5 ms 15 of 16 grasps dropped it; hydroelastic held all 16 at 2 and 5 ms.
 - Time step: 2 ms, as the station. 5 ms (``TrialConfig.fast()``) is 2.0-2.4x faster; on the
-  fixed benchmark set (90 force-closure labels) it gave 72 successes against 71, and on the
-  same objects with object friction 0.25 (60 labels) 58 of 60 outcomes equal to 2 ms.
+  fixed benchmark set (90 force-closure labels) it gave 72 successes against 71, and on 60
+  labels of the same objects 59 of 60 outcomes equal those at 2 ms (also 59 of 60 with the
+  object friction lowered to 0.25). 10 ms is rejected: 14 of those 60 outcomes changed
+  (missed and one unstable grasp on the block).
 - ``object_compliance="rigid"`` (rigid object, compliant table) is 1.4x faster but changed
   6 of those 60 outcomes (more drops on the block), so it is not the default.
 - Batch size: K trials per plant, 16 trials: K=1 1.6, K=4 1.9, K=16 1.3 trials/s. Each
