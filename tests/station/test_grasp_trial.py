@@ -143,3 +143,10 @@ def test_benchmark_reports_rate_and_agreement():
     assert out["trials"] == 9
     assert out["trials_per_s"] > 0
     assert 0.0 <= out["label_trial_agreement"] <= 1.0
+
+
+def test_fast_config_agrees_on_clear_cases():
+    fast = TrialConfig.fast()
+    assert fast.time_step == 0.005
+    r = run_grasp_trials(BOX, np.eye(4), _grasps(GOOD, IN_AIR), SPEC, fast)
+    assert r.outcomes.tolist() == [TrialOutcome.SUCCESS, TrialOutcome.MISSED]
