@@ -50,14 +50,11 @@ def bench_data(quick: bool = False, log: Callable[[str], None] = print) -> dict:
     out: dict = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform()}}
     log("labels: antipodal sampling and scoring ...")
     out.update(labels_per_s(1 if quick else 3))
-    try:
-        from station.grasp_trial import benchmark_trials
-    except ImportError:
-        out["trials"] = "unavailable: station.grasp_trial is not installed"
-    else:
-        log("trials: simulated grasp trials ...")
-        out.update(benchmark_trials(quick=quick))
     from station.bench_datagen import bench_datagen
+    from station.grasp_trial_bench import benchmark_trials
+
+    log("trials: simulated grasp trials of force-closure labels ...")
+    out.update(benchmark_trials(n=9 if quick else 90))
 
     log("scenes: generating a small dataset ...")
     out.update(

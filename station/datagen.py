@@ -17,6 +17,7 @@ gives byte-identical files, whatever the backend or worker count.
 """
 
 import dataclasses
+import functools
 import json
 import os
 import shutil
@@ -30,6 +31,7 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import Simulator
 
 from perception.grasp_set import GraspSet
+from perception.gripper import GripperSpec
 from perception.gripper_geometry import MeshCollisionChecker
 from perception.scene_dataset import (
     DATASET_FILE,
@@ -85,7 +87,10 @@ class DatagenConfig:
     unless ``keep_scenario_objects``; settle_time [s] overrides the scenario's when > 0;
     image_size [width, height] rescales every camera's intrinsics when given; num_scenes;
     views: the random views besides the scenario's fixed cameras; depth_noise: the noise
-    model applied to every view's depth when enabled; labels: label sampling; seed.
+    model applied to every view's depth when enabled; labels: label sampling;
+    simulate_outcomes: run a simulated trial (``station.grasp_trial``) of every kept label and
+    store its outcome (GPNet trains on those; slow: about 2.5 trials per second per core);
+    seed.
     """
 
     scenario_file: str = ""
@@ -100,6 +105,7 @@ class DatagenConfig:
     views: ViewSampling = dataclasses.field(default_factory=ViewSampling)
     depth_noise: DepthNoise = dataclasses.field(default_factory=DepthNoise)
     labels: LabelConfig = dataclasses.field(default_factory=LabelConfig)
+    simulate_outcomes: bool = False
     seed: int = 0
 
 
@@ -288,6 +294,8 @@ def generate_scene(
         shutil.rmtree(stale, ignore_errors=True)
 
     station, simulator, settle_meta = _settled_station(config, index)
+    if trial_fn is None and config.simulate_outcomes:
+        trial_fn = functools.partial(simulated_outcomes, spec=station.gripper_spec)
     root = simulator.get_mutable_context()
     pc = station.plant_context(root)
     poses = [station.plant.EvalBodyPoseInWorld(pc, o.body).GetAsMatrix4() for o in station.objects]
@@ -411,6 +419,16 @@ def _run_trials(
             f"grasps; it must return ({len(grasps)},) bool"
         )
     return success.astype(bool)
+
+
+def simulated_outcomes(
+    geometry: ObjectGeometry, X_WO: np.ndarray, grasps: GraspSet, spec: GripperSpec
+) -> np.ndarray:
+    """The ``trial_fn`` of ``simulate_outcomes``: ``station.grasp_trial.run_grasp_trials`` of
+    each label with the scene's gripper, the object alone on the table. (N,) bool."""
+    from station.grasp_trial import run_grasp_trials
+
+    return run_grasp_trials(geometry, X_WO, grasps, spec).success
 
 
 # ---------------------------------------------------------------------------- a dataset

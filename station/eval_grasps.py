@@ -359,7 +359,7 @@ def default_trial_fn() -> TrialFn:
     Each grasp goes to the object its jaws close on (grasps closing on nothing fail without
     a trial); the other objects are passed as obstacles ``[(ObjectGeometry, X_WO), ...]``.
     The call is ``run_grasp_trials(geometry, X_WO, grasps, spec=..., seed=..., obstacles=...)``
-    and its result's ``.success``; check it against the module when it lands.
+    and its result's ``.success``.
 
     Raises:
       TrialsUnavailable: the module or function does not exist.

@@ -305,3 +305,23 @@ def test_spec_box_model_is_the_station_gripper():
 
     spec = gripper_spec_of(scene_scenario(_tiny(), 0))
     assert box_model_of(LabelConfig(box_model="spec"), spec) == GripperBoxModel.from_spec(spec)
+
+
+def test_simulated_outcomes_are_stored_per_label(tmp_path):
+    """simulate_outcomes runs the real trials; the reader returns one bool per label."""
+    from perception.scene_dataset import SceneDataset
+
+    cfg = _tiny("simulate_outcomes: true\n")
+    cfg.num_scenes = 1
+    cfg.objects_per_scene = 1
+    cfg.labels.per_object = 4
+    summary = generate_dataset(cfg, tmp_path / "ds", workers=1, progress=False)
+    assert summary.written == 1
+    ds = SceneDataset(tmp_path / "ds")
+    total = 0
+    for k in range(len(ds.scene(0).objects)):
+        labels = ds.labels_of_object(0, k, "world")
+        out = ds.outcomes(0, k)
+        assert out is not None and out.dtype == bool and out.shape == (len(labels),)
+        total += len(labels)
+    assert total > 0

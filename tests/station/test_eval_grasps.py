@@ -272,3 +272,21 @@ def test_a_generated_dataset_scene_scores_its_own_labels(tmp_path):
     )
     miss = eg.evaluate_scene_grasps(far, scene, GraspEvalConfig(apply_nms=False), run_sim=False)
     assert miss.rule_success_at[100] == 0.0
+
+
+def test_simulated_success_with_the_real_trials():
+    """The default trial function runs station.grasp_trial: labels on a singulated box
+    mostly succeed, the same grasps moved 10 cm up into the air all miss."""
+    from station.object_library import make_object
+
+    box = make_object("cuboid", "box", np.random.default_rng(3))
+    X = np.eye(4)
+    X[:3, 3] = [0.5, 0.0, 0.0]
+    scene = eg.scene_from_objects([(box, X)], seed=0)
+    cfg = GraspEvalConfig(max_grasps=8)
+    good = eg.evaluate_scene_grasps(scene.labels, scene, cfg)
+    assert good.sim_success_at is not None and good.sim_success_at[100] >= 0.5
+    up = np.eye(4)
+    up[2, 3] = 0.1
+    air = eg.evaluate_scene_grasps(scene.labels.transformed(up, "world"), scene, cfg)
+    assert air.sim_success_at is not None and air.sim_success_at[100] == 0.0
