@@ -19,7 +19,7 @@ from pydrake.systems.analysis import Simulator
 
 from planning.ur5e_kinematics import fk_base_link
 from station.arm_control import make_controller_plant
-from station.clutter import object_poses, place_clutter, settle
+from station.clutter import drop_and_settle, object_poses
 from station.scenario import Scenario, load_scenario
 from station.station_builder import make_station
 
@@ -51,14 +51,8 @@ def fk_max_error(n: int = 1000, seed: int = 0) -> float:
 
 def settled_clutter(scenario: Scenario, cameras: bool):  # noqa: ANN201
     """A station with its clutter dropped and settled: (station, simulator, root, report)."""
-    station = make_station(scenario, cameras=cameras)
-    sim = Simulator(station.diagram)
-    root = sim.get_mutable_context()
-    station.hold_inputs(root)
-    place_clutter(station, root, np.random.default_rng(scenario.random_seed))
-    sim.Initialize()
-    report = settle(station, sim)
-    return station, sim, root, report
+    scene = drop_and_settle(scenario, cameras=cameras)
+    return scene.station, scene.simulator, scene.root, scene.report
 
 
 def settle_drift(scenario: Scenario, hold_s: float = 5.0) -> tuple[float, int, bool]:

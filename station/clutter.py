@@ -17,7 +17,7 @@ from pydrake.systems.framework import Context
 
 from station.errors import SimulationError
 from station.scenario import ClutterConfig
-from station.station_builder import Station
+from station.station_builder import Station, make_station
 
 # Faster than this, an object has not been dropped but shot: the simulation is unstable.
 EXPLODED_SPEED = 10.0  # m/s
@@ -174,3 +174,43 @@ def settle(
         max_speed=float(speeds.max()) if len(speeds) else 0.0,
         lost=lost,
     )
+
+
+@dataclasses.dataclass
+class SettledScene:
+    """A station whose clutter has been dropped and has settled."""
+
+    station: Station
+    simulator: Simulator
+    report: SettleReport
+
+    @property
+    def root(self) -> Context:
+        return self.simulator.get_mutable_context()
+
+
+def drop_and_settle(
+    scenario,  # noqa: ANN001 - station.scenario.Scenario
+    rng: np.random.Generator | None = None,
+    *,
+    cameras: bool = True,
+    meshcat=None,  # noqa: ANN001
+    base_dir=None,  # noqa: ANN001
+    before_settle: Callable[[Station, Simulator], None] | None = None,
+    progress: Callable[[float, float], None] | None = None,
+) -> SettledScene:
+    """Build the station, hold the arm and gripper, drop the unplaced objects (``rng``,
+    default: the scenario's seed) and settle them. ``before_settle`` runs after the
+    simulator is initialized (e.g. to start a Meshcat recording)."""
+    station = make_station(scenario, meshcat=meshcat, cameras=cameras, base_dir=base_dir)
+    simulator = Simulator(station.diagram)
+    root = simulator.get_mutable_context()
+    station.hold_inputs(root)
+    place_clutter(
+        station, root, rng if rng is not None else np.random.default_rng(scenario.random_seed)
+    )
+    simulator.Initialize()
+    if before_settle is not None:
+        before_settle(station, simulator)
+    report = settle(station, simulator, progress=progress)
+    return SettledScene(station, simulator, report)

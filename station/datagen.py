@@ -48,7 +48,7 @@ from perception.scene_dataset import (
     write_npz,
     write_rgb_png,
 )
-from station.clutter import place_clutter, settle
+from station.clutter import drop_and_settle
 from station.depth_noise import apply_depth_noise
 from station.errors import ScenarioError, StationError
 from station.object_geometry import ObjectGeometry
@@ -63,7 +63,7 @@ from station.scene_views import (
     render_fixed_camera,
     sample_view_poses,
 )
-from station.station_builder import Station, make_station
+from station.station_builder import Station
 
 TrialFn = Callable[[ObjectGeometry, np.ndarray, GraspSet], np.ndarray]
 """trial_fn(geometry, X_WO (4x4), grasps in frame ``world``) -> (N,) bool success."""
@@ -243,19 +243,21 @@ def scene_is_finished(scene_dir: Path) -> bool:
 
 def _settled_station(config: DatagenConfig, index: int) -> tuple[Station, Simulator, dict]:
     scenario = scene_scenario(config, index)
-    station = make_station(scenario)
-    for o in station.objects:
-        if o.geometry is None:
-            raise DatagenError(
-                f"object {o.name!r} comes from a model file and has no mesh; datagen needs "
-                "procedural (category) or !MeshObject objects"
-            )
-    simulator = Simulator(station.diagram)
-    root = simulator.get_mutable_context()
-    station.hold_inputs(root)
-    place_clutter(station, root, np.random.default_rng([config.seed, index, _DROP]))
-    simulator.Initialize()
-    report = settle(station, simulator)
+
+    def refuse_model_files(station: Station, simulator: Simulator) -> None:
+        for o in station.objects:
+            if o.geometry is None:
+                raise DatagenError(
+                    f"object {o.name!r} comes from a model file and has no mesh; datagen needs "
+                    "procedural (category) or !MeshObject objects"
+                )
+
+    scene = drop_and_settle(
+        scenario,
+        np.random.default_rng([config.seed, index, _DROP]),
+        before_settle=refuse_model_files,
+    )
+    station, simulator, report = scene.station, scene.simulator, scene.report
     settle_meta = {
         "settled": report.settled,
         "time_s": report.time,

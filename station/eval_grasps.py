@@ -172,19 +172,12 @@ def scene_from_scenario(
     Raises:
       StationError: an object has no geometry (a user model file) or no camera exists.
     """
-    from pydrake.systems.analysis import Simulator
-
-    from station.clutter import place_clutter, settle
+    from station.clutter import drop_and_settle
     from station.images import rgb_array
-    from station.station_builder import make_station
 
-    station = make_station(scenario, base_dir=base_dir)
-    simulator = Simulator(station.diagram)
+    settled = drop_and_settle(scenario, base_dir=base_dir)
+    station, simulator, report = settled.station, settled.simulator, settled.report
     root = simulator.get_mutable_context()
-    station.hold_inputs(root)
-    place_clutter(station, root, np.random.default_rng(scenario.random_seed))
-    simulator.Initialize()
-    report = settle(station, simulator)
     if root.get_time() < scenario.simulation_duration:
         simulator.AdvanceTo(scenario.simulation_duration)
     from station.clutter import object_poses
@@ -374,9 +367,18 @@ def default_trial_fn() -> TrialFn:
 
     def trials(scene: StationEvalScene, grasps: GraspSet) -> np.ndarray:
         from pydrake.math import RigidTransform
+        from tqdm import tqdm
 
         success = np.zeros(len(grasps), dtype=bool)
         owner = grasp_owners(scene, grasps)
+        # Trials take about half a second each: show progress (on stderr) for long runs.
+        bar = tqdm(
+            total=int(np.sum(owner >= 0)),
+            desc="trials",
+            unit="grasp",
+            mininterval=1.0,
+            disable=int(np.sum(owner >= 0)) < 20,
+        )
         for j, obj in enumerate(scene.objects):
             idx = np.flatnonzero(owner == j)
             if len(idx) == 0:
@@ -406,6 +408,8 @@ def default_trial_fn() -> TrialFn:
                     f"evaluator makes ({e}); update station/eval_grasps.default_trial_fn"
                 ) from e
             success[idx] = np.asarray(result.success, dtype=bool)
+            bar.update(len(idx))
+        bar.close()
         return success
 
     return trials

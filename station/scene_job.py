@@ -12,7 +12,7 @@ from pydrake.systems.analysis import Simulator
 from tqdm import tqdm
 
 from station.cameras import intrinsics_matrix
-from station.clutter import SettleReport, place_clutter, settle
+from station.clutter import SettleReport, drop_and_settle
 from station.images import (
     colorize_depth,
     colorize_labels,
@@ -25,7 +25,7 @@ from station.images import (
 )
 from station.replay import frame_cell, make_meshcat, start_recording, write_html_replay
 from station.scenario import Scenario, dump_scenario
-from station.station_builder import Station, make_station
+from station.station_builder import Station
 
 
 @dataclasses.dataclass
@@ -106,29 +106,35 @@ def run_scene(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     meshcat = make_meshcat(meshcat_port) if (replay or meshcat_port is not None) else None
-    station = make_station(scenario, meshcat=meshcat, base_dir=base_dir)
-    simulator = Simulator(station.diagram)
-    root = simulator.get_mutable_context()
-    station.hold_inputs(root)
-    place_clutter(station, root, np.random.default_rng(scenario.random_seed))
-    simulator.Initialize()
-    if meshcat is not None:
-        frame_cell(meshcat)
-        start_recording(meshcat)
-    bar = tqdm(
-        total=scenario.clutter.settle_time,
-        desc="settling",
-        unit="sim s",
-        disable=not show_progress,
-        mininterval=0.5,
-        bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} sim s [{elapsed}]",
-    )
+    bars: list[tqdm] = []  # made once the station is built, so bad input prints one line
+
+    def start(station: Station, simulator: Simulator) -> None:
+        if meshcat is not None:
+            frame_cell(meshcat)
+            start_recording(meshcat)
+        bars.append(
+            tqdm(
+                total=scenario.clutter.settle_time,
+                desc="settling",
+                unit="sim s",
+                disable=not show_progress,
+                mininterval=0.5,
+                bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} sim s [{elapsed}]",
+            )
+        )
 
     def progress(t: float, t_max: float) -> None:
-        bar.update(min(t, t_max) - bar.n)
+        bars[0].update(min(t, t_max) - bars[0].n)
 
-    report = settle(station, simulator, progress=progress)
-    bar.close()
+    try:
+        settled = drop_and_settle(
+            scenario, meshcat=meshcat, base_dir=base_dir, before_settle=start, progress=progress
+        )
+    finally:
+        for bar in bars:
+            bar.close()
+    station, simulator, report = settled.station, settled.simulator, settled.report
+    root = simulator.get_mutable_context()
     if root.get_time() < scenario.simulation_duration:
         simulator.AdvanceTo(scenario.simulation_duration)
     files: list[Path] = []

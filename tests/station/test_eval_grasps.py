@@ -36,10 +36,12 @@ def scene() -> eg.StationEvalScene:
 
 
 def test_settled_scenario_labels_score_themselves_perfectly(scene):
-    r = eg.evaluate_scene_grasps(scene.labels, scene, NO_NMS)
+    # Simulation is tested below with injected and with real trials; here it would take
+    # minutes (hundreds of labels).
+    r = eg.evaluate_scene_grasps(scene.labels, scene, NO_NMS, run_sim=False)
     assert r.rule_success_at[100] == 1.0 and r.coverage_at[100] == 1.0
     assert r.ap > 0.8 and r.collision_rate == 0.0
-    assert r.sim_success_at is None and "grasp_trial" in r.unavailable["sim"]
+    assert r.sim_success_at is None
     # Labels live on the objects' posed meshes, above the table.
     for o in scene.objects:
         lab = scene.labels[scene.labels.object_ids == o.object_id]
