@@ -24,11 +24,6 @@ from station.scenario import Scenario, load_scenario
 from station.station_builder import make_station
 
 
-def dh_tool0_in_base_link(q: np.ndarray) -> np.ndarray:
-    """4x4 X_{base_link, tool0} from UR's DH parameters (planning's closed-form FK)."""
-    return fk_base_link(np.asarray(q, dtype=float))
-
-
 def fk_max_error(n: int = 1000, seed: int = 0) -> float:
     """Largest tool0 position error [m] (and rotation error, as chord, folded in) between the
     model's FK and DH FK over ``n`` random configurations within the joint limits."""
@@ -43,7 +38,7 @@ def fk_max_error(n: int = 1000, seed: int = 0) -> float:
         q = rng.uniform(-lim, lim)
         plant.SetPositions(ctx, q)
         X = plant.CalcRelativeTransform(ctx, base, tool).GetAsMatrix4()
-        D = dh_tool0_in_base_link(q)
+        D = fk_base_link(q)
         worst = max(worst, float(np.abs(X[:3, 3] - D[:3, 3]).max()))
         worst = max(worst, float(np.abs(X[:3, :3] - D[:3, :3]).max()) * 0.1)
     return worst

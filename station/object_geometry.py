@@ -208,25 +208,28 @@ def add_object_to_plant(
     friction = CoulombFriction(geometry.friction, geometry.friction)
     for i, piece in enumerate(geometry.pieces):
         X = RigidTransform(piece.X_OP)
-        shape = piece.drake_shape()
         if piece.collision:
+            collision_shape = piece.drake_collision_shape()
             props = ProximityProperties()
             AddContactMaterial(
                 dissipation=HUNT_CROSSLEY_DISSIPATION, friction=friction, properties=props
             )
-            if not isinstance(shape_for_hydro := piece.drake_collision_shape(), Sphere):
+            if not isinstance(collision_shape, Sphere):
                 AddCompliantHydroelasticProperties(
                     resolution_hint=0.01,
                     hydroelastic_modulus=OBJECT_HYDRO_MODULUS,
                     properties=props,
                 )
-            del shape_for_hydro
             plant.RegisterCollisionGeometry(
-                body, X, piece.drake_collision_shape(), f"{geometry.name}_c{i}", props
+                body, X, collision_shape, f"{geometry.name}_c{i}", props
             )
         if geometry.visual_mesh is None:
             plant.RegisterVisualGeometry(
-                body, X, shape, f"{geometry.name}_v{i}", np.asarray(piece.rgba, dtype=float)
+                body,
+                X,
+                piece.drake_shape(),
+                f"{geometry.name}_v{i}",
+                np.asarray(piece.rgba, dtype=float),
             )
     if geometry.visual_mesh is not None:
         mesh = Mesh(InMemoryMesh(mesh_file=_obj_memory_file(geometry.visual_mesh, geometry.name)))

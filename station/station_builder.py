@@ -95,8 +95,13 @@ class Station:
 
 
 def initial_width(station: Station) -> float:
-    w = station.scenario.gripper.initial_width
-    return station.gripper_spec.max_opening if w is None else station.gripper_spec.clamp_width(w)
+    """The gripper opening at t = 0 [m]."""
+    return _initial_width(station.scenario, station.gripper_spec)
+
+
+def _initial_width(scenario: Scenario, spec: GripperSpec) -> float:
+    w = scenario.gripper.initial_width
+    return spec.max_opening if w is None else spec.clamp_width(w)
 
 
 def gripper_spec_of(scenario: Scenario) -> GripperSpec:
@@ -208,11 +213,7 @@ def make_station(
 
     for joint_name, q0 in zip(ARM_JOINTS, scenario.arm.initial_q, strict=True):
         plant.GetJointByName(joint_name, arm).set_default_angle(q0)
-    w0 = spec.clamp_width(
-        spec.max_opening
-        if scenario.gripper.initial_width is None
-        else scenario.gripper.initial_width
-    )
+    w0 = _initial_width(scenario, spec)
     for joint_name in (LEFT_JOINT, RIGHT_JOINT):
         plant.GetJointByName(joint_name, gripper).set_default_translation(0.5 * w0)
     for o in objects:

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from planning.ur5e_kinematics import fk_base_link
 from station.arm_control import ARM_JOINTS, make_controller_plant
-from station.bench_station import dh_tool0_in_base_link
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +22,7 @@ def test_fk_matches_dh_for_random_joint_angles(arm):
         q[2] = rng.uniform(-np.pi, np.pi)
         plant.SetPositions(ctx, q)
         X = plant.CalcRelativeTransform(ctx, base, tool).GetAsMatrix4()
-        D = dh_tool0_in_base_link(q)
+        D = fk_base_link(q)
         assert np.abs(X[:3, 3] - D[:3, 3]).max() < 1e-6
         assert np.abs(X[:3, :3] - D[:3, :3]).max() < 1e-9
 
@@ -30,7 +30,7 @@ def test_fk_matches_dh_for_random_joint_angles(arm):
 def test_dh_reference_itself_is_right_at_zero():
     # At q = 0 the UR5e stretches along -x of the DH base: x = a2 + a3, y = -(d4 + d6)... in
     # base_link (rotated pi) the flange sits at (0.8172, 0.2329, 0.0628).
-    X = dh_tool0_in_base_link(np.zeros(6))
+    X = fk_base_link(np.zeros(6))
     np.testing.assert_allclose(
         X[:3, 3], [0.425 + 0.3922, 0.1333 + 0.0996, 0.1625 - 0.0997], atol=1e-12
     )
