@@ -11,8 +11,13 @@ from planning.errors import InvalidInputError
 from planning.ur5e_kinematics import UR5E, IKResult, fk_base_link, ik_base_link
 
 
+def as_matrix(X: ArrayLike) -> NDArray[np.float64]:
+    """A pose (4x4 or (N,4,4) array, or a RigidTransform) as a float array."""
+    return np.asarray(X.GetAsMatrix4() if hasattr(X, "GetAsMatrix4") else X, dtype=float)
+
+
 def _pose(X: ArrayLike, name: str) -> NDArray[np.float64]:
-    A = np.asarray(getattr(X, "GetAsMatrix4", lambda: X)(), dtype=float)
+    A = as_matrix(X)
     if A.shape != (4, 4) or not np.all(np.isfinite(A)):
         raise InvalidInputError(f"{name} must be a finite 4x4 pose, got shape {A.shape}")
     return A
@@ -32,6 +37,7 @@ class UR5eArm:
     q_upper: NDArray[np.float64] = dataclasses.field(
         default_factory=lambda: UR5E.q_limits[:, 1].copy()
     )
+    _X_BW: NDArray[np.float64] = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "X_WB", _pose(self.X_WB, "X_WB"))
@@ -41,6 +47,7 @@ class UR5eArm:
             raise InvalidInputError("q_lower and q_upper must be 6 numbers each with lower < upper")
         object.__setattr__(self, "q_lower", lo)
         object.__setattr__(self, "q_upper", hi)
+        object.__setattr__(self, "_X_BW", np.linalg.inv(self.X_WB))
 
     @property
     def q_limits(self) -> NDArray[np.float64]:
@@ -53,8 +60,7 @@ class UR5eArm:
 
     def ik(self, X_WT: ArrayLike, include_twins: bool = True) -> IKResult:
         """All closed-form solutions placing the tool at X_WT ((4,4) or (N,4,4)), in limits."""
-        X = np.asarray(getattr(X_WT, "GetAsMatrix4", lambda: X_WT)(), dtype=float)
-        X_BT = np.linalg.inv(self.X_WB) @ X
+        X_BT = self._X_BW @ as_matrix(X_WT)
         return ik_base_link(
             X_BT, self.X_6T, q_limits=self.q_limits, include_twins=include_twins, on_invalid="flag"
         )

@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
-from planning.arm_model import UR5eArm
+from planning.arm_model import UR5eArm, as_matrix
 from planning.errors import InvalidInputError
 
 
@@ -68,7 +68,7 @@ def straight_line(
     if step <= 0 or max_joint_step <= 0:
         raise InvalidInputError("step and max_joint_step must be > 0")
     X_a = arm.fk(q0)
-    X_b = np.asarray(getattr(X_WT_end, "GetAsMatrix4", lambda: X_WT_end)(), dtype=float)
+    X_b = as_matrix(X_WT_end)
     dist = float(np.linalg.norm(X_b[:3, 3] - X_a[:3, 3]))
     angle = float(Rotation.from_matrix(X_a[:3, :3].T @ X_b[:3, :3]).magnitude())
     n = max(2, int(np.ceil(max(dist / step, angle / 0.05))) + 1)

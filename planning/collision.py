@@ -9,6 +9,9 @@ knows) plus two runtime groups: ``perceived`` boxes made from a point cloud, and
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
+
 import numpy as np
 from pydrake.geometry import Box, Shape
 from pydrake.math import RigidTransform
@@ -118,6 +121,16 @@ class ArmCollisionChecker:
             raise CollisionSetupError(f"padding must be >= 0 m, got {padding}")
         self._checker.SetPaddingAllRobotEnvironmentPairs(float(padding))
         self._padding = float(padding)
+
+    @contextlib.contextmanager
+    def padded(self, padding: float) -> Iterator[None]:
+        """Check with ``padding`` [m] inside the ``with`` block, then restore the previous."""
+        previous = self._padding
+        self.set_padding(padding)
+        try:
+            yield
+        finally:
+            self.set_padding(previous)
 
     @property
     def drake_checker(self) -> SceneGraphCollisionChecker:

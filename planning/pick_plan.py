@@ -136,7 +136,7 @@ def plan_pick(
         )
     Q, I = goals.q, goals.pose_index
     slow_v, slow_a = config.vel_limits * config.slow_factor, config.acc_limits * config.slow_factor
-    last = ""
+    last, last_status = "", PickStatus.APPROACH_FAILED
     for attempt in range(config.max_attempts):
         if len(Q) == 0:
             break
@@ -148,36 +148,30 @@ def plan_pick(
                 transit=transit,
             )
         k = int(I[transit.goal_index])
-        q_pre = transit.path[-1]
-        transit_padding = checker.padding
-        checker.set_padding(config.approach_padding)
-        try:
-            approach: CartesianResult = straight_line(arm, checker, q_pre, G[k])
-            q_grasp = approach.path[-1] if approach.success else None
-            X_lift = G[k].copy()
-            X_lift[2, 3] += config.lift_height
-            lift = straight_line(arm, checker, q_grasp, X_lift) if approach.success else None
-        finally:
-            checker.set_padding(transit_padding)
-        if not approach.success:
-            last = f"candidate {k}: approach {approach.status.value}"
+        X_lift = G[k].copy()
+        X_lift[2, 3] += config.lift_height
+        with checker.padded(config.approach_padding):
+            approach: CartesianResult = straight_line(arm, checker, transit.path[-1], G[k])
+            lift = (
+                straight_line(arm, checker, approach.path[-1], X_lift) if approach.success else None
+            )
+        if not (approach.success and lift.success):
+            stage, failed, last_status = (
+                ("approach", approach, PickStatus.APPROACH_FAILED)
+                if not approach.success
+                else ("lift", lift, PickStatus.LIFT_FAILED)
+            )
+            last = f"candidate {k}: {stage} {failed.status.value}"
             Q, I = Q[I != k], I[I != k]
             continue
-        if not lift.success:
-            last = f"candidate {k}: lift {lift.status.value}"
-            Q, I = Q[I != k], I[I != k]
-            continue
-        timings, items = {}, []
+        timings = {}
         for name, path, v, a, pad in (
-            ("transit", transit.path, config.vel_limits, config.acc_limits, transit_padding),
+            ("transit", transit.path, config.vel_limits, config.acc_limits, checker.padding),
             ("approach", approach.path, slow_v, slow_a, config.approach_padding),
             ("lift", lift.path, slow_v, slow_a, config.approach_padding),
         ):
-            checker.set_padding(pad)
-            try:
+            with checker.padded(pad):
                 timing, how = timed_and_checked(path, checker, v, a, config.check_step)
-            finally:
-                checker.set_padding(transit_padding)
             if timing is None:
                 return PickPlan(PickStatus.TRANSIT_FAILED, f"{name}: {how}", k, transit=transit)
             timings[name] = timing
@@ -189,5 +183,4 @@ def plan_pick(
         ]
         paths = {"transit": transit.path, "approach": approach.path, "lift": lift.path}
         return PickPlan(PickStatus.SUCCESS, "", k, items, paths, timings, transit)
-    status = PickStatus.LIFT_FAILED if "lift" in last else PickStatus.APPROACH_FAILED
-    return PickPlan(status, last or "no pre-grasp left to try")
+    return PickPlan(last_status, last or "no pre-grasp left to try")

@@ -90,9 +90,7 @@ class PlanResult:
     @property
     def length(self) -> float:
         """Joint-space length of the path [rad]."""
-        if len(self.path) < 2:
-            return 0.0
-        return float(np.linalg.norm(np.diff(self.path, axis=0), axis=1).sum())
+        return path_length(self.path)
 
 
 def path_length(path: np.ndarray) -> float:
