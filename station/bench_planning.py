@@ -30,6 +30,7 @@ class Query:
     q_start: np.ndarray
     X_WT: np.ndarray  # (K,4,4) candidate tool poses
     target: str
+    goals: GoalSet | None = None  # the joint goals, computed once (see _goals)
 
 
 @dataclasses.dataclass
@@ -76,17 +77,8 @@ def build_suite(
         log(f"suite: settling scene {k + 1}/{n_scenes} ...")
         objects = _settled(scenario)
         model = make_planning_model(scenario, known_objects=objects)
-        checker = ArmCollisionChecker(
-            model.diagram,
-            [model.arm, model.gripper],
-            model.arm_position_indices,
-            model.finger_position_indices,
-            finger_opening=model.gripper_spec.max_opening,
-        )
-        arm = UR5eArm(
-            X_WB=scenario.arm.X_WB.GetDeterministicValue().GetAsMatrix4(),
-            X_6T=model.gripper_spec.X_BT(),
-        )
+        checker = model.collision_checker()
+        arm = model.ur5e_arm()
         rng = np.random.default_rng([seed, k])
         home = np.asarray(scenario.arm.initial_q)
         queries = []
@@ -138,7 +130,10 @@ def bench_ik(suite: list[SuiteScene]) -> dict:
 
 
 def _goals(scene: SuiteScene, q: Query) -> GoalSet:
-    return goal_set(scene.arm, q.X_WT, q.q_start, scene.checker)
+    """The query's goal set (all collision-free IK branches), shared by both planners."""
+    if q.goals is None:
+        q.goals = goal_set(scene.arm, q.X_WT, q.q_start, scene.checker)
+    return q.goals
 
 
 def bench_plan(suite: list[SuiteScene], config: RRTConfig, seed: int = 0) -> tuple[dict, list]:

@@ -10,11 +10,14 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.planning import RobotDiagram, RobotDiagramBuilder
 
 from perception.gripper import GripperSpec
+from planning.arm_model import UR5eArm
+from planning.collision import ArmCollisionChecker
 from station.arm_control import ARM_JOINTS
 from station.gripper_model import LEFT_JOINT, RIGHT_JOINT
 from station.object_geometry import ObjectGeometry, add_object_to_plant
@@ -37,6 +40,25 @@ class PlanningModel:
     gripper_spec: GripperSpec
     arm_position_indices: list[int]
     finger_position_indices: list[int]
+    X_WB: np.ndarray
+
+    def collision_checker(
+        self, padding: float = 0.01, edge_step: float = 0.01
+    ) -> ArmCollisionChecker:
+        """A checker of the arm and gripper against the cell, fingers fully open."""
+        return ArmCollisionChecker(
+            self.diagram,
+            [self.arm, self.gripper],
+            self.arm_position_indices,
+            self.finger_position_indices,
+            finger_opening=self.gripper_spec.max_opening,
+            padding=padding,
+            edge_step=edge_step,
+        )
+
+    def ur5e_arm(self) -> UR5eArm:
+        """The closed-form kinematics of this arm, with the gripper TCP as its tool."""
+        return UR5eArm(X_WB=self.X_WB, X_6T=self.gripper_spec.X_BT())
 
 
 def make_planning_model(
@@ -58,4 +80,5 @@ def make_planning_model(
         plant.GetJointByName(n, gripper).position_start() for n in (LEFT_JOINT, RIGHT_JOINT)
     ]
     diagram = builder.Build()
-    return PlanningModel(diagram, arm, gripper, spec, arm_idx, finger_idx)
+    X_WB = scenario.arm.X_WB.GetDeterministicValue().GetAsMatrix4()
+    return PlanningModel(diagram, arm, gripper, spec, arm_idx, finger_idx, X_WB)

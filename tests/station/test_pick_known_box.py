@@ -7,10 +7,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from planning import (
-    ArmCollisionChecker,
     PickConfig,
     TrajectoryExecutor,
-    UR5eArm,
     plan_pick,
 )
 from station.clutter import object_poses
@@ -45,16 +43,8 @@ def test_pick_a_known_box_and_lift_it():
     X_WO = box.X_WO.GetAsMatrix4()
     # The planner knows the cell (table, bin) but not the box it is about to grasp.
     model = make_planning_model(scenario)
-    checker = ArmCollisionChecker(
-        model.diagram,
-        [model.arm, model.gripper],
-        model.arm_position_indices,
-        model.finger_position_indices,
-    )
-    arm = UR5eArm(
-        X_WB=scenario.arm.X_WB.GetDeterministicValue().GetAsMatrix4(),
-        X_6T=model.gripper_spec.X_BT(),
-    )
+    checker = model.collision_checker()
+    arm = model.ur5e_arm()
     q_home = np.asarray(scenario.arm.initial_q)
     plan = plan_pick(
         arm,

@@ -7,12 +7,10 @@ from pydrake.geometry import Box
 from pydrake.math import RigidTransform
 
 from planning import (
-    ArmCollisionChecker,
     NumericIKOptions,
     PickStatus,
     PlanStatus,
     RRTConfig,
-    UR5eArm,
     goal_set,
     plan_pick,
     plan_rrt_connect,
@@ -28,13 +26,8 @@ from station.scenario import load_scenario
 def cell():
     scenario = load_scenario(scenario_name="empty")
     model = make_planning_model(scenario)
-    checker = ArmCollisionChecker(
-        model.diagram,
-        [model.arm, model.gripper],
-        model.arm_position_indices,
-        model.finger_position_indices,
-    )
-    arm = UR5eArm(X_6T=model.gripper_spec.X_BT())
+    checker = model.collision_checker()
+    arm = model.ur5e_arm()
     return scenario, model, checker, arm
 
 
