@@ -115,13 +115,18 @@ def test_voxelize_covers_every_point_and_merges_runs():
     assert len(centres) < len(cells), "runs along x are merged"
 
 
-def test_perceived_points_block_and_exclusion_unblocks(cell):
-    scenario, _, checker, arm = cell
+def free_top_down_config(arm, checker, p_WT):
+    """A collision-free configuration with the TCP at p_WT, approaching straight down."""
     X = np.eye(4)
     X[:3, :3] = np.c_[[0, 0, -1.0], [0, 1.0, 0], [1.0, 0, 0]]
-    X[:3, 3] = [0.5, 0.0, 0.1]
+    X[:3, 3] = p_WT
     q = arm.ik(X).solutions(0)
-    q = q[checker.configs_free(q)][0]
+    return q[checker.configs_free(q)][0]
+
+
+def test_perceived_points_block_and_exclusion_unblocks(cell):
+    scenario, _, checker, arm = cell
+    q = free_top_down_config(arm, checker, [0.5, 0.0, 0.1])
     # A cloud of an object right where the fingers are.
     rng = np.random.default_rng(0)
     pts = rng.uniform([0.48, -0.02, 0.06], [0.52, 0.02, 0.14], (500, 3))
@@ -134,11 +139,7 @@ def test_perceived_points_block_and_exclusion_unblocks(cell):
 
 def test_attached_object_collides_with_the_table(cell):
     _, _, checker, arm = cell
-    X = np.eye(4)
-    X[:3, :3] = np.c_[[0, 0, -1.0], [0, 1.0, 0], [1.0, 0, 0]]
-    X[:3, 3] = [0.5, 0.0, 0.08]
-    q = arm.ik(X).solutions(0)
-    q = q[checker.configs_free(q)][0]
+    q = free_top_down_config(arm, checker, [0.5, 0.0, 0.08])
     # A 20 cm tall box hanging from the gripper reaches through the table.
     checker.attach(Box(0.04, 0.04, 0.2), RigidTransform([0, 0, 0.25]))
     assert not checker.config_free(q)
