@@ -65,6 +65,7 @@ from pydrake.geometry import (
     AddContactMaterial,
     AddRigidHydroelasticProperties,
     Box,
+    HalfSpace,
     ProximityProperties,
     RoleAssign,
     SceneGraph,
@@ -96,7 +97,13 @@ from pydrake.trajectories import PiecewisePolynomial
 from perception.grasp_set import GraspSet
 from perception.gripper import GripperSpec
 from station.errors import ScenarioError
-from station.gripper_model import LEFT_JOINT, RIGHT_JOINT, add_gripper
+from station.gripper_model import (
+    LEFT_JOINT,
+    PAD_CONTACTS,
+    RIGHT_JOINT,
+    add_gripper,
+    pad_spring_stiffness,
+)
 from station.object_geometry import (
     HUNT_CROSSLEY_DISSIPATION,
     OBJECT_HYDRO_MODULUS,
@@ -110,6 +117,10 @@ pre-grasp pose [m], then rotations about the TCP's own x, y, z axes [rad]."""
 
 CONTACT_MODELS = ("hydroelastic_with_fallback", "point")
 OBJECT_COMPLIANCE = ("compliant", "rigid")
+SUPPORT_SHAPES = ("half_space", "box")
+STIFF_POINT_CONTACT = 1.0e7
+"""Point-contact stiffness of objects and of the gripper's rigid parts with point-contact
+pads [N/m]: far stiffer than a pad point, so the pad's rubber sets the squeeze."""
 
 
 class TrialOutcome(enum.IntEnum):
@@ -159,11 +170,25 @@ class TrialConfig:
         table is compliant (10 MPa), so the soft pads and the table give the contact
         patches (fewer contact polygons, faster).
       gravity: gravity on for the object (the gripper is gravity compensated).
-      support_plane: a rigid table patch (top at z = 0 of W) under the object.
-      table_size: table patch extent in x and y [m], centred under the object.
+      support_plane: a table (top at z = 0 of W) under the object.
+      support_shape: ``half_space``: the table is the rigid half space z <= 0 (the cheapest
+        contact with a compliant object; needs ``object_compliance="compliant"``); ``box``:
+        a ``table_size`` square patch 5 cm thick, rigid, or compliant for a rigid object.
+      table_size: extent in x and y of the box table [m], centred under the object; the
+        start-pose check always uses such a box (signed distance to a half space is not
+        supported for every shape).
       table_friction: Coulomb friction of the table.
       object_friction, pad_friction: overrides of the object's and the pads' friction; None
         keeps ``ObjectGeometry.friction`` and ``GripperSpec.pad_friction``.
+      pad_contact: ``points`` (each pad a ``pad_grid`` of point contacts, rows along the
+        approach, columns across the pad) or ``hydroelastic`` (a compliant 5 MPa box, as in
+        the station); see ``station.gripper_model.gripper_sdf``.
+      pad_stiffness: total normal stiffness of one point-contact pad [N/m]; None: the pad's
+        rubber as a spring (``station.gripper_model.pad_spring_stiffness``: 5.9e5 N/m for
+        the 2F-85 class).
+      near_rigid_threshold: SAP's ``sap_near_rigid_threshold``. 0 (the default) gives every
+        contact its own stiffness; Drake's 1.0 treats the stiff pad points as near rigid,
+        and under a 100 N squeeze the pads then crept 7 mm into a wooden block in 0.8 s.
       finger_kp, finger_kd: finger PD gains [N/m], [N s/m] (implicit PD, stable at any gain;
         stiff so the force limit is reached within a few mm of squeeze).
       mount_kp, mount_kd: translational gains of the floating mount [N/m], [N s/m].
@@ -180,9 +205,9 @@ class TrialConfig:
     approach_distance: float = 0.05
     approach_speed: float = 0.5
     close_speed: float | None = None
-    close_time: float = 0.25
+    close_time: float = 0.15
     lift_height: float = 0.10
-    lift_time: float = 0.3
+    lift_time: float = 0.2
     shake_amplitude: float = 0.03
     shake_angle: float = math.radians(5.0)
     shake_frequency: float = 2.0
@@ -190,15 +215,20 @@ class TrialConfig:
     open_width_margin: float = 0.0
     open_to_max: bool = False
     force_limit: float | None = None
-    time_step: float = 0.002
+    time_step: float = 0.005
     contact_model: str = "hydroelastic_with_fallback"
     object_compliance: str = "compliant"
     gravity: bool = True
     support_plane: bool = True
+    support_shape: str = "half_space"
     table_size: float = 1.0
     table_friction: float = 0.5
     object_friction: float | None = None
     pad_friction: float | None = None
+    pad_contact: str = "points"
+    pad_grid: tuple[int, int] = (3, 3)
+    pad_stiffness: float | None = None
+    near_rigid_threshold: float = 0.0
     finger_kp: float = 2.0e4
     finger_kd: float = 100.0
     mount_kp: float = 2.0e4
@@ -209,7 +239,7 @@ class TrialConfig:
     min_width: float = 0.001
     start_tolerance: float = 5.0e-4
     max_speed: float = 10.0
-    batch_size: int = 4
+    batch_size: int = 1
     slot_spacing: float = 3.0
 
     def __post_init__(self) -> None:
@@ -224,13 +254,20 @@ class TrialConfig:
                 raise ScenarioError(f"TrialConfig.{name} must be a finite number > 0, got {v!r}")
         non_negative = (
             "approach_distance shake_amplitude shake_angle shake_duration open_width_margin "
+            "near_rigid_threshold "
             "finger_kd mount_kd mount_kd_rot min_width start_tolerance"
         ).split()
         for name in non_negative:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ScenarioError(f"TrialConfig.{name} must be a finite number >= 0, got {v!r}")
-        for name in ("close_speed", "force_limit", "object_friction", "pad_friction"):
+        for name in (
+            "close_speed",
+            "force_limit",
+            "object_friction",
+            "pad_friction",
+            "pad_stiffness",
+        ):
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise ScenarioError(f"TrialConfig.{name} must be > 0 or None, got {v!r}")
@@ -238,6 +275,31 @@ class TrialConfig:
             raise ScenarioError(
                 f"TrialConfig.object_compliance must be one of {', '.join(OBJECT_COMPLIANCE)}, "
                 f"got {self.object_compliance!r}"
+            )
+        if self.support_shape not in SUPPORT_SHAPES:
+            raise ScenarioError(
+                f"TrialConfig.support_shape must be one of {', '.join(SUPPORT_SHAPES)}, got "
+                f"{self.support_shape!r}"
+            )
+        if self.support_shape == "half_space" and self.object_compliance != "compliant":
+            raise ScenarioError(
+                "TrialConfig.support_shape 'half_space' is rigid and needs "
+                "object_compliance='compliant'; use support_shape='box' for a rigid object "
+                "(Drake 1.51 fails on a compliant half space against a rigid mesh)"
+            )
+        if self.pad_contact not in PAD_CONTACTS:
+            raise ScenarioError(
+                f"TrialConfig.pad_contact must be one of {', '.join(PAD_CONTACTS)}, got "
+                f"{self.pad_contact!r}"
+            )
+        grid = self.pad_grid
+        if not (
+            isinstance(grid, tuple)
+            and len(grid) == 2
+            and all(isinstance(n, (int, np.integer)) and n >= 1 for n in grid)
+        ):
+            raise ScenarioError(
+                f"TrialConfig.pad_grid must be a tuple (rows, cols) of integers >= 1, got {grid!r}"
             )
         if self.contact_model not in CONTACT_MODELS:
             raise ScenarioError(
@@ -259,10 +321,29 @@ class TrialConfig:
             )
 
     @classmethod
-    def fast(cls, **overrides: Any) -> TrialConfig:
-        """The defaults with 5 ms steps (about 2.4x faster; see the module's evidence notes),
-        then ``overrides``."""
-        return cls(**{"time_step": 0.005, **overrides})
+    def reference(cls, **overrides: Any) -> TrialConfig:
+        """The high-fidelity trial the defaults are checked against (see the module's
+        evidence notes): the station's contact (compliant hydroelastic pads and objects on a
+        rigid box table) at the station's 2 ms step, the longer close (0.25 s) and lift
+        (0.3 s), four trials a plant; about 8x slower. Then ``overrides``."""
+        return cls(
+            **{
+                "time_step": 0.002,
+                "close_time": 0.25,
+                "lift_time": 0.3,
+                "pad_contact": "hydroelastic",
+                "support_shape": "box",
+                "batch_size": 4,
+                "near_rigid_threshold": 1.0,
+                **overrides,
+            }
+        )
+
+    def pad_stiffness_for(self, spec: GripperSpec) -> float:
+        """The point-contact pad stiffness in effect for ``spec`` [N/m]."""
+        if self.pad_stiffness is not None:
+            return float(self.pad_stiffness)
+        return pad_spring_stiffness(spec)
 
     @property
     def approach_time(self) -> float:
@@ -416,6 +497,9 @@ class _Slot:
     right_joint: Any
     order: list[int]  # desired-state index per actuator of the gripper instance
     bodies: list[RigidBody]
+    mount_origin: FixedOffsetFrame
+    mount_axes: FixedOffsetFrame
+    source: TrajectorySource | None = None
 
 
 def _add_table(
@@ -442,6 +526,20 @@ def _add_table(
     plant.RegisterCollisionGeometry(plant.world_body(), X_WB, Box(*size), name, props)
 
 
+def _add_half_space(plant: MultibodyPlant, friction: float) -> None:
+    """The rigid hydroelastic half space z <= 0 of W on the world body."""
+    props = ProximityProperties()
+    AddContactMaterial(
+        dissipation=HUNT_CROSSLEY_DISSIPATION,
+        friction=CoulombFriction(friction, friction),
+        properties=props,
+    )
+    AddRigidHydroelasticProperties(resolution_hint=1.0, properties=props)
+    plant.RegisterCollisionGeometry(
+        plant.world_body(), RigidTransform(), HalfSpace(), "table", props
+    )
+
+
 def _make_rigid(plant: MultibodyPlant, scene_graph: SceneGraph, body: RigidBody) -> None:
     """Turn ``body``'s compliant hydroelastic collision geometry rigid hydroelastic."""
     inspector = scene_graph.model_inspector()
@@ -456,6 +554,22 @@ def _make_rigid(plant: MultibodyPlant, scene_graph: SceneGraph, body: RigidBody)
         scene_graph.AssignRole(plant.get_source_id(), gid, props, RoleAssign.kReplace)
 
 
+def _set_point_stiffness(
+    plant: MultibodyPlant, scene_graph: SceneGraph, body: RigidBody, stiffness: float
+) -> None:
+    """Give ``body``'s collision geometries a point-contact stiffness [N/m] (Drake's default
+    derives one from the penetration allowance and the plant's masses: about 1e3 N/m here,
+    which let the pads sink 7 mm into a wooden block)."""
+    inspector = scene_graph.model_inspector()
+    for gid in plant.GetCollisionGeometriesForBody(body):
+        props = ProximityProperties(inspector.GetProximityProperties(gid))
+        if props.HasProperty("material", "point_contact_stiffness"):
+            props.UpdateProperty("material", "point_contact_stiffness", stiffness)
+        else:
+            props.AddProperty("material", "point_contact_stiffness", stiffness)
+        scene_graph.AssignRole(plant.get_source_id(), gid, props, RoleAssign.kReplace)
+
+
 def _small_inertia(mass: float = 0.01) -> SpatialInertia:
     return SpatialInertia(mass, np.zeros(3), UnitInertia(1e-4, 1e-4, 1e-4))
 
@@ -463,16 +577,18 @@ def _small_inertia(mass: float = 0.01) -> SpatialInertia:
 def _add_mount(
     plant: MultibodyPlant,
     instance: ModelInstanceIndex,
-    p_WT0: np.ndarray,
-    R_WT: np.ndarray,
     config: TrialConfig,
-) -> None:
-    """Hang ``gripper_base`` of ``instance`` from the world by the six mount joints."""
+) -> tuple[FixedOffsetFrame, FixedOffsetFrame]:
+    """Hang ``gripper_base`` of ``instance`` from the world by the six mount joints.
+
+    Returns the frames that place the mount: ``mount_origin`` (its pose in W is the
+    pre-grasp TCP position) and ``mount_tcp_axes`` (its rotation is the TCP's at the
+    pre-grasp; the revolute joints act about its axes). Both are context parameters, set
+    per trial (``_Rig.reset``)."""
     world = plant.world_frame()
-    origin = plant.AddFrame(
-        FixedOffsetFrame("mount_origin", world, RigidTransform(p_WT0), instance)
-    )
+    origin = plant.AddFrame(FixedOffsetFrame("mount_origin", world, RigidTransform(), instance))
     parent = origin
+    axes_frame = origin
     links = [plant.AddRigidBody(f"mount_link{i}", instance, _small_inertia()) for i in range(5)]
     children = [lk.body_frame() for lk in links]
     tcp = plant.GetFrameByName("tcp", instance)
@@ -486,16 +602,15 @@ def _add_mount(
         else:
             if i == 3:
                 # Rotational joints act about the TCP axes at the pre-grasp orientation.
-                parent = plant.AddFrame(
-                    FixedOffsetFrame(
-                        "mount_tcp_axes", parent, RigidTransform(RotationMatrix(R_WT), [0, 0, 0])
-                    )
+                parent = axes_frame = plant.AddFrame(
+                    FixedOffsetFrame("mount_tcp_axes", parent, RigidTransform(), instance)
                 )
             joint = plant.AddJoint(RevoluteJoint(name, parent, child, axes[i - 3], 0.0))
             gains = PdControllerGains(p=config.mount_kp_rot, d=config.mount_kd_rot)
         actuator = plant.AddJointActuator(f"{name}_actuator", joint)
         actuator.set_controller_gains(gains)
         parent = child if i != 5 else parent
+    return origin, axes_frame
 
 
 def _friction_override(geometry: ObjectGeometry, friction: float | None) -> ObjectGeometry:
@@ -507,6 +622,9 @@ def _plant_config(config: TrialConfig, time_step: float) -> MultibodyPlantConfig
         time_step=time_step,
         contact_model=config.contact_model,
         discrete_contact_approximation="sap",
+        sap_near_rigid_threshold=config.near_rigid_threshold,
+        # Outputs are read twice a trial: compute them then, not at every step.
+        use_sampled_output_ports=False,
     )
 
 
@@ -527,7 +645,7 @@ def _build_scene(
     X_WO: np.ndarray,
     obstacles: Sequence[tuple[ObjectGeometry, np.ndarray]],
     spec: GripperSpec,
-    plans: Sequence[_TrialPlan],
+    num_slots: int,
     config: TrialConfig,
     time_step: float,
 ) -> _Scene:
@@ -536,7 +654,7 @@ def _build_scene(
         spec = dataclasses.replace(spec, pad_friction=spec_pad)
     geometry = _friction_override(geometry, config.object_friction)
     slots, offsets = [], []
-    for k, plan in enumerate(plans):
+    for k in range(num_slots):
         offset = np.array([k * config.slot_spacing, 0.0, 0.0])
         offsets.append(offset)
         shift = np.eye(4)
@@ -546,9 +664,11 @@ def _build_scene(
         rigid = config.object_compliance == "rigid"
         if rigid:
             _make_rigid(plant, scene_graph, body)
+        if config.pad_contact == "points":
+            _set_point_stiffness(plant, scene_graph, body, STIFF_POINT_CONTACT)
         X = shift @ X_WO
         plant.SetDefaultFloatingBaseBodyPose(body, RigidTransform(X))
-        if config.support_plane:
+        if config.support_plane and config.support_shape == "box":
             s = config.table_size
             _add_table(
                 plant,
@@ -563,11 +683,21 @@ def _build_scene(
             ob = add_object_to_plant(plant, og, inst)
             if rigid:
                 _make_rigid(plant, scene_graph, ob)
+            if config.pad_contact == "points":
+                _set_point_stiffness(plant, scene_graph, ob, STIFF_POINT_CONTACT)
             plant.WeldFrames(plant.world_frame(), ob.body_frame(), RigidTransform(shift @ X_WB))
         gi = add_gripper(
-            plant, spec, config.force_limit, config.finger_kp, config.finger_kd, f"gripper_{k}"
+            plant,
+            spec,
+            config.force_limit,
+            config.finger_kp,
+            config.finger_kd,
+            f"gripper_{k}",
+            config.pad_contact,
+            config.pad_grid,
+            config.pad_stiffness_for(spec),
         )
-        _add_mount(plant, gi, plan.p_WT_start + offset, plan.X_WT_grasp[:3, :3], config)
+        origin, axes_frame = _add_mount(plant, gi, config)
         plant.set_gravity_enabled(gi, False)
         slots.append(
             _Slot(
@@ -579,8 +709,12 @@ def _build_scene(
                 plant.GetJointByName(RIGHT_JOINT, gi),
                 [],
                 [],
+                origin,
+                axes_frame,
             )
         )
+    if config.support_plane and config.support_shape == "half_space":
+        _add_half_space(plant, config.table_friction)  # one plane z = 0 under every slot
     if not config.gravity:
         plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
     plant.Finalize()
@@ -701,76 +835,123 @@ def _advance(sim: Simulator, t: float) -> None:
         raise _SolverFailure(str(e)) from e
 
 
-def _simulate_batch(
-    geometry: ObjectGeometry,
-    X_WO: np.ndarray,
-    obstacles: Sequence[tuple[ObjectGeometry, np.ndarray]],
-    spec: GripperSpec,
-    plans: Sequence[_TrialPlan],
-    config: TrialConfig,
-) -> _BatchOutput:
-    """Simulate ``plans`` side by side in one plant; raises _SolverFailure if the solver fails."""
-    c = config
-    builder = DiagramBuilder()
-    scene = _build_scene(builder, geometry, X_WO, obstacles, spec, plans, c, c.time_step)
-    plant = scene.builder_plant
-    close_speed = spec.max_speed if c.close_speed is None else c.close_speed
-    for slot, plan in zip(scene.slots, plans, strict=True):
-        # Set points in the plant's actuator order of this gripper instance.
-        traj = _mount_trajectory(plan, c, close_speed, slot.order)
-        src = builder.AddSystem(TrajectorySource(traj, output_derivative_order=1))
-        builder.Connect(src.get_output_port(), plant.get_desired_state_input_port(slot.gripper))
-    diagram = builder.Build()
-    sim = Simulator(diagram)
-    root = sim.get_mutable_context()
-    pctx = plant.GetMyMutableContextFromRoot(root)
-    for slot, plan in zip(scene.slots, plans, strict=True):
-        slot.left_joint.set_translation(pctx, 0.5 * plan.open_width)
-        slot.right_joint.set_translation(pctx, 0.5 * plan.open_width)
-    z0 = np.array([s.object_body.EvalPoseInWorld(pctx).translation()[2] for s in scene.slots])
-    sim.Initialize()
+class _Rig:
+    """One batch plant for ``num_slots`` trials of one object, reused for every batch.
 
-    def widths() -> np.ndarray:
-        return np.array(
-            [
-                s.left_joint.get_translation(pctx) + s.right_joint.get_translation(pctx)
-                for s in scene.slots
-            ]
+    The diagram (plant, scene graph, one ``TrajectorySource`` per slot) is built once; each
+    batch resets the context to its defaults, then sets the trial's mount frames (context
+    parameters), set-point trajectories and open fingers. Building a plant costs about as
+    much as simulating a trial at 5 ms, so this halves the cost of short trials.
+    """
+
+    def __init__(
+        self,
+        geometry: ObjectGeometry,
+        X_WO: np.ndarray,
+        obstacles: Sequence[tuple[ObjectGeometry, np.ndarray]],
+        spec: GripperSpec,
+        num_slots: int,
+        config: TrialConfig,
+    ):
+        c = config
+        builder = DiagramBuilder()
+        self.scene = _build_scene(
+            builder, geometry, X_WO, obstacles, spec, num_slots, c, c.time_step
         )
+        self.plant = self.scene.builder_plant
+        self.config = c
+        self.close_speed = spec.max_speed if c.close_speed is None else c.close_speed
+        idle = _TrialPlan(np.eye(4), np.zeros(3), spec.clamp_width(spec.max_opening))
+        for slot in self.scene.slots:
+            traj = _mount_trajectory(idle, c, self.close_speed, slot.order)
+            slot.source = builder.AddSystem(TrajectorySource(traj, output_derivative_order=1))
+            builder.Connect(
+                slot.source.get_output_port(), self.plant.get_desired_state_input_port(slot.gripper)
+            )
+        self.diagram = builder.Build()
+        self.simulator = Simulator(self.diagram)
+        self.context = self.simulator.get_mutable_context()
+        self.plant_context = self.plant.GetMyMutableContextFromRoot(self.context)
 
-    def unstable() -> np.ndarray:
-        bad = np.zeros(len(scene.slots), dtype=bool)
-        for k, s in enumerate(scene.slots):
-            for b in s.bodies:
-                V = b.EvalSpatialVelocityInWorld(pctx)
-                x = b.EvalPoseInWorld(pctx).translation()
-                speed = np.linalg.norm(V.translational())
-                if not (np.all(np.isfinite(x)) and np.isfinite(speed)) or speed > c.max_speed:
-                    bad[k] = True
-                    break
-        return bad
+    def reset(self, plans: Sequence[_TrialPlan]) -> None:
+        """Default state and parameters, then each slot's trial (len(plans) == slots)."""
+        self.diagram.SetDefaultContext(self.context)
+        self.context.SetTime(0.0)
+        pctx = self.plant_context
+        for slot, plan, offset in zip(self.scene.slots, plans, self.scene.offsets, strict=True):
+            slot.mount_origin.SetPoseInParentFrame(pctx, RigidTransform(plan.p_WT_start + offset))
+            slot.mount_axes.SetPoseInParentFrame(
+                pctx, RigidTransform(RotationMatrix(plan.X_WT_grasp[:3, :3]), np.zeros(3))
+            )
+            slot.source.UpdateTrajectory(
+                _mount_trajectory(plan, self.config, self.close_speed, slot.order)
+            )
+            slot.left_joint.set_translation(pctx, 0.5 * plan.open_width)
+            slot.right_joint.set_translation(pctx, 0.5 * plan.open_width)
 
-    _advance(sim, c.lift_start)
-    grasp_w = widths()
-    held_at_lift = _touching(plant, pctx, scene).all(axis=1) & (grasp_w > c.min_width)
-    bad = unstable()
-    _advance(sim, c.duration)
-    bad |= unstable()
-    final_w = widths()
-    z1 = np.array([s.object_body.EvalPoseInWorld(pctx).translation()[2] for s in scene.slots])
-    lift = z1 - z0
-    held_at_end = (
-        _touching(plant, pctx, scene).all(axis=1)
-        & (final_w > c.min_width)
-        & (lift >= c.lift_fraction * c.lift_height)
-    )
-    outcomes = np.where(
-        held_at_end,
-        TrialOutcome.SUCCESS,
-        np.where(held_at_lift, TrialOutcome.DROPPED, TrialOutcome.MISSED),
-    ).astype(np.int8)
-    outcomes[bad] = TrialOutcome.UNSTABLE
-    return _BatchOutput(outcomes, final_w, grasp_w, lift)
+    def run(self, plans: Sequence[_TrialPlan]) -> _BatchOutput:
+        """Simulate ``plans`` side by side; raises _SolverFailure if the solver fails."""
+        c, scene, plant, pctx = self.config, self.scene, self.plant, self.plant_context
+        self.reset(plans)
+        z0 = np.array([s.object_body.EvalPoseInWorld(pctx).translation()[2] for s in scene.slots])
+        self.simulator.Initialize()
+
+        def widths() -> np.ndarray:
+            return np.array(
+                [
+                    s.left_joint.get_translation(pctx) + s.right_joint.get_translation(pctx)
+                    for s in scene.slots
+                ]
+            )
+
+        def unstable() -> np.ndarray:
+            bad = np.zeros(len(scene.slots), dtype=bool)
+            for k, s in enumerate(scene.slots):
+                for b in s.bodies:
+                    V = b.EvalSpatialVelocityInWorld(pctx)
+                    x = b.EvalPoseInWorld(pctx).translation()
+                    speed = np.linalg.norm(V.translational())
+                    if not (np.all(np.isfinite(x)) and np.isfinite(speed)) or speed > c.max_speed:
+                        bad[k] = True
+                        break
+            return bad
+
+        _advance(self.simulator, c.lift_start)
+        grasp_w = widths()
+        held_at_lift = _touching(plant, pctx, scene).all(axis=1) & (grasp_w > c.min_width)
+        bad = unstable()
+        _advance(self.simulator, c.duration)
+        bad |= unstable()
+        final_w = widths()
+        z1 = np.array([s.object_body.EvalPoseInWorld(pctx).translation()[2] for s in scene.slots])
+        lift = z1 - z0
+        held_at_end = (
+            _touching(plant, pctx, scene).all(axis=1)
+            & (final_w > c.min_width)
+            & (lift >= c.lift_fraction * c.lift_height)
+        )
+        outcomes = np.where(
+            held_at_end,
+            TrialOutcome.SUCCESS,
+            np.where(held_at_lift, TrialOutcome.DROPPED, TrialOutcome.MISSED),
+        ).astype(np.int8)
+        outcomes[bad] = TrialOutcome.UNSTABLE
+        return _BatchOutput(outcomes, final_w, grasp_w, lift)
+
+
+class _Rigs:
+    """Rigs of one object by slot count, built on first use."""
+
+    def __init__(self, geometry, X_WO, obstacles, spec, config):  # noqa: ANN001
+        self._args = (geometry, X_WO, obstacles, spec)
+        self._config = config
+        self._rigs: dict[int, _Rig] = {}
+
+    def run(self, plans: Sequence[_TrialPlan]) -> _BatchOutput:
+        n = len(plans)
+        if n not in self._rigs:
+            self._rigs[n] = _Rig(*self._args, n, self._config)
+        return self._rigs[n].run(plans)
 
 
 def run_grasp_trials(
@@ -813,9 +994,10 @@ def run_grasp_trials(
     lift = np.full(n, np.nan)
     collide = _start_collisions(geometry, X, obs, spec, plans, c)
     todo = np.flatnonzero(~collide)
+    rigs = _Rigs(geometry, X, obs, spec, c)
     for start in range(0, len(todo), c.batch_size):
         idx = todo[start : start + c.batch_size]
-        out = _run_robust(geometry, X, obs, spec, [plans[i] for i in idx], c)
+        out = _run_robust(rigs, [plans[i] for i in idx])
         outcomes[idx], final_w[idx], grasp_w[idx], lift[idx] = (
             out.outcomes,
             out.final_widths,
@@ -827,22 +1009,15 @@ def run_grasp_trials(
     )
 
 
-def _run_robust(
-    geometry: ObjectGeometry,
-    X_WO: np.ndarray,
-    obstacles: Sequence[tuple[ObjectGeometry, np.ndarray]],
-    spec: GripperSpec,
-    plans: Sequence[_TrialPlan],
-    config: TrialConfig,
-) -> _BatchOutput:
+def _run_robust(rigs: _Rigs, plans: Sequence[_TrialPlan]) -> _BatchOutput:
     """A batch; if the solver fails, each trial alone (a failing one is UNSTABLE)."""
     try:
-        return _simulate_batch(geometry, X_WO, obstacles, spec, plans, config)
+        return rigs.run(plans)
     except _SolverFailure:
         if len(plans) == 1:
             nan = np.array([np.nan])
             return _BatchOutput(np.array([TrialOutcome.UNSTABLE], np.int8), nan, nan, nan)
-    parts = [_run_robust(geometry, X_WO, obstacles, spec, [p], config) for p in plans]
+    parts = [_run_robust(rigs, [p]) for p in plans]
     return _BatchOutput(
         *(
             np.concatenate([getattr(p, f.name) for p in parts])

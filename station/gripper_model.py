@@ -24,6 +24,11 @@ from station.paths import make_parser
 # Rubber-like finger pads: compliant hydroelastic contact gives a pressure patch, so a grasp
 # holds with a torsional friction moment like a real pad, not on a single point.
 PAD_HYDRO_MODULUS = 5.0e6  # Pa
+PAD_CONTACTS = ("hydroelastic", "points")
+"""How the finger pads touch: a compliant hydroelastic box (a pressure patch), or a grid of
+small spheres in point contact, one contact each (the pad's compliance spread over them)."""
+PAD_POINT_RADIUS = 0.001  # [m]
+RIGID_PART_STIFFNESS = 1.0e7  # point-contact stiffness of fingers and housing [N/m]
 LEFT_JOINT = "left_finger_joint"
 RIGHT_JOINT = "right_finger_joint"
 
@@ -32,14 +37,58 @@ def _box_inertia(m: float, sx: float, sy: float, sz: float) -> tuple[float, floa
     return (m * (sy**2 + sz**2) / 12, m * (sx**2 + sz**2) / 12, m * (sx**2 + sy**2) / 12)
 
 
-def gripper_sdf(spec: GripperSpec, force_limit: float | None = None, name: str = "gripper") -> str:
+def pad_spring_stiffness(spec: GripperSpec) -> float:
+    """Normal stiffness of one pad's rubber as a spring [N/m]: ``PAD_HYDRO_MODULUS`` times
+    the pad's face area over its thickness (5.9e5 N/m for the 2F-85 class)."""
+    return PAD_HYDRO_MODULUS * spec.pad_width * spec.pad_length / spec.pad_thickness
+
+
+def pad_point_offsets(spec: GripperSpec, grid: tuple[int, int]) -> np.ndarray:
+    """(rows * cols, 2) sphere centres of a point-contact pad in the pad's face: offsets
+    along the finger's x (across the pad, ``pad_width``) and z (along the approach,
+    ``pad_length``) from the pad centre [m]; the outermost spheres sit one radius inside the
+    pad's edges."""
+    rows, cols = grid
+    r = PAD_POINT_RADIUS
+
+    def line(n: int, extent: float) -> np.ndarray:
+        half = max(0.5 * extent - r, 0.0)
+        return np.zeros(1) if n == 1 else np.linspace(-half, half, n)
+
+    zz, xx = np.meshgrid(line(rows, spec.pad_length), line(cols, spec.pad_width), indexing="ij")
+    return np.stack([xx.ravel(), zz.ravel()], axis=1)
+
+
+def gripper_sdf(
+    spec: GripperSpec,
+    force_limit: float | None = None,
+    name: str = "gripper",
+    pad_contact: str = "hydroelastic",
+    pad_grid: tuple[int, int] = (3, 3),
+    pad_stiffness: float | None = None,
+) -> str:
     """SDFormat text of the gripper described by ``spec``.
 
     Args:
       spec: the gripper's dimensions and limits (SI units).
       force_limit: grip force limit per finger [N]; defaults to ``spec.force_limit``.
       name: the model name.
+      pad_contact: one of ``PAD_CONTACTS``: ``hydroelastic`` (a compliant box, 5 MPa) or
+        ``points`` (``pad_grid`` = (rows along the approach, columns across the pad) spheres
+        of radius ``PAD_POINT_RADIUS`` whose surfaces lie in the pad's face, each in point
+        contact with stiffness ``pad_stiffness`` / (rows * cols) [N/m]; None:
+        ``pad_spring_stiffness(spec)``).
     """
+    if pad_stiffness is None:
+        pad_stiffness = pad_spring_stiffness(spec)
+    if pad_contact not in PAD_CONTACTS:
+        raise ScenarioError(
+            f"pad_contact must be one of {', '.join(PAD_CONTACTS)}, got {pad_contact!r}"
+        )
+    if len(pad_grid) != 2 or min(pad_grid) < 1:
+        raise ScenarioError(f"pad_grid must be (rows, cols) >= 1, got {pad_grid!r}")
+    if not (math.isfinite(pad_stiffness) and pad_stiffness > 0):
+        raise ScenarioError(f"pad_stiffness must be > 0 N/m, got {pad_stiffness}")
     f_lim = spec.force_limit if force_limit is None else float(force_limit)
     if not (0 < f_lim <= spec.max_force):
         raise ScenarioError(
@@ -60,6 +109,47 @@ def gripper_sdf(spec: GripperSpec, force_limit: float | None = None, name: str =
     half_stroke = 0.5 * spec.max_opening
     finger_size = f"{spec.pad_width} {spec.finger_thickness} {spec.finger_length}"
     pad_size = f"{spec.pad_width} {spec.pad_thickness} {spec.pad_length}"
+
+    # With point-contact pads the aluminium fingers and the housing get a stiff point
+    # contact too (Drake's default stiffness is derived from the penetration allowance).
+    rigid_points = ""
+    housing_props = ""
+    if pad_contact == "points":
+        tag = "drake:point_contact_stiffness"
+        stiff = f"<{tag}>{RIGID_PART_STIFFNESS:g}</{tag}>"
+        rigid_points = stiff
+        housing_props = f"<drake:proximity_properties>{stiff}</drake:proximity_properties>"
+
+    def pad_collision(side: str, sign: float) -> str:
+        if pad_contact == "hydroelastic":
+            return f"""      <collision name="{side}_pad_collision">
+        <pose>{0:.1f} {sign * pad_y:.6f} {pad_z:.6f} 0 0 0</pose>
+        <geometry><box><size>{pad_size}</size></box></geometry>
+        <drake:proximity_properties>
+          <drake:compliant_hydroelastic/>
+          <drake:hydroelastic_modulus>{PAD_HYDRO_MODULUS:g}</drake:hydroelastic_modulus>
+          <drake:hunt_crossley_dissipation>5.0</drake:hunt_crossley_dissipation>
+          <drake:mu_dynamic>{spec.pad_friction}</drake:mu_dynamic>
+          <drake:mu_static>{spec.pad_friction}</drake:mu_static>
+        </drake:proximity_properties>
+      </collision>"""
+        points = pad_point_offsets(spec, pad_grid)
+        k = pad_stiffness / len(points)
+        r = PAD_POINT_RADIUS
+        return "".join(
+            f"""
+      <collision name="{side}_pad_point{i}">
+        <pose>{x:.6f} {sign * r:.6f} {pad_z + z:.6f} 0 0 0</pose>
+        <geometry><sphere><radius>{r}</radius></sphere></geometry>
+        <drake:proximity_properties>
+          <drake:point_contact_stiffness>{k:g}</drake:point_contact_stiffness>
+          <drake:hunt_crossley_dissipation>5.0</drake:hunt_crossley_dissipation>
+          <drake:mu_dynamic>{spec.pad_friction}</drake:mu_dynamic>
+          <drake:mu_static>{spec.pad_friction}</drake:mu_static>
+        </drake:proximity_properties>
+      </collision>"""
+            for i, (x, z) in enumerate(points)
+        )
 
     def finger(side: str, sign: float) -> str:
         def pose(y: float, z: float) -> str:
@@ -86,19 +176,9 @@ def gripper_sdf(spec: GripperSpec, force_limit: float | None = None, name: str =
       <collision name="{side}_finger_collision">
         <pose>{pose(fin_y, fin_z)}</pose>
         <geometry><box><size>{finger_size}</size></box></geometry>
-        <drake:proximity_properties><drake:mu_dynamic>0.5</drake:mu_dynamic><drake:mu_static>0.5</drake:mu_static></drake:proximity_properties>
+        <drake:proximity_properties><drake:mu_dynamic>0.5</drake:mu_dynamic><drake:mu_static>0.5</drake:mu_static>{rigid_points}</drake:proximity_properties>
       </collision>
-      <collision name="{side}_pad_collision">
-        <pose>{pose(pad_y, pad_z)}</pose>
-        <geometry><box><size>{pad_size}</size></box></geometry>
-        <drake:proximity_properties>
-          <drake:compliant_hydroelastic/>
-          <drake:hydroelastic_modulus>{PAD_HYDRO_MODULUS:g}</drake:hydroelastic_modulus>
-          <drake:hunt_crossley_dissipation>5.0</drake:hunt_crossley_dissipation>
-          <drake:mu_dynamic>{spec.pad_friction}</drake:mu_dynamic>
-          <drake:mu_static>{spec.pad_friction}</drake:mu_static>
-        </drake:proximity_properties>
-      </collision>
+{pad_collision(side, sign)}
     </link>
     <joint name="{side}_finger_joint" type="prismatic">
       <parent>gripper_base</parent>
@@ -134,6 +214,7 @@ def gripper_sdf(spec: GripperSpec, force_limit: float | None = None, name: str =
       <collision name="housing_collision">
         <pose>0 0 {0.5 * L:.6f} 0 0 0</pose>
         <geometry><box><size>{D} {W} {L}</size></box></geometry>
+        {housing_props}
       </collision>
     </link>
     <frame name="tcp" attached_to="gripper_base">
@@ -157,11 +238,15 @@ def add_gripper(
     kp: float = 4000.0,
     kd: float = 40.0,
     name: str = "gripper",
+    pad_contact: str = "hydroelastic",
+    pad_grid: tuple[int, int] = (3, 3),
+    pad_stiffness: float | None = None,
 ) -> ModelInstanceIndex:
     """Parse the gripper into ``plant`` and give its finger actuators implicit PD gains.
 
     Args:
       kp: finger position gain [N/m]; kd: finger velocity gain [N s/m].
+      pad_contact, pad_grid, pad_stiffness: the pads' contact model (see ``gripper_sdf``).
     Returns the gripper's model instance. The caller welds ``gripper_base`` to the flange.
     """
     from pydrake.multibody.tree import JointActuatorIndex, PdControllerGains
@@ -169,7 +254,9 @@ def add_gripper(
     if kp <= 0 or kd < 0:
         raise ScenarioError(f"gripper gains need kp > 0 and kd >= 0, got kp={kp}, kd={kd}")
     parser = make_parser(plant)
-    (instance,) = parser.AddModelsFromString(gripper_sdf(spec, force_limit, name), "sdf")
+    (instance,) = parser.AddModelsFromString(
+        gripper_sdf(spec, force_limit, name, pad_contact, pad_grid, pad_stiffness), "sdf"
+    )
     # GetJointActuatorIndices() needs a finalized plant; look at every actuator instead.
     for i in range(plant.num_actuators()):
         actuator = plant.get_joint_actuator(JointActuatorIndex(i))

@@ -145,8 +145,57 @@ def test_benchmark_reports_rate_and_agreement():
     assert 0.0 <= out["label_trial_agreement"] <= 1.0
 
 
-def test_fast_config_agrees_on_clear_cases():
-    fast = TrialConfig.fast()
-    assert fast.time_step == 0.005
-    r = run_grasp_trials(BOX, np.eye(4), _grasps(GOOD, IN_AIR), SPEC, fast)
+def test_reference_config_agrees_on_clear_cases():
+    ref = TrialConfig.reference()
+    assert (ref.time_step, ref.pad_contact, ref.support_shape) == (0.002, "hydroelastic", "box")
+    r = run_grasp_trials(BOX, np.eye(4), _grasps(GOOD, IN_AIR), SPEC, ref)
     assert r.outcomes.tolist() == [TrialOutcome.SUCCESS, TrialOutcome.MISSED]
+    assert r.object_lift[0] == pytest.approx(0.10, abs=0.005)
+
+
+def test_reused_plant_gives_the_same_trial_as_a_fresh_one():
+    # One plant serves every trial of an object; a trial must not see the one before it.
+    corner = _top_down((0.0, 0.035, 0.02))
+    together = run_grasp_trials(BOX, np.eye(4), _grasps(GOOD, IN_AIR, corner, GOOD), SPEC)
+    for i, pose in enumerate((GOOD, IN_AIR, corner, GOOD)):
+        alone = run_grasp_trials(BOX, np.eye(4), _grasps(pose), SPEC)
+        for field in ("outcomes", "final_widths", "grasp_widths", "object_lift"):
+            np.testing.assert_array_equal(getattr(alone, field)[0], getattr(together, field)[i])
+
+
+def test_pad_points_lie_in_the_pad_face():
+    from station.gripper_model import PAD_POINT_RADIUS, pad_point_offsets, pad_spring_stiffness
+
+    p = pad_point_offsets(SPEC, (3, 4))
+    assert p.shape == (12, 2)
+    r = PAD_POINT_RADIUS
+    np.testing.assert_allclose(np.abs(p[:, 0]).max(), 0.5 * SPEC.pad_width - r)
+    np.testing.assert_allclose(np.abs(p[:, 1]).max(), 0.5 * SPEC.pad_length - r)
+    assert len({tuple(q) for q in np.round(p, 9)}) == 12, "no two points coincide"
+    np.testing.assert_allclose(pad_point_offsets(SPEC, (1, 1)), [[0.0, 0.0]])
+    # 5 MPa rubber, 22 x 37.5 mm, 7 mm thick.
+    assert pad_spring_stiffness(SPEC) == pytest.approx(5e6 * 0.022 * 0.0375 / 0.007)
+    assert TrialConfig().pad_stiffness_for(SPEC) == pad_spring_stiffness(SPEC)
+    assert TrialConfig(pad_stiffness=1e5).pad_stiffness_for(SPEC) == 1e5
+
+
+def test_hydroelastic_and_point_pads_hold_the_bar_alike():
+    grasp = _grasps(_top_down((0.0, 0.0, 0.03)), width=0.05)
+    for cfg in (TrialConfig(), TrialConfig(pad_contact="hydroelastic")):
+        r = run_grasp_trials(BAR, np.eye(4), grasp, SPEC, cfg)
+        assert r.outcomes.tolist() == [TrialOutcome.SUCCESS], cfg.pad_contact
+        assert r.object_lift[0] == pytest.approx(0.10, abs=0.01)
+
+
+def test_new_options_say_what_is_valid():
+    with pytest.raises(ScenarioError, match="pad_contact must be one of hydroelastic, points"):
+        TrialConfig(pad_contact="soft")
+    with pytest.raises(ScenarioError, match="support_shape must be one of half_space, box"):
+        TrialConfig(support_shape="plane")
+    with pytest.raises(ScenarioError, match="needs object_compliance='compliant'"):
+        TrialConfig(object_compliance="rigid")
+    TrialConfig(object_compliance="rigid", support_shape="box")
+    with pytest.raises(ScenarioError, match="pad_grid must be a tuple"):
+        TrialConfig(pad_grid=(0, 3))
+    with pytest.raises(ScenarioError, match="pad_stiffness must be > 0"):
+        TrialConfig(pad_stiffness=-1.0)
