@@ -12,10 +12,22 @@ fingers, ``-depth_base`` in graspnetAPI's evaluator):
 
 with the fingertips at d' = d + tip_offset (tip_offset = 0 in graspnetAPI).
 
+Approach sweep: with ``approach_clearance`` a > 0 every finger and palm box reaches a
+further a back along -x (its lower x bound becomes x0 - a, resp. x0 - pt - a). A box that
+translates along its own x axis from -a to 0 sweeps exactly that longer box, so the boxes
+are then the volume the open gripper sweeps on its straight approach from the pre-grasp
+pose t - a * x to the grasp (as ``station.grasp_trial`` moves it), and every collision test
+here (points, meshes, the support plane) covers the whole approach. The closing region
+stays at the grasp pose (x in (x0, d')).
+
 ``GripperBoxModel.graspnet()`` gives graspnetAPI's evaluator numbers (fw = 0.01, h = 0.02,
-depth_base = 0.02, palm thickness fw spanning both fingers); ``GripperBoxModel.from_spec``
-uses a ``GripperSpec``'s pad, finger and housing sizes (fingers of ``finger_length`` ending
-at the tips, housing behind them).
+depth_base = 0.02, palm thickness fw spanning both fingers, no approach sweep);
+``GripperBoxModel.from_spec`` models the station's gripper (``station.gripper_model``): each
+finger a box of pad + finger thickness, pad width high, ``finger_length`` long, ending at the
+tips half a pad length past the TCP (conservative: the real pad covers only the last
+``pad_length`` of the finger), and the palm is the housing, ``body_length`` x ``body_width``
+x ``body_depth`` right behind the fingers (the flange end of the housing at
+x = -tcp_offset of the TCP).
 
 Collision with a point cloud is exact for the boxes: a point strictly inside a finger or
 the palm is a collision. Collision with a mesh uses sampled surface points (see
@@ -26,6 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 
 import numpy as np
 import trimesh
@@ -58,6 +71,9 @@ class GripperBoxModel:
       tip_offset: fingertips at x = depth + tip_offset (0 in graspnetAPI, where the tips are
         on the closing line; half the pad length for a real gripper whose pad centre, the
         TCP, is placed on the closing line t + depth * x).
+      approach_clearance: every box also covers the volume it sweeps on a straight
+        approach along x from this far back (the pre-grasp distance) [m]; 0 = the gripper
+        at the grasp pose only.
     """
 
     finger_width: float = 0.01
@@ -68,6 +84,7 @@ class GripperBoxModel:
     palm_width: float | None = None
     palm_height: float | None = None
     tip_offset: float = 0.0
+    approach_clearance: float = 0.0
 
     def __post_init__(self) -> None:
         if (self.depth_base is None) == (self.finger_length is None):
@@ -88,10 +105,13 @@ class GripperBoxModel:
                 raise InvalidParameterError(
                     f"GripperBoxModel.{name} must be a positive length [m] or None, got {v}"
                 )
-        if not (math.isfinite(self.tip_offset) and self.tip_offset >= 0):
-            raise InvalidParameterError(
-                f"GripperBoxModel.tip_offset must be a length >= 0 [m], got {self.tip_offset}"
-            )
+        for name in ("tip_offset", "approach_clearance"):
+            v = getattr(self, name)
+            ok = isinstance(v, numbers.Real) and not isinstance(v, bool)
+            if not (ok and math.isfinite(v) and v >= 0):
+                raise InvalidParameterError(
+                    f"GripperBoxModel.{name} must be a finite length >= 0 [m], got {v!r}"
+                )
         if self.depth_base is not None and not (
             math.isfinite(self.depth_base) and self.depth_base >= 0
         ):
@@ -105,12 +125,21 @@ class GripperBoxModel:
         return cls()
 
     @classmethod
-    def from_spec(cls, spec: GripperSpec) -> GripperBoxModel:
-        """Fingers of the spec's length and pad size, the housing as the palm.
+    def from_spec(cls, spec: GripperSpec, approach_clearance: float = 0.0) -> GripperBoxModel:
+        """The station gripper of ``spec``: fingers of its length and pad size, the housing
+        as the palm, optionally swept over a straight approach of ``approach_clearance`` [m].
 
         The pad centre (the TCP) sits on the closing line, so the tips reach half a pad
-        length past it.
+        length past it; the housing spans x in (-tcp_offset, -tcp_offset + body_length) of
+        the TCP, as ``station.gripper_model.gripper_sdf`` places it (flange at x =
+        -``spec.tcp_offset``, see ``GripperSpec.X_BT``). Pass the trial's
+        ``TrialConfig.approach_distance`` as ``approach_clearance`` for labels whose whole
+        approach from the pre-grasp pose is collision free.
         """
+        if not isinstance(spec, GripperSpec):
+            raise InvalidParameterError(
+                f"GripperBoxModel.from_spec needs a GripperSpec, got {type(spec).__name__}"
+            )
         return cls(
             finger_width=spec.finger_thickness + spec.pad_thickness,
             height=spec.pad_width,
@@ -120,14 +149,21 @@ class GripperBoxModel:
             palm_width=spec.body_width,
             palm_height=spec.body_depth,
             tip_offset=0.5 * spec.pad_length,
+            approach_clearance=approach_clearance,
         )
+
+    def with_approach_clearance(self, approach_clearance: float) -> GripperBoxModel:
+        """This model swept over a straight approach of ``approach_clearance`` [m]."""
+        return dataclasses.replace(self, approach_clearance=approach_clearance)
 
     def local_boxes(self, grasps: GraspSet) -> tuple[np.ndarray, np.ndarray]:
         """Box bounds in each grasp's frame G.
 
         Returns:
-          boxes (N, 3, 2, 3): [lower, upper] corners of ``BOX_NAMES`` boxes.
-          closing (N, 2, 3): [lower, upper] corners of the region between the fingers.
+          boxes (N, 3, 2, 3): [lower, upper] corners of ``BOX_NAMES`` boxes, swept back by
+            ``approach_clearance``.
+          closing (N, 2, 3): [lower, upper] corners of the region between the fingers at the
+            grasp pose (not swept).
         """
         n = len(grasps)
         w, d = grasps.widths, grasps.depths + self.tip_offset
@@ -145,6 +181,7 @@ class GripperBoxModel:
         hi[:, 1] = np.stack([d, w / 2 + fw, h / 2], axis=1)
         lo[:, 2] = np.stack([x0 - pt, -pw / 2, -ph / 2], axis=1)
         hi[:, 2] = np.stack([x0, pw / 2, ph / 2], axis=1)
+        lo[:, :, 0] -= self.approach_clearance  # the approach sweep
         closing = np.stack(
             [np.stack([x0, -w / 2, -h / 2], axis=1), np.stack([d, w / 2, h / 2], axis=1)], axis=1
         )
@@ -211,8 +248,9 @@ def _count_points_in_boxes(
     """(N,) points strictly inside the finger/palm boxes and (N,) inside the closing region.
 
     Points go to grasp coordinates by three (P, 3) x (3, n) products per block; the box
-    structure of ``GripperBoxModel.local_boxes`` (fingers and closing region share their x
-    and z ranges, all boxes centred in y and z) keeps the per-pair work to a few compares.
+    structure of ``GripperBoxModel.local_boxes`` (both fingers share their x and z ranges,
+    the closing region has their z range and the part x > x0 of their x range, all boxes
+    centred in y and z) keeps the per-pair work to a few compares.
     """
     n, p = len(grasps), len(points)
     in_coll = np.zeros(n, dtype=np.int64)
@@ -223,8 +261,9 @@ def _count_points_in_boxes(
     # so the rounding error stays near 1e-8 of the object's size.
     centre = points.mean(axis=0)
     pts = (points - centre).astype(np.float32)
-    boxes, _ = model.local_boxes(grasps)
+    boxes, closing_box = model.local_boxes(grasps)
     boxes = boxes.astype(np.float32)
+    close_x0 = closing_box[:, 0, 0].astype(np.float32)  # the fingers' back at the grasp
     R = grasps.rotations
     off = np.einsum("nk,nkj->nj", grasps.translations - centre, R).astype(np.float32)
     R = R.astype(np.float32)
@@ -246,7 +285,7 @@ def _count_points_in_boxes(
         hit |= (X > b[:, 2, 0, 0]) & (X < b[:, 2, 1, 0]) & (Y < b[:, 2, 1, 1]) & (Z < b[:, 2, 1, 2])
         in_coll[sl] = np.count_nonzero(hit, axis=0)
         if closing:
-            in_close[sl] = np.count_nonzero(fxz & (Y < inner), axis=0)
+            in_close[sl] = np.count_nonzero(fxz & (Y < inner) & (X > close_x0[sl]), axis=0)
     return in_coll, in_close
 
 

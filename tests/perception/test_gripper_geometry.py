@@ -166,3 +166,165 @@ def test_support_plane():
     res = support_plane_collision(GraspSet.concatenate([above, low, side]))
     assert res.tolist() == [False, True, False]
     assert support_plane_collision(side, plane_z=0.02).tolist() == [True]
+
+
+# --------------------------------------------------------------------------- real gripper
+
+
+def _horizontal_grasp(z: float, width: float = 0.04, depth: float = 0.02) -> GraspSet:
+    """Approach along +x of the frame, closing along y, grasp z up: the TCP (t + depth x)
+    at height z."""
+    return one_grasp(t=(-depth, 0.0, z), width=width, depth=depth)
+
+
+def _lowest_z(g: GraspSet, model: GripperBoxModel) -> np.ndarray:
+    """(N, 3) lowest corner height of each box, from the local bounds (no library code)."""
+    boxes, _ = model.local_boxes(g)
+    signs = np.array(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij")).reshape(3, 8).T
+    corners = np.where(signs[None, None] == 0, boxes[:, :, :1], boxes[:, :, 1:])
+    world = np.einsum("nij,nbkj->nbki", g.rotations, corners) + g.translations[:, None, None]
+    return world[..., 2].min(axis=2)
+
+
+def test_spec_housing_matches_the_drake_model():
+    """The palm is the housing box of station.gripper_model (B z in (0, body_length)),
+    seen from the TCP at X_BT: x in (-tcp_offset, -tcp_offset + body_length)."""
+    spec = robotiq_2f85()
+    boxes, closing = GripperBoxModel.from_spec(spec).local_boxes(one_grasp(width=0.05, depth=0.0))
+    X_TB = np.linalg.inv(spec.X_BT())
+    # Housing corners in B (SDF: size D W L, centred at z = L / 2) mapped into the TCP frame.
+    D, W, L = spec.body_depth, spec.body_width, spec.body_length
+    c_B = np.array(
+        [[sx * D / 2, sy * W / 2, z] for sx in (-1, 1) for sy in (-1, 1) for z in (0, L)]
+    )
+    c_T = c_B @ X_TB[:3, :3].T + X_TB[:3, 3]
+    np.testing.assert_allclose(boxes[0, 2, 0], c_T.min(axis=0), atol=1e-12)
+    np.testing.assert_allclose(boxes[0, 2, 1], c_T.max(axis=0), atol=1e-12)
+    # Fingers end at the flange offset + finger length (the tips) and start at the housing.
+    np.testing.assert_allclose(boxes[0, 0, 1, 0], spec.fingertip_offset - spec.tcp_offset)
+    np.testing.assert_allclose(boxes[0, 0, 0, 0], boxes[0, 2, 1, 0])
+    np.testing.assert_allclose(closing[0, :, 0], boxes[0, 0, :, 0])
+
+
+def test_housing_through_the_table_rejected_by_spec_model_only():
+    spec = robotiq_2f85()
+    real = GripperBoxModel.from_spec(spec)
+    # TCP 2 cm above the table, approach horizontal: the pads (2.2 cm high) clear the table,
+    # the 6 cm deep housing behind them reaches 1 cm below it.
+    g = _horizontal_grasp(0.02)
+    low = _lowest_z(g, real)[0]
+    assert low[0] > 0 and low[1] > 0 and low[2] < 0  # fingers above, housing below
+    assert support_plane_collision(g, real).tolist() == [True]
+    assert support_plane_collision(g, GRASPNET_BOX_MODEL).tolist() == [False]
+    assert support_plane_collision(_horizontal_grasp(0.031), real).tolist() == [False]
+    # The same with the table as a point cloud (a dense patch of z = 0 points).
+    xy = np.stack(np.meshgrid(np.linspace(-0.3, 0.1, 161), np.linspace(-0.1, 0.1, 81)), -1)
+    table = np.column_stack([xy.reshape(-1, 2), np.zeros(xy.size // 2)])
+    assert check_point_cloud(g, table, real).collision.tolist() == [True]
+    assert check_point_cloud(g, table, GRASPNET_BOX_MODEL).collision.tolist() == [False]
+
+
+def _tilted_up_grasp(height: float, angle: float) -> GraspSet:
+    """Approach x tilted up by ``angle`` (from below the horizontal, coming upwards), closing
+    along y; the TCP at (0, 0, height)."""
+    x = np.array([np.cos(angle), 0.0, np.sin(angle)])
+    y = np.array([0.0, 1.0, 0.0])
+    R = np.column_stack([x, y, np.cross(x, y)])
+    depth = 0.02
+    return one_grasp(R=R, t=np.array([0.0, 0.0, height]) - depth * x, width=0.04, depth=depth)
+
+
+def test_approach_clearance_catches_a_pre_grasp_pose_in_the_table():
+    spec = robotiq_2f85()
+    a, clearance = np.radians(30.0), 0.05
+    # Lowest point of the housing at the grasp: its back (x = -tcp_offset) bottom edge.
+    at_grasp = spec.tcp_offset * np.sin(a) + 0.5 * spec.body_depth * np.cos(a)
+    g = _tilted_up_grasp(at_grasp + 0.01, a)  # 1 cm clear at the grasp ...
+    # ... but 5 cm back along -x, where the trial starts, 1.5 cm into the table.
+    assert clearance * np.sin(a) > 0.01
+    at_grasp_model = GripperBoxModel.from_spec(spec)
+    swept = GripperBoxModel.from_spec(spec, approach_clearance=clearance)
+    assert support_plane_collision(g, at_grasp_model).tolist() == [False]
+    assert support_plane_collision(g, swept).tolist() == [True]
+    np.testing.assert_allclose(_lowest_z(g, swept)[0, 2], 0.01 - clearance * np.sin(a))
+    # Only the approach matters: lower the swept path to just above the table and it passes.
+    lifted = _tilted_up_grasp(at_grasp + clearance * np.sin(a) + 1e-4, a)
+    assert support_plane_collision(lifted, swept).tolist() == [False]
+    assert swept == at_grasp_model.with_approach_clearance(clearance)
+
+
+def test_approach_clearance_catches_an_object_over_the_approach():
+    """A slab hangs 1-3 cm above the housing of a top-down grasp: clear at the grasp, hit
+    on the way down from 5 cm above."""
+    spec = robotiq_2f85()
+    R = np.column_stack([[0, 0, -1.0], [1.0, 0, 0], np.cross([0, 0, -1.0], [1.0, 0, 0])])
+    depth = 0.02
+    tcp = np.array([0.0, 0.0, 0.05])
+    g = one_grasp(R=R, t=tcp + depth * np.array([0, 0, 1.0]), width=0.05, depth=depth)
+    top = tcp[2] + spec.tcp_offset  # the housing's flange end
+    slab = trimesh.creation.box((0.2, 0.2, 0.02))
+    slab.apply_translation([0.0, 0.0, top + 0.02])
+    checker = MeshCollisionChecker(slab)
+    model0 = GripperBoxModel.from_spec(spec)
+    swept = GripperBoxModel.from_spec(spec, approach_clearance=0.05)
+    assert checker.collides(g, model0).tolist() == [False]
+    assert checker.check(g, model0).collision.tolist() == [False]
+    assert checker.collides(g, swept).tolist() == [True]
+    res = checker.check(g, swept)
+    assert res.collision.tolist() == [True] and res.points_in_collision[0] > 0
+    assert not checker.collides(g, GripperBoxModel.from_spec(spec, approach_clearance=0.009))[0]
+    # A slab the whole swept palm fits inside is still caught (the buried-box test).
+    big = trimesh.creation.box((0.5, 0.5, 0.3))
+    big.apply_translation([0.0, 0.0, top + 0.01 + 0.15])
+    assert MeshCollisionChecker(big).collides(g, swept).tolist() == [True]
+
+
+@pytest.mark.parametrize("model", [GRASPNET_BOX_MODEL, GripperBoxModel.from_spec(robotiq_2f85())])
+def test_swept_boxes_are_the_union_of_translated_boxes(model):
+    """Slow reference: points inside any of many copies of the unswept boxes translated
+    back along -x are exactly the points inside the swept boxes; the closing region is the
+    grasp pose's; the support-plane test equals 'any copy below the plane'."""
+    clearance = 0.05
+    swept = model.with_approach_clearance(clearance)
+    g = random_grasps(6, seed=3, frame="object")
+    g = dataclasses.replace(g, translations=g.translations * 0.1, widths=np.full(6, 0.05))
+    steps = np.linspace(0.0, clearance, 201)  # copies 0.25 mm apart, all boxes overlap
+    rng = np.random.default_rng(1)
+    boxes0, closing0 = model.local_boxes(g)
+    for i in range(len(g)):
+        # Points around this grasp's swept gripper, in its frame, mapped to the object frame.
+        lo = boxes0[i, :, 0].min(axis=0) - [clearance + 0.01, 0.01, 0.01]
+        hi = boxes0[i, :, 1].max(axis=0) + 0.01
+        local = rng.uniform(lo, hi, (20000, 3))
+        pts = local @ g.rotations[i].T + g.translations[i]
+        inside_any = np.zeros(len(local), dtype=bool)
+        for s in steps:
+            shifted = local + [s, 0.0, 0.0]  # a point seen from the copy moved s back
+            for b in boxes0[i]:
+                inside_any |= np.all((shifted > b[0]) & (shifted < b[1]), axis=1)
+        one = g[np.array([i])]
+        res = check_point_cloud(one, pts, swept)
+        assert 0 < inside_any.sum() < len(local)
+        assert res.points_in_collision[0] == inside_any.sum()
+        in_closing = np.all((local > closing0[i, 0]) & (local < closing0[i, 1]), axis=1)
+        assert res.points_in_closing_region[0] == in_closing.sum()
+        # Support plane: the swept gripper reaches below z iff some copy does.
+        copies = [
+            dataclasses.replace(one, translations=one.translations - s * one.approaches)
+            for s in steps
+        ]
+        lowest = min(_lowest_z(c, model).min() for c in copies)
+        for plane_z in (lowest - 1e-4, lowest + 1e-4):
+            assert support_plane_collision(one, swept, plane_z)[0] == (lowest < plane_z)
+
+
+def test_approach_clearance_validation():
+    with pytest.raises(InvalidParameterError, match="approach_clearance must be a finite length"):
+        GripperBoxModel(approach_clearance=-0.01)
+    with pytest.raises(InvalidParameterError, match="approach_clearance"):
+        GripperBoxModel.from_spec(robotiq_2f85(), approach_clearance=float("nan"))
+    with pytest.raises(InvalidParameterError, match="needs a GripperSpec"):
+        GripperBoxModel.from_spec("robotiq_2f85")
+    # graspnetAPI's numbers are untouched.
+    assert GripperBoxModel.graspnet().approach_clearance == 0.0
+    assert GripperBoxModel.graspnet() == GRASPNET_BOX_MODEL
