@@ -13,7 +13,9 @@
 5. Drop grasps whose jaws, closed from the opening, do not meet the sampled pair (something
    else is in the way), whose fingers or palm collide with the object
    (``MeshCollisionChecker``) or, optionally, reach below the support plane z = ``plane_z``
-   of the mesh's resting frame.
+   of the mesh's resting frame. The boxes are ``box_model``'s: graspnetAPI's by default;
+   ``AntipodalSamplerConfig.for_gripper`` uses the real gripper's fingers and housing swept
+   over the approach from the pre-grasp pose, so the labels can be executed by it.
 6. Score by the Ferrari-Canny epsilon of the jaw contacts at ``quality.friction``
    (``grasp_quality.evaluate_grasps``), optionally dropping those that are not force
    closure, and de-duplicate with grasp NMS (which keeps the best of near-duplicates).
@@ -61,7 +63,8 @@ class AntipodalSamplerConfig:
       width_margin: opening added to the contact distance [m]; the opening must fit
         ``GripperSpec.max_opening``.
       height: finger height stored in the grasps [m].
-      box_model: gripper boxes for collision checks (graspnetAPI's by default).
+      box_model: gripper boxes for collision checks (graspnetAPI's by default; see
+        ``for_gripper`` for the real gripper and its approach sweep).
       check_support_plane: drop grasps reaching below z = plane_z.
       plane_z: height of the support plane in the mesh frame [m].
       collision_spacing: surface sample spacing of the mesh collision check [m].
@@ -110,6 +113,37 @@ class AntipodalSamplerConfig:
                 raise InvalidParameterError(
                     f"AntipodalSamplerConfig.{name} must be a length >= 0 [m], got {v}"
                 )
+
+        if not isinstance(self.box_model, GripperBoxModel):
+            raise InvalidParameterError(
+                "AntipodalSamplerConfig.box_model must be a GripperBoxModel (e.g. "
+                "GripperBoxModel.graspnet() or GripperBoxModel.from_spec(spec)), got "
+                f"{type(self.box_model).__name__}"
+            )
+
+    @classmethod
+    def for_gripper(
+        cls, spec: GripperSpec, approach_clearance: float = 0.0, **overrides: object
+    ) -> AntipodalSamplerConfig:
+        """Labels the gripper ``spec`` can execute: the collision filters use its fingers and
+        housing (``GripperBoxModel.from_spec``) swept over a straight approach from
+        ``approach_clearance`` [m] back along -x (the trial's
+        ``TrialConfig.approach_distance``); ``overrides`` set the other fields.
+        """
+        if "box_model" in overrides:
+            raise InvalidParameterError(
+                "AntipodalSamplerConfig.for_gripper sets box_model from the spec; pass "
+                "AntipodalSamplerConfig(box_model=...) for another model"
+            )
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(overrides) - names)
+        if unknown:
+            raise InvalidParameterError(
+                f"AntipodalSamplerConfig has no field {', '.join(unknown)}; valid: "
+                f"{', '.join(sorted(names - {'box_model'}))}"
+            )
+        model = GripperBoxModel.from_spec(spec, approach_clearance=approach_clearance)
+        return cls(box_model=model, **overrides)  # type: ignore[arg-type]
 
     def quality_config(self) -> GraspQualityConfig:
         """The quality parameters in effect."""

@@ -137,3 +137,36 @@ def test_spec_box_model_labels_avoid_the_real_housing(box_mesh):
     # The graspnetAPI model is smaller, so it accepts grasps the real housing would not.
     loose = sample_antipodal_grasps(box_mesh, SPEC, np.random.default_rng(5), CFG)
     assert MeshCollisionChecker(box_mesh).check(loose, model).collision.mean() > 0.3
+
+
+def test_for_gripper_labels_clear_the_real_gripper_over_its_approach(box_mesh):
+    from perception.gripper_geometry import GripperBoxModel
+
+    cfg = AntipodalSamplerConfig.for_gripper(
+        SPEC, approach_clearance=0.05, friction=0.4, num_contact_samples=300, num_rotations=6
+    )
+    swept = GripperBoxModel.from_spec(SPEC, approach_clearance=0.05)
+    assert cfg.box_model == swept and cfg.friction == 0.4 and cfg.check_support_plane
+    g = sample_antipodal_grasps(box_mesh, SPEC, np.random.default_rng(6), cfg)
+    assert len(g) > 10
+    assert not support_plane_collision(g, swept).any()
+    assert_at_most_grazing(g, box_mesh, swept)
+    # Without the sweep (the real gripper at the grasp pose only) some of the labels would
+    # start their approach inside the table: the sweep is what drops them.
+    at_grasp = dataclasses.replace(cfg, box_model=GripperBoxModel.from_spec(SPEC))
+    loose = sample_antipodal_grasps(box_mesh, SPEC, np.random.default_rng(6), at_grasp)
+    assert not support_plane_collision(loose, at_grasp.box_model).any()
+    assert support_plane_collision(loose, swept).any()
+    assert len(g) < len(loose)
+
+
+def test_for_gripper_validation():
+    with pytest.raises(InvalidParameterError, match="approach_clearance"):
+        AntipodalSamplerConfig.for_gripper(SPEC, approach_clearance=-0.05)
+    with pytest.raises(InvalidParameterError, match="sets box_model from the spec"):
+        AntipodalSamplerConfig.for_gripper(SPEC, box_model=None)
+    with pytest.raises(InvalidParameterError, match="no field frictoin; valid: .*friction"):
+        AntipodalSamplerConfig.for_gripper(SPEC, frictoin=0.3)
+    with pytest.raises(InvalidParameterError, match="box_model must be a GripperBoxModel"):
+        AntipodalSamplerConfig(box_model="spec")
+    assert AntipodalSamplerConfig.for_gripper(SPEC).box_model.approach_clearance == 0.0
