@@ -4,7 +4,9 @@
 (``perception.sample_antipodal_grasps``, Ferrari-Canny epsilon > 0 at the sampler's friction)
 on a fixed, seeded set of procedural objects resting upright on the table at the origin, runs
 one GPNet-protocol trial per label (``station.grasp_trial``) and reports the share that
-succeed. ``benchmark_trials`` adds the trial rate per core.
+succeed. The labels are filtered with the trial's gripper (fingers and housing) swept over
+the trial's approach from the pre-grasp pose (``AntipodalSamplerConfig.for_gripper``), so
+they are labels that gripper can execute. ``benchmark_trials`` adds the trial rate per core.
 """
 
 from __future__ import annotations
@@ -53,6 +55,17 @@ def bench_objects(seed: int, categories: Sequence[str] = BENCH_CATEGORIES) -> li
     return [make_object(cat, f"{cat}_{i}", rng) for i, cat in enumerate(categories)]
 
 
+def label_sampler(
+    spec: GripperSpec | None = None, config: TrialConfig | None = None
+) -> AntipodalSamplerConfig:
+    """The benchmark's label sampler: force-closure antipodal labels whose gripper ``spec``
+    (default 2F-85 class), fingers and housing, clears the object and the table all along the
+    trial's approach (``config.approach_distance``, default ``TrialConfig()``'s)."""
+    spec = GripperSpec() if spec is None else spec
+    config = TrialConfig() if config is None else config
+    return AntipodalSamplerConfig.for_gripper(spec, config.approach_distance)
+
+
 def label_trial_agreement(
     labels_per_object: int = 30,
     seed: int = 0,
@@ -70,13 +83,13 @@ def label_trial_agreement(
       seed: fixes the objects, the labels and the subsets.
       spec: the gripper (default 2F-85 class).
       categories: one object per category.
-      sampler: antipodal sampler parameters (force closure required by default).
-      config: trial parameters.
+      sampler: antipodal sampler parameters; default ``label_sampler(spec, config)``.
+      config: trial parameters; default ``TrialConfig()``.
     """
     if labels_per_object < 1:
         raise ScenarioError(f"labels_per_object must be >= 1, got {labels_per_object}")
     spec = GripperSpec() if spec is None else spec
-    sampler = AntipodalSamplerConfig() if sampler is None else sampler
+    sampler = label_sampler(spec, config) if sampler is None else sampler
     rng = np.random.default_rng(seed + 1)
     per_category: dict[str, tuple[int, int]] = {}
     counts = dict.fromkeys((o.name for o in TrialOutcome), 0)

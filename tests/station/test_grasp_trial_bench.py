@@ -1,0 +1,38 @@
+"""The trial benchmark's labels are executable by the trial's gripper."""
+
+import numpy as np
+
+from perception.antipodal import AntipodalSamplerConfig, sample_antipodal_grasps
+from perception.gripper import GripperSpec
+from station import grasp_trial
+from station.grasp_trial import TrialConfig
+from station.grasp_trial_bench import bench_objects, label_sampler
+
+SPEC = GripperSpec()
+
+
+def _start_collisions(sampler: AntipodalSamplerConfig, config: TrialConfig) -> tuple[int, int]:
+    """(labels, labels whose open gripper at the trial's pre-grasp pose penetrates the object
+    or the table), over the benchmark objects; the trial's own start check, no simulation."""
+    rng = np.random.default_rng(1)
+    labels = hits = 0
+    for geometry in bench_objects(0):
+        g = sample_antipodal_grasps(geometry.surface_mesh(), SPEC, rng, sampler)
+        g = g[: min(len(g), 40)].transformed(np.eye(4), "world")
+        plans = grasp_trial._plans(g, SPEC, config)
+        hits += int(
+            grasp_trial._start_collisions(geometry, np.eye(4), [], SPEC, plans, config).sum()
+        )
+        labels += len(g)
+    return labels, hits
+
+
+def test_bench_labels_start_clear_of_object_and_table():
+    config = TrialConfig.fast()
+    sampler = label_sampler(SPEC, config)
+    assert sampler.box_model.approach_clearance == config.approach_distance
+    labels, hits = _start_collisions(sampler, config)
+    assert labels > 60 and hits == 0
+    # graspnetAPI's small boxes (the sampler's default) let the housing start in the table.
+    labels, hits = _start_collisions(AntipodalSamplerConfig(), config)
+    assert labels > 60 and hits > 5
