@@ -19,6 +19,7 @@ gives byte-identical files, whatever the backend or worker count.
 import dataclasses
 import functools
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -150,6 +151,11 @@ def validate_datagen_config(c: DatagenConfig) -> DatagenConfig:
         )
     if not lab.collision_spacing > 0:
         raise ScenarioError(f"labels.collision_spacing must be > 0 m, got {lab.collision_spacing}")
+    if not (math.isfinite(lab.approach_clearance) and lab.approach_clearance >= 0):
+        raise ScenarioError(
+            "labels.approach_clearance must be a finite length >= 0 m (0 = no approach sweep), "
+            f"got {lab.approach_clearance}"
+        )
     return c
 
 

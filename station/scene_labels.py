@@ -8,10 +8,14 @@ Per object (frames: O the object, W the world, z up, table top z = 0; units m):
   2. move them to W with the settled pose X_WO;
   3. drop those whose gripper boxes reach below the table (z = 0 of W) or collide with
      another object's mesh (``perception.MeshCollisionChecker`` per other object, in W);
+     the boxes (steps 1 and 3) are swept back along the approach by
+     ``approach_clearance``, so the whole straight approach from the simulated trial's
+     pre-grasp pose is clear too;
   4. keep at most ``per_object`` of the survivors (a uniform random subset, best first).
 """
 
 import dataclasses
+import math
 
 import numpy as np
 import trimesh
@@ -26,6 +30,7 @@ from perception.gripper_geometry import (
     support_plane_collision,
 )
 from station.errors import ScenarioError
+from station.grasp_trial import TrialConfig
 
 BOX_MODELS = ("spec", "graspnet")
 TABLE_Z = 0.0
@@ -40,7 +45,10 @@ class LabelConfig:
     object; num_rotations: approach angles about each contact axis; depths: grasp depths
     [m]; box_model: gripper boxes for every collision test, ``spec`` (the station gripper's
     fingers and housing) or ``graspnet`` (graspnetAPI's evaluator boxes);
-    collision_spacing: surface sample spacing of the mesh collision tests [m].
+    collision_spacing: surface sample spacing of the mesh collision tests [m];
+    approach_clearance: the boxes also cover the straight approach from this far back along
+    the grasp's -x [m] (the pre-grasp pose; default the simulated trial's
+    ``TrialConfig.approach_distance``, 0 = the grasp pose only).
     """
 
     per_object: int = 64
@@ -50,14 +58,21 @@ class LabelConfig:
     depths: list[float] = dataclasses.field(default_factory=lambda: [0.01, 0.02, 0.03])
     box_model: str = "spec"
     collision_spacing: float = 0.003
+    approach_clearance: float = TrialConfig.approach_distance
 
 
 def box_model_of(cfg: LabelConfig, spec: GripperSpec) -> GripperBoxModel:
-    """The gripper box model named by ``cfg.box_model``."""
+    """The gripper box model named by ``cfg.box_model``, swept by ``cfg.approach_clearance``."""
+    a = cfg.approach_clearance
+    if not (isinstance(a, (int, float)) and math.isfinite(a) and a >= 0):
+        raise ScenarioError(
+            f"labels.approach_clearance must be a finite length >= 0 m (0 = no approach "
+            f"sweep), got {a!r}"
+        )
     if cfg.box_model == "spec":
-        return GripperBoxModel.from_spec(spec)
+        return GripperBoxModel.from_spec(spec, approach_clearance=float(a))
     if cfg.box_model == "graspnet":
-        return GRASPNET_BOX_MODEL
+        return GRASPNET_BOX_MODEL.with_approach_clearance(float(a))
     raise ScenarioError(
         f"labels.box_model {cfg.box_model!r} is not known; valid: {', '.join(BOX_MODELS)}"
     )

@@ -111,9 +111,12 @@ def test_camera_frame_labels_equal_world_labels_transformed(dataset):
 
 def test_kept_labels_clear_the_table_and_the_other_objects(dataset):
     """Independent of the generator's checker: dense fresh surface samples of every other
-    object, a direct point-in-box test in each grasp frame, and box corners vs z = 0."""
+    object, a direct point-in-box test in each grasp frame, and box corners vs z = 0; the
+    boxes swept over the approach from the pre-grasp pose (labels.approach_clearance)."""
     ds = SceneDataset(dataset[0])
-    model = GripperBoxModel.graspnet()
+    clearance = _tiny().labels.approach_clearance
+    assert clearance > 0
+    model = GripperBoxModel.graspnet().with_approach_clearance(clearance)
     dropped = 0
     checked = 0
     for i in range(len(ds)):
@@ -242,6 +245,7 @@ def test_trial_fn_with_a_wrong_shape_fails_the_scene_with_its_traceback(tmp_path
         ("views: {elevation_deg: [80, 10]}\n", "views.elevation_deg must be"),
         ("labels: {box_model: robotiq}\n", "valid: spec, graspnet"),
         ("labels: {friction: 0}\n", "labels.friction must be > 0"),
+        ("labels: {approach_clearance: -0.01}\n", "labels.approach_clearance must be a finite"),
         ("image_size: [160]\n", "image_size must be"),
         ("num_scenes: many\n", "datagen config"),
     ],
@@ -301,10 +305,22 @@ def test_bench_datagen_reports_scenes_per_minute():
 
 
 def test_spec_box_model_is_the_station_gripper():
+    from station.grasp_trial import TrialConfig
     from station.scene_labels import LabelConfig, box_model_of
 
     spec = gripper_spec_of(scene_scenario(_tiny(), 0))
-    assert box_model_of(LabelConfig(box_model="spec"), spec) == GripperBoxModel.from_spec(spec)
+    # Swept over the simulated trial's approach by default, so the labels are executable.
+    approach = TrialConfig().approach_distance
+    assert LabelConfig().approach_clearance == approach
+    assert box_model_of(LabelConfig(box_model="spec"), spec) == GripperBoxModel.from_spec(
+        spec, approach_clearance=approach
+    )
+    assert (
+        box_model_of(LabelConfig(box_model="graspnet", approach_clearance=0.0), spec)
+        == GripperBoxModel.graspnet()
+    )
+    with pytest.raises(ScenarioError, match="approach_clearance must be a finite"):
+        box_model_of(LabelConfig(approach_clearance=float("inf")), spec)
 
 
 def test_simulated_outcomes_are_stored_per_label(tmp_path):
