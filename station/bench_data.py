@@ -54,7 +54,7 @@ def bench_data(quick: bool = False, log: Callable[[str], None] = print) -> dict:
     from station.grasp_trial_bench import benchmark_trials
 
     log("trials: simulated grasp trials of force-closure labels ...")
-    out.update(benchmark_trials(n=9 if quick else 90))
+    out.update(benchmark_trials(n=9 if quick else 90, log=log))
 
     log("scenes: generating a small dataset ...")
     out.update(

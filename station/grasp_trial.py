@@ -7,48 +7,59 @@ still held between both fingers and lifted at the end.
 
 Frames and conventions: grasps follow graspnetAPI (rotation columns x = approach, y =
 closing; the jaws close on the line through t + depth * x), so the gripper's ``tcp`` frame is
-placed at ``t + depth * x`` with the grasp's rotation. World W is z up; the support plane (a
-table patch) has its top at z = 0. SI units throughout.
+placed at ``t + depth * x`` with the grasp's rotation. World W is z up; the support plane has
+its top at z = 0. SI units throughout.
 
 The gripper is "free floating": its ``gripper_base`` hangs from the world through six joints
 (prismatic x, y, z along W, then revolute about the TCP's x, y, z axes, all zero at the
 pre-grasp pose) driven by SAP's implicit PD actuators, which track a smooth TCP trajectory.
 Gravity is off for the gripper model instance (a perfectly gravity-compensated arm); the
-object and the table feel gravity.
+object feels gravity.
 
-Speed: ``TrialConfig.batch_size`` trials share one plant, each copy of object + gripper +
-table patch (+ obstacles) ``slot_spacing`` metres from the others, so nothing in one slot can
-touch another. Contact is local, so a batch gives the same outcomes as running the trials one
-by one (SAP's convergence check is over the whole batch, so states agree to solver tolerance,
-not bit for bit). Start-pose collisions are found before simulating, with a signed-distance
-query in a geometry-only plant, and those trials are not simulated.
+Contact (the defaults): each finger pad is a 3 x 3 grid of point contacts whose springs add
+up to the pad's rubber (5 MPa, 22 x 37.5 mm, 7 mm thick: 5.9e5 N/m), with the pad's
+friction; the object is compliant hydroelastic (10 MPa, as in the station) on a rigid
+half-space table; fingers, housing and objects are stiff (1e7 N/m) against the pad points.
+``TrialConfig.reference()`` is the slower high-fidelity trial: the station's compliant
+hydroelastic pads at the station's 2 ms step.
 
-Evidence behind the settings (2-core development machine, trials per second of process CPU
-time, pinned with ``taskset -c 1``; 16 top-down grasps on a 68 mm wooden block unless noted):
+Speed: one plant (object, gripper, table) is built per object and reused for every grasp
+(the mount's frames are context parameters and the set points a ``TrajectorySource``
+trajectory, both reset per trial; a test checks a reused plant gives bit-identical results).
+``TrialConfig.batch_size`` trials can share one plant, each copy ``slot_spacing`` metres from
+the others, so nothing in one slot touches another (outcomes as one by one; states agree to
+solver tolerance, not bit for bit). Start-pose collisions are found before simulating, with a
+signed-distance query in a geometry-only plant, and those trials are not simulated.
 
-- Contact: hydroelastic like the station (compliant objects 10 MPa, compliant pads 5 MPa,
-  rigid table). Point contact ran 3.6x faster at 2 ms (7.3 vs 2.0 trials/s) but the held
-  block slid 3-8 mm in the pads during lift and shake (object lift 0.092-0.097 m instead of
-  0.100 m), and at 5 ms 15 of 16 grasps dropped it; hydroelastic held all 16 at 2 and 5 ms.
-- Time step: 2 ms, as the station. 5 ms (``TrialConfig.fast()``) is 2.0-2.4x faster; on the
-  fixed benchmark set (90 force-closure labels) it gave 72 successes against 71, and on 60
-  labels of the same objects 59 of 60 outcomes equal those at 2 ms (also 59 of 60 with the
-  object friction lowered to 0.25). 10 ms is rejected: 14 of those 60 outcomes changed
-  (missed and one unstable grasp on the block).
-- ``object_compliance="rigid"`` (rigid object, compliant table) is 1.4x faster but changed
-  6 of those 60 outcomes (more drops on the block), so it is not the default.
-- Batch size: K trials per plant, 16 trials: K=1 1.6, K=4 1.9, K=16 1.3 trials/s. Each
-  contact's Jacobian spans every velocity of the plant (perf: zeroing in
-  ``CalcJacobianTranslationalVelocity``), so per-trial cost grows with K; 4 is the default.
-- Profile (perf, 2 ms, K=8): 68% of the time is SAP's step: 23% contact surfaces (18%
-  compliant pad on compliant object), 15% contact pairs and their Jacobians, 25% the SAP
-  solve. No Python runs inside a step (trajectories are C++ ``TrajectorySource`` splines,
-  two ``AdvanceTo`` calls per batch). Without any contact a step still costs about 75 us per
-  trial, i.e. 47 ms per 1.15 s trial at 2 ms: 20 trials/s per core is out of reach with SAP
-  and physically credible contact; 2.4 (2 ms) and 4.9 (5 ms) trials/s were measured.
+Evidence behind the settings (2-core development machine; trials per second of process CPU
+time, pinned with ``taskset -c 1``; "the seed-0 set" is the benchmark's 90 force-closure
+labels, 30 each on a cuboid, a cylinder and a soda can, sampled with graspnetAPI's box model;
+agreement = share of the simulated labels whose outcome equals the reference trial's):
+
+- Reference (hydroelastic pads, 2 ms, close 0.25 s, lift 0.3 s): 2.5 trials/s on the seed-0
+  set, 71 successes of 73 simulated (17 started in collision). Hydroelastic pads were chosen
+  in the station because one point per pad let a held block slide 3-8 mm.
+- Point-contact pads as a grid: 4 x 3 points at 5 ms gave 12.5 trials/s, agreement 0.945;
+  3 x 3 the same agreement; 3 x 2 0.890 and 2 x 2 0.644 (edge points miss curved objects and
+  26 labels dropped). Reusing the plant per object: 14.0 -> 15.8 trials/s, same outcomes.
+- Shorter close (0.25 -> 0.15 s) and lift (0.3 -> 0.2 s; peak acceleration about 1.5 g,
+  below the shake's): outcomes unchanged, 17.9 simulated trials/s. 7.5 and 10 ms steps were
+  rejected (agreement 0.66 and 0.63: the fingers miss).
+- Rigid half-space table instead of a rigid box under the compliant object: 17.9 -> 22.7
+  simulated trials/s (the box's contact surface was 16% of a step), agreement 0.959. A
+  compliant half space under a rigid object aborts in Drake 1.51
+  (mesh_half_space_intersection.cc: "sgn(s_a) != sgn(s_b)"), so it is not offered.
+- ``near_rigid_threshold`` 0 instead of Drake's 1: under the near-rigid approximation the
+  100 N squeeze let the pad points creep 6.7 mm into a 50 mm wooden block in 0.8 s (final
+  opening 36.6 mm; 46.5 mm at 2 ms); with 0 the opening holds at 49.6 mm and the trial
+  rate rose to 28.0 simulated trials/s, agreement 0.973 (71 of 73; success agreement 0.986).
+- Held out (objects and labels of seed 7, not used for any choice above): agreement 0.955
+  (64 of 67; success agreement 0.985), 26.1 simulated trials/s against 3.0 for the reference.
+- Batch size: per-trial cost grows with the plant (each contact's Jacobian spans all its
+  velocities): 13.96 trials/s at K = 1, 12.55 at 4 and 12.16 at 8 (4 x 3 points, 5 ms), so
+  the default is 1.
 - Pad friction 0.2, object friction 0.2, 15 N per finger on a 1.04 kg bar: friction
-  2 * 0.2 * 15 = 6 N < 10.2 N weight, dropped; at 25 N (10 N, at the weight) it held
-  after slipping 8 mm; at 40 N it held: the simulated grip follows Coulomb's law.
+  2 * 0.2 * 15 = 6 N < 10.2 N weight: dropped (a test), as Coulomb's law says.
 """
 
 from __future__ import annotations

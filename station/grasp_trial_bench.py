@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -38,6 +38,7 @@ class LabelAgreement:
       per_category: category -> (labels, successes).
       outcome_counts: outcome name -> count over all labels.
       cpu_s: process CPU time spent in ``run_grasp_trials`` [s].
+      outcomes: (labels,) int8 ``TrialOutcome`` of every label, object by object.
     """
 
     share: float
@@ -46,6 +47,7 @@ class LabelAgreement:
     per_category: dict[str, tuple[int, int]]
     outcome_counts: dict[str, int]
     cpu_s: float
+    outcomes: np.ndarray
 
 
 def bench_objects(seed: int, categories: Sequence[str] = BENCH_CATEGORIES) -> list:
@@ -94,6 +96,7 @@ def label_trial_agreement(
     per_category: dict[str, tuple[int, int]] = {}
     counts = dict.fromkeys((o.name for o in TrialOutcome), 0)
     cpu = 0.0
+    outcomes = []
     for geometry in bench_objects(seed, categories):
         labels = sample_antipodal_grasps(geometry.surface_mesh(), spec, rng, sampler)
         if len(labels) > labels_per_object:
@@ -102,15 +105,23 @@ def label_trial_agreement(
         t0 = time.process_time()
         result: TrialResult = run_grasp_trials(geometry, np.eye(4), world, spec, config, seed)
         cpu += time.process_time() - t0
+        outcomes.append(result.outcomes)
         per_category[geometry.category] = (len(result), int(result.success.sum()))
         for k, v in result.counts().items():
             counts[k] += v
     n = sum(a for a, _ in per_category.values())
     s = sum(b for _, b in per_category.values())
-    return LabelAgreement(s / n if n else 0.0, n, s, per_category, counts, cpu)
+    all_outcomes = np.concatenate(outcomes) if outcomes else np.zeros(0, np.int8)
+    return LabelAgreement(s / n if n else 0.0, n, s, per_category, counts, cpu, all_outcomes)
 
 
-def benchmark_trials(n: int = 90, seed: int = 0, config: TrialConfig | None = None) -> dict:
+def benchmark_trials(
+    n: int = 90,
+    seed: int = 0,
+    config: TrialConfig | None = None,
+    compare_reference: bool = True,
+    log: Callable[[str], None] | None = None,
+) -> dict:
     """Trial rate and label agreement on the fixed seeded set.
 
     ``n`` labels in all, split evenly over ``BENCH_CATEGORIES``. ``trials_per_s`` is trials
@@ -119,12 +130,16 @@ def benchmark_trials(n: int = 90, seed: int = 0, config: TrialConfig | None = No
     not inflated by other load on a shared machine. Pin the process (``taskset -c 1``) for a
     steady figure. Start-pose collisions are counted as trials (they are checked, not
     simulated); ``simulated_trials_per_s`` excludes them.
+
+    ``compare_reference`` also runs the same labels through ``TrialConfig.reference()`` (the
+    station's hydroelastic contact at 2 ms, about 8x slower) and reports
+    ``reference_outcome_agreement``: the share of labels whose outcome is the same in both.
     """
     per = max(1, n // len(BENCH_CATEGORIES))
     agreement = label_trial_agreement(per, seed, config=config)
     simulated = agreement.labels - agreement.outcome_counts["START_IN_COLLISION"]
     cpu = max(agreement.cpu_s, 1e-9)
-    return {
+    out = {
         "trials": agreement.labels,
         "trials_per_s": agreement.labels / cpu,
         "simulated_trials_per_s": simulated / cpu,
@@ -136,21 +151,43 @@ def benchmark_trials(n: int = 90, seed: int = 0, config: TrialConfig | None = No
         "outcomes": agreement.outcome_counts,
         "seed": seed,
     }
+    if compare_reference:
+        if log is not None:
+            log("trials: the same labels in the reference (hydroelastic, 2 ms) trial ...")
+        ref = label_trial_agreement(per, seed, config=TrialConfig.reference())
+        same = agreement.outcomes == ref.outcomes
+        out.update(
+            {
+                "reference_trials_per_s": ref.labels / max(ref.cpu_s, 1e-9),
+                "reference_label_trial_agreement": ref.share,
+                "reference_outcome_agreement": float(same.mean()) if len(same) else 0.0,
+                "reference_outcomes": ref.outcome_counts,
+            }
+        )
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m station.grasp_trial_bench [--n N] [--seed S] [--fast] [--json PATH]``."""
+    """``python -m station.grasp_trial_bench [--n N] [--seed S] [--reference | --no-compare]
+    [--json PATH]``."""
     import argparse
     import json
 
     parser = argparse.ArgumentParser(description="Grasp-trial rate and label agreement")
     parser.add_argument("--n", type=int, default=90, help="labels in all (default 90)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--fast", action="store_true", help="TrialConfig.fast(): 5 ms steps")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument(
+        "--reference", action="store_true", help="measure TrialConfig.reference() instead"
+    )
+    mode.add_argument(
+        "--no-compare", action="store_true", help="skip the comparison with the reference trial"
+    )
     parser.add_argument("--json", help="also write the figures to this file")
     args = parser.parse_args(argv)
-    config = TrialConfig.fast() if args.fast else TrialConfig()
-    out = benchmark_trials(args.n, args.seed, config)
+    config = TrialConfig.reference() if args.reference else TrialConfig()
+    compare = not (args.reference or args.no_compare)
+    out = benchmark_trials(args.n, args.seed, config, compare, log=print)
     text = json.dumps(out, indent=2)
     print(text)
     if args.json:

@@ -28,7 +28,7 @@ def _start_collisions(sampler: AntipodalSamplerConfig, config: TrialConfig) -> t
 
 
 def test_bench_labels_start_clear_of_object_and_table():
-    config = TrialConfig.fast()
+    config = TrialConfig()
     sampler = label_sampler(SPEC, config)
     assert sampler.box_model.approach_clearance == config.approach_distance
     labels, hits = _start_collisions(sampler, config)
