@@ -6,8 +6,13 @@ indices. Backends:
   ``local`` (default): a ``concurrent.futures.ProcessPoolExecutor`` (spawned workers, so
       Drake and VTK start clean in each) with ``workers`` processes (default: the CPU
       count); ``workers=1`` runs the tasks in this process, one after the other.
-  ``ray``: Ray tasks (one CPU each) on the cluster ``ray.init()`` finds (``RAY_ADDRESS``)
-      or on a local one started for the batch; needs the optional ``ray`` package.
+  ``ray``: Ray tasks (one CPU each, at most ``workers`` at once) on the cluster that
+      ``RAY_ADDRESS`` names (default ``workers``: its CPU count), or on a local instance
+      started for the batch with ``workers`` CPUs (default: the CPU count) and shut down
+      after it; needs the optional ``ray`` package (``pip install 'pickstation[ray]'``).
+      Workers import the task function by module name: on a cluster the package must be
+      installed on every node and output paths must be on a shared file system. A worker
+      that dies fails its task (no retries), as on the local backend.
 
 Each task's outcome is a :class:`TaskResult`: its value, or its error with the traceback
 text; nothing is lost silently, and a crashed worker marks its tasks failed. Results come
@@ -18,8 +23,11 @@ same results on every backend and worker count.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import multiprocessing
 import os
+import re
+import sys
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -124,31 +132,119 @@ def _run_pool(fn, config, indices, workers, bar) -> list[TaskResult]:  # noqa: A
     return out
 
 
-def _run_ray(fn, config, indices, workers, bar) -> list[TaskResult]:  # noqa: ANN001
+# A local Ray instance started for one batch: a small object store (task arguments and results
+# are small; Ray spills to disk past it), so it fits a small /dev/shm and leaves memory to the
+# tasks; no dashboard, no usage reporting, its processes on the loopback address only.
+RAY_LOCAL_OBJECT_STORE_BYTES = 200 * 2**20
+_RAY_LOCAL_ENV = {"RAY_USAGE_STATS_ENABLED": "0", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+
+
+def _import_ray(local: bool):  # noqa: ANN202 - the ray module
+    if local and "ray" not in sys.modules:
+        # Read by ray at import; setdefault: a user's own setting wins.
+        for k, v in _RAY_LOCAL_ENV.items():
+            os.environ.setdefault(k, v)
     try:
         import ray
     except ImportError:
         raise BatchError(
-            "backend 'ray' needs the ray package (pip install ray); or use backend 'local'"
+            "backend 'ray' needs the ray package (pip install 'pickstation[ray]' or "
+            "pip install ray); or use backend 'local'"
         ) from None
-    started = not ray.is_initialized()
-    if started:
-        kwargs = {} if os.environ.get("RAY_ADDRESS") else {"num_cpus": workers}
-        ray.init(include_dashboard=False, log_to_driver=False, **kwargs)
+    return ray
+
+
+def _start_ray(ray, workers: int) -> bool:  # noqa: ANN001
+    """Connect to the cluster (``RAY_ADDRESS``) or start a local instance with ``workers``
+    CPUs; True when this call started Ray (and so shuts it down after the batch)."""
+    if ray.is_initialized():
+        return False
+    address = os.environ.get("RAY_ADDRESS")
+    common = {"include_dashboard": False, "log_to_driver": False, "logging_level": logging.WARNING}
     try:
-        remote = ray.remote(num_cpus=1)(call_task)
-        refs = {remote.remote(fn, config, i): i for i in indices}
-        pending = list(refs)
-        out = []
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
+        if address:
+            ray.init(address=address, **common)
+        else:
+            # Workers import the task function by module name: give them this process's
+            # import path, as the spawned workers of the local backend have it.
+            path = os.pathsep.join(dict.fromkeys(os.path.abspath(p) for p in sys.path))
+            ray.init(
+                num_cpus=workers,
+                object_store_memory=RAY_LOCAL_OBJECT_STORE_BYTES,
+                runtime_env={"env_vars": {"PYTHONPATH": path}},
+                **common,
+            )
+    except Exception as e:  # noqa: BLE001 - any start failure becomes one clear error
+        where = (
+            f"connect to the Ray cluster at RAY_ADDRESS={address!r}"
+            if address
+            else f"start a local Ray instance ({workers} CPUs)"
+        )
+        msg = _ANSI.sub("", f"{type(e).__name__}: {e}").strip().splitlines()
+        raise BatchError(
+            f"backend 'ray' could not {where}: {msg[0] if msg else type(e).__name__}; "
+            "see Ray's log under /tmp/ray/session_latest/logs, or use backend 'local'"
+        ) from e
+    return True
+
+
+def _ray_failed(index: int, e: BaseException) -> TaskResult:
+    """A task that Ray could not run or whose worker died, as a clear TaskResult (errors
+    raised by the task itself come back inside its TaskResult from ``call_task``)."""
+    cause = getattr(e, "cause", None)  # RayTaskError: the exception on the worker
+    inner = cause if isinstance(cause, BaseException) else e
+    lines = [ln.strip() for ln in _ANSI.sub("", str(inner)).splitlines() if ln.strip()] or [""]
+    # RaySystemError's text is "System error: <the error>" with a traceback below it.
+    first = lines[0].removeprefix("System error: ")
+    error = f"{type(inner).__name__}: {first}" if first else type(inner).__name__
+    if "No module named" in error:
+        error += (
+            " (ray workers import the task function by module name: install the package "
+            "on the workers or put it on their PYTHONPATH)"
+        )
+    result = _failed(index, e)
+    result.error = f"ray: {error}"
+    result.traceback = _ANSI.sub("", result.traceback or "")
+    return result
+
+
+def _run_ray(fn, config, indices, workers, bar) -> tuple[list[TaskResult], int]:  # noqa: ANN001
+    """Run the tasks as Ray tasks, at most ``workers`` at once (None: as many as the
+    cluster's CPUs). Returns the results and the number of concurrent tasks."""
+    local = not os.environ.get("RAY_ADDRESS")
+    ray = _import_ray(local)
+    n_local = workers or os.cpu_count() or 1
+    started = _start_ray(ray, max(1, min(n_local, len(indices))))
+    refs: dict[Any, int] = {}  # in flight: ref -> task index
+    try:
+        if workers is None:
+            workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        workers = max(1, min(workers, len(indices)))
+        # No retries: a crashed worker fails its task, as on the local backend (a rerun
+        # of datagen resumes); the task's own errors are caught in call_task.
+        remote = ray.remote(num_cpus=1, max_retries=0)(call_task)
+        config_ref = ray.put(config)  # stored once, not once per task
+        todo = list(reversed(indices))
+        out: list[TaskResult] = []
+        while todo or refs:
+            while todo and len(refs) < workers:
+                i = todo.pop()
+                refs[remote.remote(fn, config_ref, i)] = i
+            done, _ = ray.wait(list(refs), num_returns=1)
             for ref in done:
+                i = refs.pop(ref)
                 try:
                     out.append(ray.get(ref))
-                except Exception as e:  # noqa: BLE001 - a lost worker or node
-                    out.append(_failed(refs[ref], e))
+                except Exception as e:  # noqa: BLE001 - a lost worker or node, an import error
+                    out.append(_ray_failed(i, e))
                 bar.update(1)
-        return out
+        return out, workers
+    except BaseException:
+        if not started:  # on a cluster that outlives the batch, stop what is still running
+            for ref in refs:
+                ray.cancel(ref, force=True)
+        raise
     finally:
         if started:
             ray.shutdown()
@@ -177,7 +273,7 @@ def run_batch(
     t0 = time.perf_counter()
     with tqdm(total=len(indices), desc=desc, unit="task", disable=not progress) as bar:
         if backend == "ray":
-            results = _run_ray(fn, config, indices, n_workers, bar)
+            results, n_workers = _run_ray(fn, config, indices, workers, bar)
         elif n_workers == 1:
             results = _run_inline(fn, config, indices, bar)
         else:

@@ -1,6 +1,7 @@
 """The batch runner: same results on every backend and worker count, no error lost."""
 
 import importlib.util
+import os
 
 import pytest
 
@@ -62,12 +63,37 @@ def test_ray_backend_without_ray_says_how_to_get_it():
         run_batch(square_plus, {"offset": 0}, 2, backend="ray", progress=False)
 
 
+def odd_fails_crash_dies(config, index):
+    """Even: a value; odd: a task error; in config["crash"]: the worker process dies."""
+    if index in config["crash"]:
+        os._exit(3)
+    return fail_on_odd(config, index)
+
+
 @pytest.mark.skipif(
     importlib.util.find_spec("ray") is None,
-    reason="ray is not installed (an optional extra: its wheel is ~80 MB, so the dev venv "
-    "does without)",
+    reason="ray is not installed (the optional extra: pip install '.[ray]')",
 )
-def test_ray_backend_gives_the_same_results():
-    cfg = {"offset": 3}
-    ray_res = run_batch(square_plus, cfg, 4, backend="ray", workers=2, progress=False)
-    assert ray_res.values() == run_batch(square_plus, cfg, 4, workers=1, progress=False).values()
+def test_ray_backend_gives_the_same_results_and_errors_as_local():
+    # One batch (one local Ray start, ~5 s): values, task errors and a dying worker.
+    # The task function lives in this test module: the workers get the driver's sys.path.
+    tasks = [0, 1, 2, 3, 4, 5]
+    ray_res = run_batch(
+        odd_fails_crash_dies, {"crash": {5}}, tasks, backend="ray", workers=2, progress=False
+    )
+    local = run_batch(odd_fails_crash_dies, {"crash": set()}, tasks, workers=2, progress=False)
+    assert (ray_res.backend, ray_res.workers) == ("ray", 2)
+    assert [r.index for r in ray_res.results] == tasks
+    assert [(r.ok, r.value, r.error) for r in ray_res.results[:5]] == [
+        (r.ok, r.value, r.error) for r in local.results[:5]
+    ]
+    odd = ray_res.results[1]
+    assert odd.error == "ValueError: task 1 is odd" and "fail_on_odd" in odd.traceback
+    crashed = ray_res.results[5]
+    assert not crashed.ok and crashed.error.startswith("ray: WorkerCrashedError: The worker died")
+    assert "\x1b[" not in crashed.error + crashed.traceback
+    with pytest.raises(Exception, match="3 of 6 tasks failed; task 1: ValueError: task 1 is odd"):
+        ray_res.values()
+    import ray
+
+    assert not ray.is_initialized()  # the batch shut down the instance it started
