@@ -555,7 +555,8 @@ def generate_dataset(
     validate_datagen_config(config)
     scene_scenario(config, 0)  # a bad scenario fails here, once, with one message
     prepare_dataset(config, out_dir)
-    job = SceneJob(config, str(out_dir), trial_fn)
+    # Absolute: workers (a Ray cluster's included) may run in another working directory.
+    job = SceneJob(config, str(Path(out_dir).resolve()), trial_fn)
     batch = run_batch(
         scene_task,
         job,

@@ -1,6 +1,7 @@
 """The grasp data engine on tiny configs (2 objects, 160x120 images, few labels)."""
 
 import filecmp
+import importlib.util
 import json
 import shutil
 
@@ -197,6 +198,21 @@ def test_same_seed_identical_with_one_and_two_workers(dataset, tmp_path):
     out = tmp_path / "two_workers"
     summary = generate_dataset(_tiny(), out, workers=2, trial_fn=fake_trial, progress=False)
     assert summary.failed == [] and summary.workers == 2
+    _assert_same_tree(src, out)
+
+
+@pytest.mark.skipif(
+    importlib.util.find_spec("ray") is None,
+    reason="ray is not installed (the optional extra: pip install '.[ray]')",
+)
+def test_same_seed_identical_on_the_ray_backend(dataset, tmp_path):
+    src, local = dataset
+    out = tmp_path / "ray"
+    summary = generate_dataset(
+        _tiny(), out, backend="ray", workers=2, trial_fn=fake_trial, progress=False
+    )
+    assert summary.failed == [], summary.text()
+    assert (summary.backend, summary.workers, summary.labels) == ("ray", 2, local.labels)
     _assert_same_tree(src, out)
 
 
