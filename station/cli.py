@@ -84,13 +84,19 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from station.bench_data import bench_data
 
         result = bench_data(quick=args.quick, log=lambda m: print(m, file=sys.stderr))
+    elif args.target == "trials":
+        from station.grasp_trial_bench import benchmark_trials
+
+        result = benchmark_trials(9 if args.quick else 90, log=lambda m: print(m, file=sys.stderr))
     elif args.target == "planning":
         from station.bench_planning import bench_planning
 
         scenes, per_scene = (1, 10) if args.quick else (5, 40)
         result = bench_planning(scenes, per_scene, log=lambda m: print(m, file=sys.stderr))
     else:  # argparse restricts the choices
-        raise StationError(f"unknown benchmark {args.target!r}; valid: station, planning, data")
+        raise StationError(
+            f"unknown benchmark {args.target!r}; valid: station, planning, data, trials"
+        )
     text = json.dumps(result, indent=2)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -122,7 +128,11 @@ def build_parser() -> argparse.ArgumentParser:
     scen.set_defaults(func=_cmd_scenarios)
 
     bench = sub.add_parser("bench", help="benchmarks with JSON output")
-    bench.add_argument("target", choices=["station", "planning", "data"], help="what to measure")
+    bench.add_argument(
+        "target",
+        choices=["station", "planning", "data", "trials"],
+        help="what to measure (trials: grasp trials only, also part of data)",
+    )
     _add_scenario_args(bench)
     bench.add_argument("--json", type=Path, default=None, help="also write the JSON here")
     bench.add_argument("--quick", action="store_true", help="short runs (smoke test)")

@@ -64,10 +64,12 @@ agreement = share of the simulated labels whose outcome equals the reference tri
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import enum
+import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -551,6 +553,31 @@ def _add_half_space(plant: MultibodyPlant, friction: float) -> None:
     )
 
 
+@contextlib.contextmanager
+def _no_half_space_warning() -> Iterator[None]:
+    """Drake warns (once, when a diagram with a rigid half space is built) that rigid half
+    spaces take no part in deformable contact; the trial has no deformable bodies, so the
+    line would only mislead. Drops just that message from the ``drake`` logger."""
+    drake_log = logging.getLogger("drake")
+    quiet = _DropMessage("not currently supported for deformable contact")
+    drake_log.addFilter(quiet)
+    try:
+        yield
+    finally:
+        drake_log.removeFilter(quiet)
+
+
+class _DropMessage(logging.Filter):
+    """Drops log records whose message contains ``text``."""
+
+    def __init__(self, text: str):
+        super().__init__()
+        self._text = text
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return self._text not in record.getMessage()
+
+
 def _make_rigid(plant: MultibodyPlant, scene_graph: SceneGraph, body: RigidBody) -> None:
     """Turn ``body``'s compliant hydroelastic collision geometry rigid hydroelastic."""
     inspector = scene_graph.model_inspector()
@@ -864,25 +891,27 @@ class _Rig:
         num_slots: int,
         config: TrialConfig,
     ):
-        c = config
-        builder = DiagramBuilder()
-        self.scene = _build_scene(
-            builder, geometry, X_WO, obstacles, spec, num_slots, c, c.time_step
-        )
-        self.plant = self.scene.builder_plant
-        self.config = c
-        self.close_speed = spec.max_speed if c.close_speed is None else c.close_speed
-        idle = _TrialPlan(np.eye(4), np.zeros(3), spec.clamp_width(spec.max_opening))
-        for slot in self.scene.slots:
-            traj = _mount_trajectory(idle, c, self.close_speed, slot.order)
-            slot.source = builder.AddSystem(TrajectorySource(traj, output_derivative_order=1))
-            builder.Connect(
-                slot.source.get_output_port(), self.plant.get_desired_state_input_port(slot.gripper)
+        with _no_half_space_warning():  # building warns; see the function
+            c = config
+            builder = DiagramBuilder()
+            self.scene = _build_scene(
+                builder, geometry, X_WO, obstacles, spec, num_slots, c, c.time_step
             )
-        self.diagram = builder.Build()
-        self.simulator = Simulator(self.diagram)
-        self.context = self.simulator.get_mutable_context()
-        self.plant_context = self.plant.GetMyMutableContextFromRoot(self.context)
+            self.plant = self.scene.builder_plant
+            self.config = c
+            self.close_speed = spec.max_speed if c.close_speed is None else c.close_speed
+            idle = _TrialPlan(np.eye(4), np.zeros(3), spec.clamp_width(spec.max_opening))
+            for slot in self.scene.slots:
+                traj = _mount_trajectory(idle, c, self.close_speed, slot.order)
+                slot.source = builder.AddSystem(TrajectorySource(traj, output_derivative_order=1))
+                builder.Connect(
+                    slot.source.get_output_port(),
+                    self.plant.get_desired_state_input_port(slot.gripper),
+                )
+            self.diagram = builder.Build()
+            self.simulator = Simulator(self.diagram)
+            self.context = self.simulator.get_mutable_context()
+            self.plant_context = self.plant.GetMyMutableContextFromRoot(self.context)
 
     def reset(self, plans: Sequence[_TrialPlan]) -> None:
         """Default state and parameters, then each slot's trial (len(plans) == slots)."""

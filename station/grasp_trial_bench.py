@@ -165,36 +165,3 @@ def benchmark_trials(
             }
         )
     return out
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m station.grasp_trial_bench [--n N] [--seed S] [--reference | --no-compare]
-    [--json PATH]``."""
-    import argparse
-    import json
-
-    parser = argparse.ArgumentParser(description="Grasp-trial rate and label agreement")
-    parser.add_argument("--n", type=int, default=90, help="labels in all (default 90)")
-    parser.add_argument("--seed", type=int, default=0)
-    mode = parser.add_mutually_exclusive_group()
-    mode.add_argument(
-        "--reference", action="store_true", help="measure TrialConfig.reference() instead"
-    )
-    mode.add_argument(
-        "--no-compare", action="store_true", help="skip the comparison with the reference trial"
-    )
-    parser.add_argument("--json", help="also write the figures to this file")
-    args = parser.parse_args(argv)
-    config = TrialConfig.reference() if args.reference else TrialConfig()
-    compare = not (args.reference or args.no_compare)
-    out = benchmark_trials(args.n, args.seed, config, compare, log=print)
-    text = json.dumps(out, indent=2)
-    print(text)
-    if args.json:
-        with open(args.json, "w") as f:
-            f.write(text + "\n")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -62,6 +62,15 @@ def test_bench_station_quick_json(tmp_path):
     assert data["fk_max_error_m"] < 1e-6 and data["objects"] == 6
 
 
+def test_bench_trials_quick_json(tmp_path):
+    path = tmp_path / "trials.json"
+    assert main(["bench", "trials", "--quick", "--json", str(path)]) == 0
+    out = json.loads(path.read_text())
+    assert out["trials"] == 9 and out["trials_per_s"] > 0
+    assert 0.0 <= out["reference_outcome_agreement"] <= 1.0
+    assert sum(out["outcomes"].values()) == sum(out["reference_outcomes"].values()) == 9
+
+
 def test_bench_planning_quick_json(tmp_path):
     path = tmp_path / "planning.json"
     assert main(["bench", "planning", "--quick", "--json", str(path)]) == 0
