@@ -16,9 +16,13 @@
    of the mesh's resting frame. The boxes are ``box_model``'s: graspnetAPI's by default;
    ``AntipodalSamplerConfig.for_gripper`` uses the real gripper's fingers and housing swept
    over the approach from the pre-grasp pose, so the labels can be executed by it.
-6. Score by the Ferrari-Canny epsilon of the jaw contacts at ``quality.friction``
-   (``grasp_quality.evaluate_grasps``), optionally dropping those that are not force
-   closure, and de-duplicate with grasp NMS (which keeps the best of near-duplicates).
+6. Force closure in closed form (``grasp_quality.pair_required_friction``: the friction the
+   contact pair needs, below ``quality.friction``), optionally dropping the others; then the
+   caller's ``scene_filter`` if given (e.g. the rest of a scene); grasp
+   NMS keeps, of near-duplicates, the one needing the least friction; then the survivors
+   are scored by the Ferrari-Canny epsilon of their jaw contacts at ``quality.friction``
+   (``grasp_quality.evaluate_grasps``, one Qhull each: computing it only after NMS halves
+   the sampler's time) and returned best epsilon first.
 
 Everything is in the mesh's frame and SI units. Randomness comes only from the
 ``numpy.random.Generator`` passed in, so a seed fixes the output.
@@ -28,17 +32,19 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 
 import numpy as np
 import trimesh
 
 from perception.errors import InvalidParameterError
-from perception.grasp_nms import nms
+from perception.grasp_nms import nms_indices
 from perception.grasp_quality import (
     GraspQualityConfig,
     QualityReason,
     evaluate_grasps,
     find_contacts,
+    pair_required_friction,
 )
 from perception.grasp_set import UNKNOWN_OBJECT_ID, GraspSet
 from perception.gripper import GripperSpec
@@ -166,6 +172,7 @@ def sample_antipodal_grasps(
     *,
     frame: str = "object",
     object_id: int = UNKNOWN_OBJECT_ID,
+    scene_filter: Callable[[GraspSet], np.ndarray] | None = None,
 ) -> GraspSet:
     """Sample, filter and score antipodal grasp labels on a mesh (see the module docstring).
 
@@ -176,6 +183,10 @@ def sample_antipodal_grasps(
       config: sampling parameters.
       frame: name stored in the result (the mesh's frame).
       object_id: id stored with every grasp.
+      scene_filter: the caller's own test of the force-closure candidates (mesh frame):
+        returns an (N,) bool keep mask. It runs before NMS and the epsilon hulls, so a scene
+        check (table, other objects) neither wastes hulls nor lets NMS suppress a grasp in
+        favour of one the scene then rejects.
     Returns:
       A ``GraspSet`` in the mesh frame, best Ferrari-Canny epsilon first.
     """
@@ -260,10 +271,32 @@ def sample_antipodal_grasps(
     grasps = grasps[free]
     contacts = contacts.subset(free)
 
-    # 6: analytic quality of the survivors, then de-duplication keeping the best.
-    quality = evaluate_grasps(grasps, q, qcfg, contacts=contacts)
-    ok = quality.contacts.ok
+    # 6: closed-form force closure, de-duplication keeping the grasp that needs the least
+    # friction, then epsilon (the expensive hull) of the survivors only.
+    quick = evaluate_grasps(grasps, q, qcfg, contacts=contacts, compute_epsilon=False)
+    ok = quick.contacts.ok
     if cfg.require_force_closure:
-        ok &= quality.reason == QualityReason.OK
+        ok &= quick.reason == QualityReason.OK
+    grasps, contacts = grasps[ok], contacts.subset(ok)
+    if scene_filter is not None:
+        keep_mask = np.asarray(scene_filter(grasps))
+        if keep_mask.shape != (len(grasps),) or keep_mask.dtype != bool:
+            raise InvalidParameterError(
+                f"scene_filter must return a ({len(grasps)},) bool mask, got "
+                f"{keep_mask.shape} {keep_mask.dtype}"
+            )
+        grasps, contacts = grasps[keep_mask], contacts.subset(keep_mask)
+    required = pair_required_friction(
+        contacts.points,
+        contacts.normals,
+        num_cone_edges=qcfg.num_cone_edges,
+        tangent_reference=grasps.approaches,
+    )
+    keep = nms_indices(grasps.with_scores(-required), cfg.nms_translation, cfg.nms_rotation_rad)
+    grasps, contacts = grasps[keep], contacts.subset(keep)
+    quality = evaluate_grasps(grasps, q, qcfg, contacts=contacts)
+    ok = np.ones(len(grasps), dtype=bool)
+    if cfg.require_force_closure:
+        ok = quality.reason == QualityReason.OK  # drops hull/closed-form round-off cases
     grasps = grasps[ok].with_scores(quality.epsilon[ok])
-    return nms(grasps, cfg.nms_translation, cfg.nms_rotation_rad)
+    return grasps[np.argsort(-grasps.scores, kind="stable")]

@@ -62,6 +62,12 @@ class MeshQuery:
         with np.errstate(invalid="ignore", divide="ignore"):
             self.face_normals = np.where(dbl_area[:, None] > 0, cross / dbl_area[:, None], 0.0)
         self.triangles = tri
+        # Moller-Trumbore's per ray-triangle cross products, rewritten as scalar triple
+        # products of per-ray and per-face vectors so first_hits is three matrix products.
+        self._n = cross  # e1 x e2 (unnormalised)
+        self._e2_x_v0 = np.cross(self.e2, self.v0)
+        self._v0_x_e1 = np.cross(self.v0, self.e1)
+        self._v0_dot_n = np.einsum("fk,fk->f", self.v0, cross)
         self.area = float(self.face_areas.sum())
         self.watertight = bool(mesh.is_watertight)
         self.bounds = np.array([self.vertices.min(axis=0), self.vertices.max(axis=0)])
@@ -104,17 +110,18 @@ class MeshQuery:
         best_f = np.full(r, -1, dtype=np.int64)
         f = self.num_faces
         step = max(1, _CHUNK // f)
+        m_all = np.cross(o, d)  # o x d per ray
         for s in range(0, r, step):
-            oo, dd = o[s : s + step, None, :], d[s : s + step, None, :]
-            pvec = np.cross(dd, self.e2[None])
-            det = np.einsum("rfk,fk->rf", pvec, self.e1)
+            oo, dd, m = o[s : s + step], d[s : s + step], m_all[s : s + step]
+            # det = e1 . (d x e2) = -d . n;  u det = (o - v0) . (d x e2)
+            # = m . e2 - d . (e2 x v0);  v det = d . ((o - v0) x e1) = -m . e1 - d . (v0 x e1);
+            # t det = e2 . ((o - v0) x e1) = o . n - v0 . n.
+            det = -(dd @ self._n.T)
             ok = np.abs(det) > 1e-15
             inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-            tvec = oo - self.v0[None]
-            u = np.einsum("rfk,rfk->rf", tvec, pvec) * inv
-            qvec = np.cross(tvec, self.e1[None])
-            v = np.einsum("rfk,rfk->rf", qvec, dd) * inv
-            t = np.einsum("rfk,fk->rf", qvec, self.e2) * inv
+            u = (m @ self.e2.T - dd @ self._e2_x_v0.T) * inv
+            v = (-(m @ self.e1.T) - dd @ self._v0_x_e1.T) * inv
+            t = (oo @ self._n.T - self._v0_dot_n[None]) * inv
             valid = (
                 ok
                 & (u >= -tol)

@@ -8,6 +8,7 @@ CPU time on one core, over the procedural categories), ``trials_per_s`` and
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import platform
 import time
@@ -15,28 +16,35 @@ from collections.abc import Callable
 
 import numpy as np
 
-from perception.antipodal import sample_antipodal_grasps
 from perception.gripper import robotiq_2f85
 from station.object_library import CATEGORIES, make_object
+from station.scene_labels import LabelConfig, label_object
 
 
 def labels_per_s(objects_per_category: int = 2, seed: int = 0) -> dict:
-    """Antipodal labels per CPU second on one core (this process), every library category."""
+    """Antipodal labels per CPU second on one core (this process), every library category.
+
+    The labels are the data generator's (``station.scene_labels.label_object`` with the
+    default ``LabelConfig``: the station gripper's fingers and housing swept over the
+    trial's approach, force closure at mu 0.5), each object upright on the table with no
+    neighbours and no per-object cap; a label counts once it is sampled, filtered and
+    scored."""
     spec = robotiq_2f85()
+    cfg = dataclasses.replace(LabelConfig(), per_object=1 << 30)
     rng = np.random.default_rng(seed)
     meshes = [
         make_object(c, f"{c}_{k}", rng).surface_mesh()
         for c in sorted(CATEGORIES)
         for k in range(objects_per_category)
     ]
-    sample_antipodal_grasps(meshes[0], spec, np.random.default_rng(0))  # warm up
+    label_object(meshes[0], np.eye(4), 0, [], spec, cfg, np.random.default_rng(0))  # warm up
     labels, cpu, wall = 0, 0.0, 0.0
     for i, mesh in enumerate(meshes):
         c0, t0 = time.process_time(), time.perf_counter()
-        g = sample_antipodal_grasps(mesh, spec, np.random.default_rng([seed, i]))
+        got = label_object(mesh, np.eye(4), i, [], spec, cfg, np.random.default_rng([seed, i]))
         cpu += time.process_time() - c0
         wall += time.perf_counter() - t0
-        labels += len(g)
+        labels += len(got.grasps)
     return {
         "labels_per_s": labels / max(cpu, 1e-9),
         "labels_per_wall_s": labels / max(wall, 1e-9),

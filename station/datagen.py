@@ -90,7 +90,7 @@ class DatagenConfig:
     views: the random views besides the scenario's fixed cameras; depth_noise: the noise
     model applied to every view's depth when enabled; labels: label sampling;
     simulate_outcomes: run a simulated trial (``station.grasp_trial``) of every kept label and
-    store its outcome (GPNet trains on those; slow: about 2.5 trials per second per core);
+    store its outcome (GPNet trains on those; about 28 trials per second per core);
     seed.
     """
 

@@ -5,9 +5,11 @@ Per object (frames: O the object, W the world, z up, table top z = 0; units m):
   1. sample antipodal labels on the object's surface mesh in O (``perception``'s sampler;
      the support-plane test is off there because a settled object need not rest on its
      mesh's z = 0);
-  2. move them to W with the settled pose X_WO;
-  3. drop those whose gripper boxes reach below the table (z = 0 of W) or collide with
-     another object's mesh (``perception.MeshCollisionChecker`` per other object, in W);
+  2. the sampler's ``scene_filter`` moves its force-closure candidates to W with the
+     settled pose X_WO and
+  3. drops those whose gripper boxes reach below the table (z = 0 of W) or collide with
+     another object's mesh (``perception.MeshCollisionChecker`` per other object, in W),
+     before the sampler's NMS and epsilon hulls;
      the boxes (steps 1 and 3) are swept back along the approach by
      ``approach_clearance``, so the whole straight approach from the simulated trial's
      pre-grasp pose is clear too;
@@ -80,7 +82,11 @@ def box_model_of(cfg: LabelConfig, spec: GripperSpec) -> GripperBoxModel:
 
 @dataclasses.dataclass
 class ObjectLabels:
-    """Labels of one object in W and the counts behind them."""
+    """Labels of one object in W and the counts behind them.
+
+    ``sampled``: force-closure candidates clear of their own object that reached the scene
+    check (before NMS); ``dropped_table`` / ``dropped_objects``: those of them rejected for
+    the table / for another object."""
 
     grasps: GraspSet
     sampled: int
@@ -136,10 +142,22 @@ def label_object(
         check_support_plane=False,
         collision_spacing=cfg.collision_spacing,
     )
-    grasps_O = sample_antipodal_grasps(mesh_O, spec, rng, sampler, object_id=object_id)
+    counts = {"sampled": 0, "table": 0, "objects": 0}
+
+    def clear_of_scene(candidates_O: GraspSet) -> np.ndarray:
+        ok, table, objects = scene_collision_free(
+            candidates_O.transformed(X_WO, "world"), obstacles_W, model
+        )
+        counts["sampled"] += len(candidates_O)
+        counts["table"] += table
+        counts["objects"] += objects
+        return ok
+
+    grasps_O = sample_antipodal_grasps(
+        mesh_O, spec, rng, sampler, object_id=object_id, scene_filter=clear_of_scene
+    )
     grasps_W = grasps_O.transformed(X_WO, "world")
-    ok, table, objects = scene_collision_free(grasps_W, obstacles_W, model)
-    kept = np.flatnonzero(ok)
+    kept = np.arange(len(grasps_W))
     if len(kept) > cfg.per_object:
         kept = np.sort(rng.choice(kept, size=cfg.per_object, replace=False))
-    return ObjectLabels(grasps_W[kept], len(grasps_W), table, objects)
+    return ObjectLabels(grasps_W[kept], counts["sampled"], counts["table"], counts["objects"])

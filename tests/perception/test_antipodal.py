@@ -170,3 +170,32 @@ def test_for_gripper_validation():
     with pytest.raises(InvalidParameterError, match="box_model must be a GripperBoxModel"):
         AntipodalSamplerConfig(box_model="spec")
     assert AntipodalSamplerConfig.for_gripper(SPEC).box_model.approach_clearance == 0.0
+
+
+def test_scene_filter_drops_before_nms_and_scoring(box_mesh):
+    rng_seed = 4
+    full = sample_antipodal_grasps(box_mesh, SPEC, np.random.default_rng(rng_seed), CFG)
+    seen: list[int] = []
+
+    def upper_half(candidates):
+        seen.append(len(candidates))
+        return (
+            candidates.translations[:, 2] + candidates.depths * candidates.approaches[:, 2] > 0.04
+        )
+
+    kept = sample_antipodal_grasps(
+        box_mesh, SPEC, np.random.default_rng(rng_seed), CFG, scene_filter=upper_half
+    )
+    centres = kept.translations + kept.depths[:, None] * kept.approaches
+    assert len(kept) > 5 and np.all(centres[:, 2] > 0.04)
+    assert seen[0] >= len(full) > len(kept), "the filter saw the candidates before NMS"
+    assert np.all(np.diff(kept.scores) <= 0) and np.all(kept.scores > 0)
+
+    with pytest.raises(InvalidParameterError, match="bool mask"):
+        sample_antipodal_grasps(
+            box_mesh,
+            SPEC,
+            np.random.default_rng(0),
+            CFG,
+            scene_filter=lambda c: np.ones(len(c) + 1, dtype=bool),
+        )

@@ -79,3 +79,38 @@ def test_bad_meshes():
         MeshQuery(trimesh.Trimesh(vertices=np.zeros((3, 3)), faces=np.zeros((0, 3), int)))
     with pytest.raises(InvalidMeshError, match="Trimesh"):
         MeshQuery("box.obj")
+
+
+def _first_hit_reference(tri: np.ndarray, o: np.ndarray, d: np.ndarray) -> float:
+    """Nearest hit distance of one ray, textbook Moller-Trumbore one triangle at a time."""
+    best = np.inf
+    for a, b, c in tri:
+        e1, e2 = b - a, c - a
+        p = np.cross(d, e2)
+        det = e1 @ p
+        if abs(det) < 1e-15:
+            continue
+        s = o - a
+        u = (s @ p) / det
+        q = np.cross(s, e1)
+        v = (d @ q) / det
+        t = (e2 @ q) / det
+        if u >= 0 and v >= 0 and u + v <= 1 and 0 < t < best:
+            best = t
+    return best
+
+
+def test_first_hits_match_a_per_triangle_reference():
+    rng = np.random.default_rng(5)
+    mesh = trimesh.creation.icosphere(subdivisions=2, radius=0.05)
+    mesh.apply_translation([0.3, -0.2, 0.1])  # away from the origin: the rewrite's worst case
+    q = MeshQuery(mesh)
+    o = mesh.centroid + rng.uniform(-0.12, 0.12, (60, 3))
+    d = rng.normal(size=(60, 3))
+    d[:40] = mesh.centroid + rng.uniform(-0.04, 0.04, (40, 3)) - o[:40]  # most aim at it
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    h = q.first_hits(o, d)
+    ref = np.array([_first_hit_reference(q.triangles, oi, di) for oi, di in zip(o, d, strict=True)])
+    np.testing.assert_array_equal(h.hit, np.isfinite(ref))
+    assert h.hit.sum() > 15 and (~h.hit).sum() > 5, "both hits and misses are exercised"
+    np.testing.assert_allclose(h.distance[h.hit], ref[h.hit], rtol=1e-9, atol=1e-12)
