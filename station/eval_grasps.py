@@ -19,8 +19,6 @@ simulation metrics as unavailable, with the reason.
 from __future__ import annotations
 
 import dataclasses
-import importlib
-import inspect
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Protocol
@@ -317,17 +315,12 @@ def scene_from_dataset(
 
 
 def open_dataset(root: Path) -> SceneDatasetReader:
-    """``perception.scene_dataset.SceneDataset(root)``, or a StationError saying it is absent."""
-    try:
-        mod = importlib.import_module("perception.scene_dataset")
-    except ImportError as e:
-        raise StationError(
-            "dataset scenes need perception.scene_dataset, which is not installed on this "
-            f"branch ({e}); use --scenario-... instead"
-        ) from e
+    """``perception.scene_dataset.SceneDataset(root)``; a StationError if there is no folder."""
+    from perception.scene_dataset import SceneDataset
+
     if not Path(root).is_dir():
         raise StationError(f"dataset folder {str(root)!r} does not exist")
-    return mod.SceneDataset(root)
+    return SceneDataset(root)
 
 
 # --------------------------------------------------------------------------- trials
@@ -352,18 +345,10 @@ def default_trial_fn() -> TrialFn:
     Each grasp goes to the object its jaws close on (grasps closing on nothing fail without
     a trial); the other objects are passed as obstacles ``[(ObjectGeometry, X_WO), ...]``.
     The call is ``run_grasp_trials(geometry, X_WO, grasps, spec=..., seed=..., obstacles=...)``
-    and its result's ``.success``.
-
-    Raises:
-      TrialsUnavailable: the module or function does not exist.
+    with the default ``TrialConfig``, and its result's ``.success``. A grasped object without
+    an ``ObjectGeometry`` (a dataset mesh) raises ``TrialsUnavailable`` when the trials run.
     """
-    try:
-        mod = importlib.import_module("station.grasp_trial")
-    except ImportError as e:
-        raise TrialsUnavailable(f"station.grasp_trial is not available on this branch ({e})") from e
-    run = getattr(mod, "run_grasp_trials", None)
-    if run is None:
-        raise TrialsUnavailable("station.grasp_trial has no run_grasp_trials")
+    from station import grasp_trial
 
     def trials(scene: StationEvalScene, grasps: GraspSet) -> np.ndarray:
         from pydrake.math import RigidTransform
@@ -392,21 +377,14 @@ def default_trial_fn() -> TrialFn:
                 for o in scene.objects
                 if o is not obj and o.geometry is not None
             ]
-            try:
-                result = run(
-                    obj.geometry,
-                    RigidTransform(obj.X_WO),
-                    grasps[idx],
-                    spec=scene.gripper,
-                    seed=scene.seed * 1000 + j,
-                    obstacles=obstacles,
-                )
-            except TypeError as e:
-                sig = inspect.signature(run) if callable(run) else "?"
-                raise TrialsUnavailable(
-                    f"station.grasp_trial.run_grasp_trials{sig} does not take the call this "
-                    f"evaluator makes ({e}); update station/eval_grasps.default_trial_fn"
-                ) from e
+            result = grasp_trial.run_grasp_trials(
+                obj.geometry,
+                RigidTransform(obj.X_WO),
+                grasps[idx],
+                spec=scene.gripper,
+                seed=scene.seed * 1000 + j,
+                obstacles=obstacles,
+            )
             success[idx] = np.asarray(result.success, dtype=bool)
             bar.update(len(idx))
         bar.close()

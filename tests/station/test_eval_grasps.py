@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 import types
 
 import cv2
@@ -93,9 +92,9 @@ def test_default_trials_call_run_grasp_trials_per_object(scene, monkeypatch):
         calls.append((geometry.name, X_WO.GetAsMatrix4(), grasps, len(obstacles), seed))
         return types.SimpleNamespace(success=np.full(len(grasps), geometry.name == "cuboid_0"))
 
-    fake = types.ModuleType("station.grasp_trial")
-    fake.run_grasp_trials = run_grasp_trials
-    monkeypatch.setitem(sys.modules, "station.grasp_trial", fake)
+    from station import grasp_trial
+
+    monkeypatch.setattr(grasp_trial, "run_grasp_trials", run_grasp_trials)
     lab = scene.labels
     top = GraspSet.concatenate([lab[lab.object_ids == k].top_k(20) for k in (0, 1)])
     r = eg.evaluate_scene_grasps(top, scene, NO_NMS)
@@ -107,14 +106,6 @@ def test_default_trials_call_run_grasp_trials_per_object(scene, monkeypatch):
         assert n_obstacles == 1
     # Every label closes on its own object, so success = "is a cuboid grasp".
     assert r.sim_success_at[100] == pytest.approx(np.mean(top.object_ids == 0))
-
-    def wrong_signature(geometry, X_WO, grasps, config):
-        raise AssertionError("not reached")
-
-    fake.run_grasp_trials = wrong_signature
-    r2 = eg.evaluate_scene_grasps(top, scene, NO_NMS)
-    assert r2.sim_success_at is None
-    assert "does not take the call" in r2.unavailable["sim"]
 
 
 def test_singulated_object_without_simulation():
