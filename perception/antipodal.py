@@ -286,6 +286,8 @@ def sample_antipodal_grasps(
                 f"{keep_mask.shape} {keep_mask.dtype}"
             )
         grasps, contacts = grasps[keep_mask], contacts.subset(keep_mask)
+    if len(grasps) == 0:
+        return GraspSet.empty(frame)
     required = pair_required_friction(
         contacts.points,
         contacts.normals,

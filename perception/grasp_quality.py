@@ -298,6 +298,8 @@ def pair_required_friction(
     nrm = np.asarray(inward_normals, dtype=np.float64).reshape(-1, 2, 3)
     nrm = nrm / np.linalg.norm(nrm, axis=2, keepdims=True)
     m = len(p)
+    if m == 0:
+        return np.zeros(0)
     d = p[:, 1] - p[:, 0]
     length = np.linalg.norm(d, axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -115,10 +115,20 @@ def _run_inline(fn, config, indices, bar) -> list[TaskResult]:  # noqa: ANN001
     return out
 
 
+def _one_blas_thread() -> None:
+    """Worker initializer: one BLAS thread per worker, so N workers use N cores, not N^2
+    threads."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1)
+
+
 def _run_pool(fn, config, indices, workers, bar) -> list[TaskResult]:  # noqa: ANN001
     out = []
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=_one_blas_thread
+    ) as pool:
         futures = {pool.submit(call_task, fn, config, i): i for i in indices}
         pending = set(futures)
         while pending:

@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from perception.gripper import robotiq_2f85
 from station.object_library import CATEGORIES, make_object
@@ -28,7 +29,8 @@ def labels_per_s(objects_per_category: int = 2, seed: int = 0) -> dict:
     default ``LabelConfig``: the station gripper's fingers and housing swept over the
     trial's approach, force closure at mu 0.5), each object upright on the table with no
     neighbours and no per-object cap; a label counts once it is sampled, filtered and
-    scored."""
+    scored. numpy's BLAS is limited to one thread while measuring (with two threads the
+    same run took 1.7x the CPU time for 6% less wall time on the 2-core machine)."""
     spec = robotiq_2f85()
     cfg = dataclasses.replace(LabelConfig(), per_object=1 << 30)
     rng = np.random.default_rng(seed)
@@ -39,12 +41,14 @@ def labels_per_s(objects_per_category: int = 2, seed: int = 0) -> dict:
     ]
     label_object(meshes[0], np.eye(4), 0, [], spec, cfg, np.random.default_rng(0))  # warm up
     labels, cpu, wall = 0, 0.0, 0.0
-    for i, mesh in enumerate(meshes):
-        c0, t0 = time.process_time(), time.perf_counter()
-        got = label_object(mesh, np.eye(4), i, [], spec, cfg, np.random.default_rng([seed, i]))
-        cpu += time.process_time() - c0
-        wall += time.perf_counter() - t0
-        labels += len(got.grasps)
+    with threadpool_limits(limits=1):  # per core: numpy's BLAS on one thread
+        for i, mesh in enumerate(meshes):
+            c0, t0 = time.process_time(), time.perf_counter()
+            rng_i = np.random.default_rng([seed, i])
+            got = label_object(mesh, np.eye(4), i, [], spec, cfg, rng_i)
+            cpu += time.process_time() - c0
+            wall += time.perf_counter() - t0
+            labels += len(got.grasps)
     return {
         "labels_per_s": labels / max(cpu, 1e-9),
         "labels_per_wall_s": labels / max(wall, 1e-9),

@@ -11,7 +11,7 @@ import platform
 import tempfile
 import time
 
-from station.datagen import DatagenConfig, generate_dataset, load_datagen_config
+from station.datagen import DatagenConfig, DatagenError, generate_dataset, load_datagen_config
 
 BENCH_CONFIG = """
 num_scenes: 4
@@ -44,6 +44,12 @@ def bench_datagen(
         t0 = time.perf_counter()
         summary = generate_dataset(config, out, backend=backend, workers=workers, progress=False)
         wall = time.perf_counter() - t0
+    if summary.failed:
+        index, error, _ = summary.failed[0]
+        raise DatagenError(
+            f"benchmark dataset: {len(summary.failed)} of {config.num_scenes} scenes failed; "
+            f"scene {index}: {error}"
+        )
     n = max(summary.written, 1)
     return {
         "scenes_per_min": 60.0 * summary.written / wall,

@@ -191,6 +191,16 @@ def test_scene_filter_drops_before_nms_and_scoring(box_mesh):
     assert seen[0] >= len(full) > len(kept), "the filter saw the candidates before NMS"
     assert np.all(np.diff(kept.scores) <= 0) and np.all(kept.scores > 0)
 
+    none = sample_antipodal_grasps(
+        box_mesh,
+        SPEC,
+        np.random.default_rng(0),
+        CFG,
+        scene_filter=lambda c: np.zeros(len(c), dtype=bool),
+        frame="object",
+    )
+    assert len(none) == 0 and none.frame == "object"
+
     with pytest.raises(InvalidParameterError, match="bool mask"):
         sample_antipodal_grasps(
             box_mesh,

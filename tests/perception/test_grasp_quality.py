@@ -55,6 +55,13 @@ def test_contacts_on_one_face_are_not_force_closure():
     for mu in (0.2, 1.2, 3.0):
         assert not is_force_closure(pts, nrm, mu, centre=np.zeros(3), characteristic_length=0.05)
     assert pair_required_friction(pts[None], nrm[None])[0] == np.inf
+    # No pairs in, no values out (also with a tangent reference).
+    empty = pair_required_friction(np.zeros((0, 2, 3)), np.zeros((0, 2, 3)))
+    assert empty.shape == (0,)
+    ref = np.zeros((0, 3))
+    assert pair_required_friction(
+        np.zeros((0, 2, 3)), np.zeros((0, 2, 3)), tangent_reference=ref
+    ).shape == (0,)
 
 
 def test_hard_fingers_cannot_close_two_contacts():
