@@ -878,8 +878,8 @@ class _Rig:
 
     The diagram (plant, scene graph, one ``TrajectorySource`` per slot) is built once; each
     batch resets the context to its defaults, then sets the trial's mount frames (context
-    parameters), set-point trajectories and open fingers. Building a plant costs about as
-    much as simulating a trial at 5 ms, so this halves the cost of short trials.
+    parameters), set-point trajectories and open fingers. Reusing it took the rate from 14.0
+    to 15.8 trials/s (4 x 3 pad points, 5 ms; module notes), with the same outcomes.
     """
 
     def __init__(
