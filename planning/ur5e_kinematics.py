@@ -1094,7 +1094,8 @@ def ik_base_link(X_BT: Any, tool: ArrayLike | None = None, **kwargs: Any) -> IKR
       kwargs: the other keyword arguments of ``ik`` (q_limits, include_twins, dh, ...).
     """
     X, single = _pose_array(X_BT, "X_BT")
-    X_DT = X_DHBase_BaseLink @ X
+    with np.errstate(invalid="ignore", over="ignore"):  # ik reports non-finite poses by name
+        X_DT = X_DHBase_BaseLink @ X
     return ik(X_DT[0] if single else X_DT, tool, _pose_name="X_BT", **kwargs)
 
 

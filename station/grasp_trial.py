@@ -176,7 +176,8 @@ class TrialConfig:
       open_width_margin: the fingers start open at the grasp width plus this [m], clipped to
         the gripper's max_opening; ``open_to_max`` opens them fully instead.
       force_limit: grip force per finger [N]; None = the spec's force_limit.
-      time_step: plant step [s] (0.002 like the station; see the module's evidence notes).
+      time_step: plant step [s] (5 ms; the reference trial uses the station's 2 ms; 7.5 and
+        10 ms changed a third of the outcomes, see the module's evidence notes).
       contact_model: ``hydroelastic_with_fallback`` (like the station) or ``point``.
       object_compliance: ``compliant``: the object is compliant hydroelastic (10 MPa, like
         the station) on a rigid table; ``rigid``: the object is rigid hydroelastic and the
@@ -211,7 +212,8 @@ class TrialConfig:
       start_tolerance: penetration allowed at the start pose before it counts as a
         collision [m].
       max_speed: any body faster than this is UNSTABLE [m/s].
-      batch_size: trials simulated together in one plant.
+      batch_size: trials simulated together in one plant (1: per-trial cost grows with the
+        plant's size; the reference uses 4).
       slot_spacing: distance between the trials' copies in one plant [m].
     """
 
