@@ -21,8 +21,8 @@
    caller's ``scene_filter`` if given (e.g. the rest of a scene); grasp
    NMS keeps, of near-duplicates, the one needing the least friction; then the survivors
    are scored by the Ferrari-Canny epsilon of their jaw contacts at ``quality.friction``
-   (``grasp_quality.evaluate_grasps``, one Qhull each: computing it only after NMS halves
-   the sampler's time) and returned best epsilon first.
+   (``grasp_quality.evaluate_grasps``, one Qhull each, so only for grasps that passed every
+   filter) and returned best epsilon first.
 
 Everything is in the mesh's frame and SI units. Randomness comes only from the
 ``numpy.random.Generator`` passed in, so a seed fixes the output.
@@ -273,11 +273,16 @@ def sample_antipodal_grasps(
 
     # 6: closed-form force closure, de-duplication keeping the grasp that needs the least
     # friction, then epsilon (the expensive hull) of the survivors only.
-    quick = evaluate_grasps(grasps, q, qcfg, contacts=contacts, compute_epsilon=False)
-    ok = quick.contacts.ok
+    # (The contacts all passed the on-pair test above, so each grasp has both.)
+    required = pair_required_friction(
+        contacts.points,
+        contacts.normals,
+        num_cone_edges=qcfg.num_cone_edges,
+        tangent_reference=grasps.approaches,
+    )
     if cfg.require_force_closure:
-        ok &= quick.reason == QualityReason.OK
-    grasps, contacts = grasps[ok], contacts.subset(ok)
+        fc = required < qcfg.friction  # evaluate_grasps' closed-form test
+        grasps, contacts, required = grasps[fc], contacts.subset(fc), required[fc]
     if scene_filter is not None:
         keep_mask = np.asarray(scene_filter(grasps))
         if keep_mask.shape != (len(grasps),) or keep_mask.dtype != bool:
@@ -286,14 +291,9 @@ def sample_antipodal_grasps(
                 f"{keep_mask.shape} {keep_mask.dtype}"
             )
         grasps, contacts = grasps[keep_mask], contacts.subset(keep_mask)
+        required = required[keep_mask]
     if len(grasps) == 0:
         return GraspSet.empty(frame)
-    required = pair_required_friction(
-        contacts.points,
-        contacts.normals,
-        num_cone_edges=qcfg.num_cone_edges,
-        tangent_reference=grasps.approaches,
-    )
     keep = nms_indices(grasps.with_scores(-required), cfg.nms_translation, cfg.nms_rotation_rad)
     grasps, contacts = grasps[keep], contacts.subset(keep)
     quality = evaluate_grasps(grasps, q, qcfg, contacts=contacts)
