@@ -19,7 +19,6 @@ gives byte-identical files, whatever the backend or worker count.
 import dataclasses
 import functools
 import json
-import math
 import os
 import shutil
 import tempfile
@@ -54,7 +53,7 @@ from station.depth_noise import apply_depth_noise
 from station.errors import ScenarioError, StationError
 from station.object_geometry import ObjectGeometry
 from station.scenario import DepthNoise, Scenario, load_scenario
-from station.scene_labels import BOX_MODELS, LabelConfig, label_object, world_mesh
+from station.scene_labels import LabelConfig, box_model_of, label_object, world_mesh
 from station.scene_views import (
     RenderedView,
     ViewSampling,
@@ -145,17 +144,9 @@ def validate_datagen_config(c: DatagenConfig) -> DatagenConfig:
         raise ScenarioError("labels.num_contact_samples and labels.num_rotations must be >= 1")
     if not lab.depths or min(lab.depths) < 0:
         raise ScenarioError(f"labels.depths must be non-empty lengths >= 0 m, got {lab.depths}")
-    if lab.box_model not in BOX_MODELS:
-        raise ScenarioError(
-            f"labels.box_model {lab.box_model!r} is not known; valid: {', '.join(BOX_MODELS)}"
-        )
     if not lab.collision_spacing > 0:
         raise ScenarioError(f"labels.collision_spacing must be > 0 m, got {lab.collision_spacing}")
-    if not (math.isfinite(lab.approach_clearance) and lab.approach_clearance >= 0):
-        raise ScenarioError(
-            "labels.approach_clearance must be a finite length >= 0 m (0 = no approach sweep), "
-            f"got {lab.approach_clearance}"
-        )
+    box_model_of(lab, GripperSpec())  # checks box_model and approach_clearance
     return c
 
 
