@@ -580,34 +580,36 @@ class _DropMessage(logging.Filter):
         return self._text not in record.getMessage()
 
 
-def _make_rigid(plant: MultibodyPlant, scene_graph: SceneGraph, body: RigidBody) -> None:
-    """Turn ``body``'s compliant hydroelastic collision geometry rigid hydroelastic."""
-    inspector = scene_graph.model_inspector()
-    for gid in plant.GetCollisionGeometriesForBody(body):
-        props = ProximityProperties(inspector.GetProximityProperties(gid))
-        if not props.HasProperty("hydroelastic", "compliance_type"):
-            continue  # a sphere: point contact
-        for name in ("compliance_type", "hydroelastic_modulus", "resolution_hint"):
-            if props.HasProperty("hydroelastic", name):
-                props.RemoveProperty("hydroelastic", name)
-        AddRigidHydroelasticProperties(resolution_hint=0.01, properties=props)
-        scene_graph.AssignRole(plant.get_source_id(), gid, props, RoleAssign.kReplace)
-
-
-def _set_point_stiffness(
-    plant: MultibodyPlant, scene_graph: SceneGraph, body: RigidBody, stiffness: float
+def _adapt_contact(
+    plant: MultibodyPlant, scene_graph: SceneGraph, body: RigidBody, config: TrialConfig
 ) -> None:
-    """Give ``body``'s collision geometries a point-contact stiffness [N/m] (Drake's default
-    derives one from the penetration allowance and the plant's masses: about 1e3 N/m here,
-    which let the pads sink 7 mm into a wooden block)."""
+    """Fit an object's collision geometry to the trial's contact model.
+
+    ``object_compliance="rigid"``: compliant hydroelastic geometry becomes rigid
+    hydroelastic (spheres, which have none, stay point contact). Point-contact pads: every
+    geometry gets ``STIFF_POINT_CONTACT`` (Drake's default derives one from the penetration
+    allowance and the plant's masses: about 1e3 N/m here, which let the pads sink 7 mm into
+    a wooden block)."""
+    rigid = config.object_compliance == "rigid"
+    points = config.pad_contact == "points"
     inspector = scene_graph.model_inspector()
     for gid in plant.GetCollisionGeometriesForBody(body):
         props = ProximityProperties(inspector.GetProximityProperties(gid))
-        if props.HasProperty("material", "point_contact_stiffness"):
-            props.UpdateProperty("material", "point_contact_stiffness", stiffness)
-        else:
-            props.AddProperty("material", "point_contact_stiffness", stiffness)
-        scene_graph.AssignRole(plant.get_source_id(), gid, props, RoleAssign.kReplace)
+        changed = False
+        if rigid and props.HasProperty("hydroelastic", "compliance_type"):
+            for name in ("compliance_type", "hydroelastic_modulus", "resolution_hint"):
+                if props.HasProperty("hydroelastic", name):
+                    props.RemoveProperty("hydroelastic", name)
+            AddRigidHydroelasticProperties(resolution_hint=0.01, properties=props)
+            changed = True
+        if points:
+            if props.HasProperty("material", "point_contact_stiffness"):
+                props.UpdateProperty("material", "point_contact_stiffness", STIFF_POINT_CONTACT)
+            else:
+                props.AddProperty("material", "point_contact_stiffness", STIFF_POINT_CONTACT)
+            changed = True
+        if changed:
+            scene_graph.AssignRole(plant.get_source_id(), gid, props, RoleAssign.kReplace)
 
 
 def _small_inertia(mass: float = 0.01) -> SpatialInertia:
@@ -657,9 +659,9 @@ def _friction_override(geometry: ObjectGeometry, friction: float | None) -> Obje
     return geometry if friction is None else dataclasses.replace(geometry, friction=friction)
 
 
-def _plant_config(config: TrialConfig, time_step: float) -> MultibodyPlantConfig:
+def _plant_config(config: TrialConfig) -> MultibodyPlantConfig:
     return MultibodyPlantConfig(
-        time_step=time_step,
+        time_step=config.time_step,
         contact_model=config.contact_model,
         discrete_contact_approximation="sap",
         sap_near_rigid_threshold=config.near_rigid_threshold,
@@ -687,9 +689,8 @@ def _build_scene(
     spec: GripperSpec,
     num_slots: int,
     config: TrialConfig,
-    time_step: float,
 ) -> _Scene:
-    plant, scene_graph = AddMultibodyPlant(_plant_config(config, time_step), builder)
+    plant, scene_graph = AddMultibodyPlant(_plant_config(config), builder)
     if spec_pad := config.pad_friction:
         spec = dataclasses.replace(spec, pad_friction=spec_pad)
     geometry = _friction_override(geometry, config.object_friction)
@@ -701,11 +702,7 @@ def _build_scene(
         shift[:3, 3] = offset
         obj_inst = plant.AddModelInstance(f"object_{k}")
         body = add_object_to_plant(plant, geometry, obj_inst)
-        rigid = config.object_compliance == "rigid"
-        if rigid:
-            _make_rigid(plant, scene_graph, body)
-        if config.pad_contact == "points":
-            _set_point_stiffness(plant, scene_graph, body, STIFF_POINT_CONTACT)
+        _adapt_contact(plant, scene_graph, body, config)
         X = shift @ X_WO
         plant.SetDefaultFloatingBaseBodyPose(body, RigidTransform(X))
         if config.support_plane and config.support_shape == "box":
@@ -716,15 +713,12 @@ def _build_scene(
                 (s, s, 0.05),
                 RigidTransform([X[0, 3], X[1, 3], -0.025]),
                 config.table_friction,
-                compliant=rigid,
+                compliant=config.object_compliance == "rigid",
             )
         for j, (og, X_WB) in enumerate(obstacles):
             inst = plant.AddModelInstance(f"obstacle_{k}_{j}")
             ob = add_object_to_plant(plant, og, inst)
-            if rigid:
-                _make_rigid(plant, scene_graph, ob)
-            if config.pad_contact == "points":
-                _set_point_stiffness(plant, scene_graph, ob, STIFF_POINT_CONTACT)
+            _adapt_contact(plant, scene_graph, ob, config)
             plant.WeldFrames(plant.world_frame(), ob.body_frame(), RigidTransform(shift @ X_WB))
         gi = add_gripper(
             plant,
@@ -896,9 +890,7 @@ class _Rig:
         with _no_half_space_warning():  # building warns; see the function
             c = config
             builder = DiagramBuilder()
-            self.scene = _build_scene(
-                builder, geometry, X_WO, obstacles, spec, num_slots, c, c.time_step
-            )
+            self.scene = _build_scene(builder, geometry, X_WO, obstacles, spec, num_slots, c)
             self.plant = self.scene.builder_plant
             self.config = c
             self.close_speed = spec.max_speed if c.close_speed is None else c.close_speed
