@@ -1,6 +1,6 @@
 # A small datagen config: pickstation datagen --config docs/datagen_small.yaml --out out/ds
-# Every field is documented in station/datagen.py (DatagenConfig), station/scene_views.py
-# (ViewSampling) and station/scene_labels.py (LabelConfig).
+# Every field is documented in station/datagen/scenes.py (DatagenConfig), station/datagen/views.py
+# (ViewSampling) and station/datagen/labels.py (LabelConfig).
 scenario_name: clutter
 num_scenes: 8
 objects_per_scene: 4

@@ -4,10 +4,8 @@ Planning takes poses (4x4 arrays or RigidTransforms) and joint vectors, never gr
 so any grasp source can drive it. It never imports ``station`` or ``perception``.
 """
 
-from planning.arm_model import UR5eArm
 from planning.cartesian import CartesianResult, CartesianStatus, interpolate_poses, straight_line
 from planning.collision import ArmCollisionChecker, CollisionSetupError, voxelize
-from planning.dynamics import drake_inverse_dynamics
 from planning.errors import InvalidInputError, PlanningError
 from planning.executor import (
     CommandKind,
@@ -17,35 +15,21 @@ from planning.executor import (
     TrajectoryExecutor,
 )
 from planning.goals import GoalSet, goal_set, nearest_twin
-from planning.numeric_ik import NumericIKOptions, NumericIKResult, NumericIKStatus, solve_ik_numeric
-from planning.pick_plan import PickConfig, PickPlan, PickStatus, plan_pick, pregrasp_poses
-from planning.rrt import PlanResult, PlanStatus, RRTConfig, path_length, plan_rrt_connect, shortcut
-from planning.time_parameterization import (
-    DEFAULT_ACC_LIMIT,
-    DEFAULT_VEL_LIMIT,
-    JointTrajectory,
-    TimingNote,
-    TimingReason,
-    TimingResult,
-    dedupe_waypoints,
-    limit_ratios,
-    parameterize,
-    torque_ratio,
-)
-from planning.timing_benchmark import benchmark_toppra, compare_with_drake
-from planning.timing_errors import ExecutorError, TimingError, TimingInputError
-from planning.ur5e_kinematics import (
+from planning.kinematics import (
     UR5E,
     BatchBranchSelection,
     BranchSelection,
     IKResult,
     IKStatus,
+    NumericIKOptions,
+    NumericIKResult,
+    NumericIKStatus,
     SelectionReason,
     Singularity,
+    UR5eArm,
     UR5eDH,
     X_BaseLink_DHBase,
     X_DHBase_BaseLink,
-    benchmark_ik,
     fk,
     fk_base_link,
     ik,
@@ -54,6 +38,25 @@ from planning.ur5e_kinematics import (
     jacobian_base_link,
     select_nearest,
     select_nearest_batch,
+    solve_ik_numeric,
+)
+from planning.pick_plan import PickConfig, PickPlan, PickStatus, plan_pick, pregrasp_poses
+from planning.rrt import PlanResult, PlanStatus, RRTConfig, path_length, plan_rrt_connect, shortcut
+from planning.timing import (
+    DEFAULT_ACC_LIMIT,
+    DEFAULT_VEL_LIMIT,
+    ExecutorError,
+    JointTrajectory,
+    TimingError,
+    TimingInputError,
+    TimingNote,
+    TimingReason,
+    TimingResult,
+    dedupe_waypoints,
+    drake_inverse_dynamics,
+    limit_ratios,
+    parameterize,
+    torque_ratio,
 )
 
 __all__ = [
@@ -98,9 +101,6 @@ __all__ = [
     "UR5eDH",
     "X_BaseLink_DHBase",
     "X_DHBase_BaseLink",
-    "benchmark_ik",
-    "benchmark_toppra",
-    "compare_with_drake",
     "dedupe_waypoints",
     "drake_inverse_dynamics",
     "fk",

@@ -10,8 +10,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
-from planning.arm_model import UR5eArm, as_matrix
 from planning.errors import InvalidInputError
+from planning.kinematics.arm_model import UR5eArm, as_matrix
 
 
 class CartesianStatus(enum.Enum):
@@ -49,7 +49,7 @@ def interpolate_poses(X_a: NDArray, X_b: NDArray, n: int) -> NDArray[np.float64]
 
 def straight_line(
     arm: UR5eArm,
-    checker,  # noqa: ANN001 - anything with config_free / edges_free (ArmCollisionChecker)
+    checker,
     q_start: ArrayLike,
     X_WT_end: ArrayLike,
     step: float = 0.005,

@@ -64,8 +64,8 @@ from pydrake.systems.framework import (
     State,
 )
 
-from planning.time_parameterization import JointTrajectory, TimingResult
-from planning.timing_errors import ExecutorError
+from planning.timing import JointTrajectory, TimingResult
+from planning.timing.errors import ExecutorError
 
 #: Default tolerance for an arm segment's start to match where the arm will be, rad (inf-norm).
 DEFAULT_POSITION_TOL = 1e-4

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from planning.arm_model import UR5eArm
+from planning.kinematics.arm_model import UR5eArm
 
 
 def nearest_twin(
@@ -44,7 +44,7 @@ def goal_set(
     arm: UR5eArm,
     X_WT: ArrayLike,
     q_ref: ArrayLike,
-    checker=None,  # noqa: ANN001 - an ArmCollisionChecker or anything with configs_free
+    checker=None,
     dedupe_tol: float = 1e-6,
 ) -> GoalSet:
     """All closed-form IK branches of the poses X_WT ((4,4) or (K,4,4)), each joint moved to

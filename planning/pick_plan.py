@@ -14,12 +14,12 @@ import enum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from planning.arm_model import UR5eArm
 from planning.cartesian import CartesianResult, straight_line
 from planning.executor import GripperCommand, PlanItem
 from planning.goals import goal_set
+from planning.kinematics.arm_model import UR5eArm
 from planning.rrt import PlanResult, RRTConfig, plan_rrt_connect
-from planning.time_parameterization import TimingResult, parameterize
+from planning.timing import TimingResult, parameterize
 
 
 class PickStatus(enum.Enum):
@@ -94,7 +94,7 @@ def timed_and_checked(
     checker,
     vel: float,
     acc: float,
-    check_step: float,  # noqa: ANN001
+    check_step: float,
 ) -> tuple[TimingResult | None, str]:
     """TOPP-RA through the waypoints (a smooth spline); if the spline leaves the checked
     polyline into a collision, time the polyline itself (it stops at every waypoint)."""
@@ -113,7 +113,7 @@ def timed_and_checked(
 
 def plan_pick(
     arm: UR5eArm,
-    checker,  # noqa: ANN001 - an ArmCollisionChecker
+    checker,
     q_start: ArrayLike,
     X_WG: ArrayLike,
     config: PickConfig = PickConfig(),

@@ -11,6 +11,8 @@ from typing import Protocol
 
 import numpy as np
 
+from planning.errors import InvalidInputError
+
 
 class ConfigurationSpace(Protocol):
     """What the planner needs of a collision checker (``planning.ArmCollisionChecker`` is one)."""
@@ -58,11 +60,13 @@ class RRTConfig:
     def __post_init__(self) -> None:
         for name in ("step", "time_budget", "sample_margin"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"RRTConfig.{name} must be > 0, got {getattr(self, name)}")
+                raise InvalidInputError(f"RRTConfig.{name} must be > 0, got {getattr(self, name)}")
         if self.max_iterations < 1 or self.shortcut_iterations < 0:
-            raise ValueError("RRTConfig needs max_iterations >= 1 and shortcut_iterations >= 0")
+            raise InvalidInputError(
+                "RRTConfig needs max_iterations >= 1 and shortcut_iterations >= 0"
+            )
         if not 0 <= self.local_sampling <= 1:
-            raise ValueError(
+            raise InvalidInputError(
                 f"RRTConfig.local_sampling must be in [0, 1], got {self.local_sampling}"
             )
 

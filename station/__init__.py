@@ -1,6 +1,18 @@
-"""The simulated pick cell: scenarios, the station diagram, objects and clutter, replay, CLI."""
+"""The simulated pick cell: scenarios, the station diagram, objects and clutter, the data engine,
+grasp trials, evaluation, the batch runner and the CLI."""
 
 from station.clutter import SettleReport, object_poses, place_clutter, sample_drop_poses, settle
+from station.datagen import (
+    DatagenConfig,
+    DatagenError,
+    DatagenSummary,
+    LabelConfig,
+    SceneOutcome,
+    ViewSampling,
+    generate_dataset,
+    generate_scene,
+    load_datagen_config,
+)
 from station.errors import (
     MeshImportError,
     ObjectSpecError,
@@ -8,11 +20,23 @@ from station.errors import (
     SimulationError,
     StationError,
 )
-from station.grasp_trial import TrialConfig, TrialOutcome, TrialResult, run_grasp_trials
-from station.grasp_trial_bench import LabelAgreement, benchmark_trials, label_trial_agreement
-from station.mesh_import import mesh_object
-from station.object_geometry import ObjectGeometry, Piece, add_object_to_plant
-from station.object_library import CATEGORIES, make_object
+from station.evaluation import (
+    StationEvalScene,
+    default_trial_fn,
+    evaluate_scene_grasps,
+    scene_from_dataset,
+    scene_from_objects,
+    scene_from_scenario,
+)
+from station.objects import (
+    CATEGORIES,
+    ObjectGeometry,
+    Piece,
+    add_object_to_plant,
+    make_object,
+    mesh_object,
+)
+from station.runner import BatchError, BatchResult, TaskResult, run_batch
 from station.scenario import (
     ArmConfig,
     CameraSpec,
@@ -29,14 +53,21 @@ from station.scenario import (
 )
 from station.scene_job import SceneResult, run_scene
 from station.station_builder import Station, StationObject, make_station
+from station.trials import TrialConfig, TrialOutcome, TrialResult, run_grasp_trials
 
 __all__ = [
     "CATEGORIES",
     "ArmConfig",
+    "BatchError",
+    "BatchResult",
     "CameraSpec",
     "ClutterConfig",
+    "DatagenConfig",
+    "DatagenError",
+    "DatagenSummary",
     "DepthNoise",
     "GripperConfig",
+    "LabelConfig",
     "MeshImportError",
     "MeshObject",
     "ModelFileObject",
@@ -46,14 +77,26 @@ __all__ = [
     "ProceduralObject",
     "Scenario",
     "ScenarioError",
+    "SceneOutcome",
     "SceneResult",
     "SettleReport",
     "SimulationError",
     "Station",
     "StationError",
+    "StationEvalScene",
     "StationObject",
+    "TaskResult",
+    "TrialConfig",
+    "TrialOutcome",
+    "TrialResult",
+    "ViewSampling",
     "add_object_to_plant",
+    "default_trial_fn",
     "dump_scenario",
+    "evaluate_scene_grasps",
+    "generate_dataset",
+    "generate_scene",
+    "load_datagen_config",
     "load_scenario",
     "load_scenario_text",
     "make_object",
@@ -61,63 +104,12 @@ __all__ = [
     "mesh_object",
     "object_poses",
     "place_clutter",
+    "run_batch",
+    "run_grasp_trials",
     "run_scene",
     "sample_drop_poses",
-    "settle",
-    "LabelAgreement",
-    "TrialConfig",
-    "TrialOutcome",
-    "TrialResult",
-    "benchmark_trials",
-    "label_trial_agreement",
-    "run_grasp_trials",
-]
-
-# Grasp evaluation in a scene (appended; see station/eval_grasps.py).
-from station.eval_grasps import (  # noqa: E402
-    StationEvalScene,
-    default_trial_fn,
-    evaluate_scene_grasps,
-    scene_from_dataset,
-    scene_from_objects,
-    scene_from_scenario,
-)
-
-__all__ += [
-    "StationEvalScene",
-    "default_trial_fn",
-    "evaluate_scene_grasps",
     "scene_from_dataset",
     "scene_from_objects",
     "scene_from_scenario",
-]
-
-# Data generation (grasp data engine) and the batch runner.
-from station.batch_runner import BatchError, BatchResult, TaskResult, run_batch  # noqa: E402
-from station.datagen import (  # noqa: E402
-    DatagenConfig,
-    DatagenError,
-    DatagenSummary,
-    SceneOutcome,
-    generate_dataset,
-    generate_scene,
-    load_datagen_config,
-)
-from station.scene_labels import LabelConfig  # noqa: E402
-from station.scene_views import ViewSampling  # noqa: E402
-
-__all__ += [
-    "BatchError",
-    "BatchResult",
-    "DatagenConfig",
-    "DatagenError",
-    "DatagenSummary",
-    "LabelConfig",
-    "SceneOutcome",
-    "TaskResult",
-    "ViewSampling",
-    "generate_dataset",
-    "generate_scene",
-    "load_datagen_config",
-    "run_batch",
+    "settle",
 ]

@@ -8,7 +8,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia, UnitInertia
 from pydrake.systems.controllers import InverseDynamicsController
 
-from perception.gripper import GripperSpec
+from perception.grasps.gripper import GripperSpec
 from station.paths import make_parser
 
 ARM_URL = "package://pickstation/ur5e/ur5e.urdf"
@@ -50,3 +50,30 @@ def make_arm_controller(
     )
     controller.set_name("arm_controller")
     return controller
+
+
+def model_fk_errors(n: int = 1000, seed: int = 0) -> tuple[float, float]:
+    """The arm model's tool0 pose against the UR5e DH forward kinematics (planning's
+    ``fk_base_link``) over ``n`` random configurations inside the joint limits (q3 in
+    [-pi, pi], the others in [-2 pi, 2 pi]).
+
+    Returns (largest position error [m], largest rotation error [rad], the angle of
+    R_model^T R_dh).
+    """
+    from planning.kinematics import fk_base_link
+
+    plant = make_controller_plant(None)
+    ctx = plant.CreateDefaultContext()
+    base, tool = plant.GetFrameByName("base_link"), plant.GetFrameByName("tool0")
+    rng = np.random.default_rng(seed)
+    lim = np.array([2 * np.pi, 2 * np.pi, np.pi, 2 * np.pi, 2 * np.pi, 2 * np.pi])
+    pos, rot = 0.0, 0.0
+    for _ in range(n):
+        q = rng.uniform(-lim, lim)
+        plant.SetPositions(ctx, q)
+        X = plant.CalcRelativeTransform(ctx, base, tool).GetAsMatrix4()
+        D = fk_base_link(q)
+        pos = max(pos, float(np.abs(X[:3, 3] - D[:3, 3]).max()))
+        cos = (np.trace(X[:3, :3].T @ D[:3, :3]) - 1.0) / 2.0
+        rot = max(rot, float(np.arccos(np.clip(cos, -1.0, 1.0))))
+    return pos, rot

@@ -100,7 +100,7 @@ def place_clutter(station: Station, root: Context, rng: np.random.Generator) -> 
     return [o.name for o in todo]
 
 
-def _sphere_centre(o) -> np.ndarray:  # noqa: ANN001
+def _sphere_centre(o) -> np.ndarray:
     if o.geometry is None:
         return np.zeros(3)
     box = o.geometry.aabb()
@@ -190,12 +190,12 @@ class SettledScene:
 
 
 def drop_and_settle(
-    scenario,  # noqa: ANN001 - station.scenario.Scenario
+    scenario,
     rng: np.random.Generator | None = None,
     *,
     cameras: bool = True,
-    meshcat=None,  # noqa: ANN001
-    base_dir=None,  # noqa: ANN001
+    meshcat=None,
+    base_dir=None,
     before_settle: Callable[[Station, Simulator], None] | None = None,
     progress: Callable[[float, float], None] | None = None,
 ) -> SettledScene:

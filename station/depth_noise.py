@@ -51,7 +51,7 @@ class DepthNoiseSystem(LeafSystem):
             "depth_image", lambda: _image_value(width, height), self._calc
         )
 
-    def _calc(self, context: Context, output) -> None:  # noqa: ANN001
+    def _calc(self, context: Context, output) -> None:
         image = self.get_input_port(0).Eval(context)
         depth = np.asarray(image.data)[:, :, 0]
         rng = np.random.default_rng([self._seed, int(round(context.get_time() * 1e6))])
@@ -61,7 +61,7 @@ class DepthNoiseSystem(LeafSystem):
         out.mutable_data[:, :, 0] = noisy
 
 
-def _image_value(width: int, height: int):  # noqa: ANN202
+def _image_value(width: int, height: int):
     from pydrake.common.value import Value
 
     return Value(ImageDepth32F(width, height))

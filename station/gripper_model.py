@@ -5,7 +5,7 @@ welded) and two fingers on prismatic joints along the housing's y axis. Each joi
 that finger's pad offset from the centre line, so the opening width is ``q_left + q_right``.
 The fingers are position controlled by Drake's implicit PD actuators (stable at any gain with
 the SAP solver) whose effort limit is the grip force limit: the jaws squeeze with at most that
-force per finger. A frame ``tcp`` marks the tool centre point (see ``perception.gripper``).
+force per finger. A frame ``tcp`` marks the tool centre point (see ``perception.grasps.gripper``).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
-from perception.gripper import GripperSpec
+from perception.grasps.gripper import GripperSpec
 from station.errors import ScenarioError
 from station.paths import make_parser
 
@@ -296,7 +296,7 @@ class GripperCommandInterpolator(LeafSystem):
         self.DeclareVectorOutputPort("desired_state", 4, self._calc_desired)
         self.DeclareVectorOutputPort("width_setpoint", 1, self._calc_setpoint)
 
-    def _update(self, context: Context, discrete_state) -> None:  # noqa: ANN001
+    def _update(self, context: Context, discrete_state) -> None:
         w, _ = context.get_discrete_state(self._width).value()
         target = self._spec.clamp_width(float(self.get_input_port(0).Eval(context)[0]))
         step = self._speed * self._period

@@ -8,17 +8,17 @@ import cv2
 import numpy as np
 
 
-def rgb_array(image) -> np.ndarray:  # noqa: ANN001 - pydrake ImageRgba8U
+def rgb_array(image) -> np.ndarray:
     """HxWx3 uint8 RGB from a Drake colour image."""
     return np.array(image.data, copy=True)[:, :, :3]
 
 
-def depth_array(image) -> np.ndarray:  # noqa: ANN001 - pydrake ImageDepth32F
+def depth_array(image) -> np.ndarray:
     """HxW float32 depth [m] from a Drake depth image; invalid pixels are 0, NaN or inf."""
     return np.array(image.data, copy=True)[:, :, 0].astype(np.float32)
 
 
-def label_array(image) -> np.ndarray:  # noqa: ANN001 - pydrake ImageLabel16I
+def label_array(image) -> np.ndarray:
     """HxW int16 labels from a Drake label image."""
     return np.array(image.data, copy=True)[:, :, 0]
 

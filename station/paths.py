@@ -26,7 +26,7 @@ def register_package(package_map: PackageMap) -> None:
         package_map.Add(PACKAGE_NAME, str(models_dir()))
 
 
-def make_parser(plant, scene_graph=None) -> Parser:  # noqa: ANN001 - pydrake types
+def make_parser(plant, scene_graph=None) -> Parser:
     """A Drake ``Parser`` for ``plant`` that knows the ``pickstation`` package."""
     parser = Parser(plant) if scene_graph is None else Parser(plant, scene_graph)
     register_package(parser.package_map())

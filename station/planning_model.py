@@ -15,12 +15,12 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.planning import RobotDiagram, RobotDiagramBuilder
 
-from perception.gripper import GripperSpec
-from planning.arm_model import UR5eArm
+from perception.grasps.gripper import GripperSpec
 from planning.collision import ArmCollisionChecker
+from planning.kinematics.arm_model import UR5eArm
 from station.arm_control import ARM_JOINTS
 from station.gripper_model import LEFT_JOINT, RIGHT_JOINT
-from station.object_geometry import ObjectGeometry, add_object_to_plant
+from station.objects.geometry import ObjectGeometry, add_object_to_plant
 from station.paths import make_parser
 from station.scenario import Scenario
 from station.station_builder import add_cell

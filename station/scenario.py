@@ -12,11 +12,11 @@ from typing import Optional, Union
 
 import numpy as np
 from pydrake.common.schema import Transform
-from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed
 from pydrake.multibody.parsing import ModelDirective
 from pydrake.multibody.plant import MultibodyPlantConfig
 
-from perception.gripper import GRIPPER_PRESETS
+from perception.grasps.gripper import GRIPPER_PRESETS
 from station.errors import ScenarioError
 from station.paths import scenarios_file
 
@@ -204,8 +204,8 @@ def validate_scenario(s: Scenario) -> Scenario:
             f"gripper.preset {s.gripper.preset!r} is not known; valid: "
             f"{', '.join(sorted(GRIPPER_PRESETS))}"
         )
-    from station.mesh_import import COLLISION_MODES
-    from station.object_library import CATEGORIES
+    from station.objects.library import CATEGORIES
+    from station.objects.mesh_import import COLLISION_MODES
 
     for i, o in enumerate(s.objects):
         if isinstance(o, ProceduralObject):
@@ -256,13 +256,10 @@ def validate_scenario(s: Scenario) -> Scenario:
     return s
 
 
-def _load(**kwargs) -> Scenario:  # noqa: ANN003
-    try:
-        return yaml_load_typed(schema=Scenario, **kwargs)
-    except RuntimeError as e:
-        raise ScenarioError(f"scenario: {e}") from None
-    except (ValueError, TypeError) as e:
-        raise ScenarioError(f"scenario has a value of the wrong type: {e}") from None
+def _load(**kwargs) -> Scenario:
+    from station.config_io import load_typed
+
+    return load_typed(Scenario, "scenario", **kwargs)
 
 
 def scenario_names(filename: str | Path) -> list[str]:
@@ -272,7 +269,7 @@ def scenario_names(filename: str | Path) -> list[str]:
     class _TagTolerantLoader(yaml.SafeLoader):
         pass
 
-    def _untagged(loader, suffix, node):  # noqa: ANN001, ANN202
+    def _untagged(loader, suffix, node):
         if isinstance(node, yaml.MappingNode):
             return loader.construct_mapping(node)
         if isinstance(node, yaml.SequenceNode):
@@ -282,7 +279,7 @@ def scenario_names(filename: str | Path) -> list[str]:
     _TagTolerantLoader.add_multi_constructor("!", _untagged)
     try:
         with open(filename) as f:
-            data = yaml.load(f, Loader=_TagTolerantLoader)  # noqa: S506 - a SafeLoader subclass
+            data = yaml.load(f, Loader=_TagTolerantLoader)
     except yaml.YAMLError as e:
         raise ScenarioError(f"scenario file {str(filename)!r} is not valid YAML: {e}") from None
     return sorted(data) if isinstance(data, dict) else []

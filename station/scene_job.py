@@ -50,7 +50,7 @@ class SceneResult:
         )
 
 
-def capture_camera(station: Station, root, name: str, out_dir: Path) -> list[Path]:  # noqa: ANN001
+def capture_camera(station: Station, root, name: str, out_dir: Path) -> list[Path]:
     """Save one camera's rgb, depth (PNG picture + float32 .npy [m]), label and intrinsics."""
     d = station.diagram
     files = []

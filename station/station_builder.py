@@ -24,7 +24,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex, RigidBody
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 
-from perception.gripper import GRIPPER_PRESETS, GripperSpec
+from perception.grasps.gripper import GRIPPER_PRESETS, GripperSpec
 from station.arm_control import ARM_JOINTS, ARM_URL, make_arm_controller
 from station.cameras import add_camera, add_camera_housing
 from station.depth_noise import DepthNoiseSystem
@@ -36,9 +36,9 @@ from station.gripper_model import (
     GripperSensor,
     add_gripper,
 )
-from station.mesh_import import mesh_object
-from station.object_geometry import ObjectGeometry, add_object_to_plant
-from station.object_library import CATEGORIES, make_object
+from station.objects.geometry import ObjectGeometry, add_object_to_plant
+from station.objects.library import CATEGORIES, make_object
+from station.objects.mesh_import import mesh_object
 from station.paths import make_parser
 from station.scenario import (
     CameraSpec,
@@ -154,7 +154,7 @@ def make_object_geometries(
 def add_cell(
     plant: MultibodyPlant,
     parser,
-    scenario: Scenario,  # noqa: ANN001 - pydrake Parser
+    scenario: Scenario,
 ) -> tuple[ModelInstanceIndex, ModelInstanceIndex, GripperSpec]:
     """Add the scenario's fixtures (model directives), the arm welded at ``arm.X_WB`` and the
     gripper welded to ``tool0`` to an unfinalized plant. Returns (arm, gripper, spec)."""
@@ -293,7 +293,7 @@ def make_station(
     )
 
 
-def _directives(scenario: Scenario):  # noqa: ANN202
+def _directives(scenario: Scenario):
     from pydrake.multibody.parsing import ModelDirectives
 
     return ModelDirectives(directives=scenario.directives)
@@ -302,7 +302,7 @@ def _directives(scenario: Scenario):  # noqa: ANN202
 def _add_model_file_object(
     plant: MultibodyPlant,
     scene_graph: SceneGraph,
-    parser,  # noqa: ANN001
+    parser,
     spec: ModelFileObject,
     X: RigidTransform | None,
 ) -> StationObject:
@@ -331,7 +331,7 @@ def _make_compliant(plant: MultibodyPlant, scene_graph: SceneGraph, body: RigidB
     rocks (see the README's physics notes)."""
     from pydrake.geometry import AddCompliantHydroelasticProperties, ProximityProperties, RoleAssign
 
-    from station.object_geometry import OBJECT_HYDRO_MODULUS
+    from station.objects.geometry import OBJECT_HYDRO_MODULUS
 
     inspector = scene_graph.model_inspector()
     for gid in plant.GetCollisionGeometriesForBody(body):

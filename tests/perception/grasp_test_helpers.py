@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from perception.grasp_set import GraspSet
+from perception.grasps.grasp_set import GraspSet
 
 
 def random_grasps(n: int, seed: int = 0, frame: str = "camera") -> GraspSet:

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 import trimesh
 
-from perception.antipodal import AntipodalSamplerConfig, sample_antipodal_grasps
 from perception.errors import InvalidParameterError
-from perception.grasp_nms import nms
-from perception.grasp_quality import GraspQualityConfig, evaluate_grasps, find_contacts
-from perception.gripper import robotiq_2f85
-from perception.gripper_geometry import MeshCollisionChecker, support_plane_collision
+from perception.grasps.antipodal import AntipodalSamplerConfig, sample_antipodal_grasps
+from perception.grasps.gripper import robotiq_2f85
+from perception.grasps.gripper_geometry import MeshCollisionChecker, support_plane_collision
+from perception.grasps.nms import nms
+from perception.grasps.quality import GraspQualityConfig, evaluate_grasps, find_contacts
 
 SPEC = robotiq_2f85()
 CFG = AntipodalSamplerConfig(friction=0.4, num_contact_samples=150, num_rotations=6)
@@ -127,7 +127,7 @@ def test_config_validation():
 
 
 def test_spec_box_model_labels_avoid_the_real_housing(box_mesh):
-    from perception.gripper_geometry import GripperBoxModel
+    from perception.grasps.gripper_geometry import GripperBoxModel
 
     model = GripperBoxModel.from_spec(SPEC)
     cfg = dataclasses.replace(CFG, box_model=model)
@@ -140,7 +140,7 @@ def test_spec_box_model_labels_avoid_the_real_housing(box_mesh):
 
 
 def test_for_gripper_labels_clear_the_real_gripper_over_its_approach(box_mesh):
-    from perception.gripper_geometry import GripperBoxModel
+    from perception.grasps.gripper_geometry import GripperBoxModel
 
     cfg = AntipodalSamplerConfig.for_gripper(
         SPEC, approach_clearance=0.05, friction=0.4, num_contact_samples=300, num_rotations=6

@@ -11,9 +11,8 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from perception.antipodal import AntipodalSamplerConfig, sample_antipodal_grasps
 from perception.errors import FrameMismatchError, InvalidParameterError
-from perception.grasp_eval import (
+from perception.evaluation.metrics import (
     NO_OBJECT,
     CentreConvention,
     CollisionSource,
@@ -28,8 +27,9 @@ from perception.grasp_eval import (
     success_at_k,
     top_count,
 )
-from perception.grasp_set import GraspSet
-from perception.gripper import robotiq_2f85
+from perception.grasps.antipodal import AntipodalSamplerConfig, sample_antipodal_grasps
+from perception.grasps.grasp_set import GraspSet
+from perception.grasps.gripper import robotiq_2f85
 
 NO_NMS = GraspEvalConfig(apply_nms=False)
 FLIP = np.diag([1.0, -1.0, -1.0])  # half a turn about the approach axis x

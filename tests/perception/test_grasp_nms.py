@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from perception.errors import InvalidParameterError
-from perception.grasp_nms import nms, nms_indices, symmetric_rotation_distance
-from perception.grasp_set import GraspSet
+from perception.grasps.grasp_set import GraspSet
+from perception.grasps.nms import nms, nms_indices, symmetric_rotation_distance
 
 FLIP = np.diag([1.0, -1.0, -1.0])
 

@@ -7,7 +7,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from perception.errors import InvalidParameterError
-from perception.grasp_quality import (
+from perception.grasps.grasp_set import GraspSet
+from perception.grasps.quality import (
     GRASPNET_FRICTION_GRID,
     NO_FORCE_CLOSURE,
     ContactStatus,
@@ -20,7 +21,6 @@ from perception.grasp_quality import (
     is_force_closure,
     pair_required_friction,
 )
-from perception.grasp_set import GraspSet
 
 
 def side_grasp(closing, approach=(0.0, 0.0, -1.0), t=(0.0, 0.0, 0.04), width=0.08) -> GraspSet:

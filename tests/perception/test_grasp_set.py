@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from perception.errors import FrameMismatchError, InvalidGraspSetError, PerceptionError
-from perception.grasp_set import GraspSet
+from perception.grasps.grasp_set import GraspSet
 
 
 def test_graspnet_array_layout_and_round_trip():
@@ -108,8 +108,10 @@ def test_indexing_slicing_masks_and_arrays_are_read_only():
 def test_constructor_does_not_freeze_caller_arrays():
     g = random_grasps(3)
     scores = np.array([0.1, 0.2, 0.3])
-    dataclasses.replace(g, scores=scores)
-    scores[0] = 5.0  # still writeable
+    h = dataclasses.replace(g, scores=scores)
+    assert scores.flags.writeable  # the caller's array is not frozen ...
+    scores[0] = 5.0
+    assert h.scores[0] == pytest.approx(0.1)  # ... and the set holds its own copy
 
 
 def test_concatenate_sort_topk():

@@ -9,9 +9,9 @@ from grasp_test_helpers import random_grasps
 from scipy.spatial.transform import Rotation
 
 from perception.errors import FrameMismatchError, InvalidParameterError
-from perception.grasp_set import GraspSet
-from perception.gripper import robotiq_2f85
-from perception.gripper_geometry import (
+from perception.grasps.grasp_set import GraspSet
+from perception.grasps.gripper import robotiq_2f85
+from perception.grasps.gripper_geometry import (
     GRASPNET_BOX_MODEL,
     GripperBoxModel,
     MeshCollisionChecker,

@@ -5,7 +5,7 @@ import pytest
 import trimesh
 
 from perception.errors import InvalidMeshError
-from perception.mesh_query import MeshQuery
+from perception.grasps.mesh_query import MeshQuery
 
 
 def test_first_hits_on_box(box_mesh):

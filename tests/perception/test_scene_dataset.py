@@ -13,8 +13,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from perception.grasp_set import GraspSet
-from perception.scene_dataset import (
+from perception.dataset import (
     BACKGROUND_ID,
     DATASET_FILE,
     FORMAT_NAME,
@@ -36,6 +35,7 @@ from perception.scene_dataset import (
     write_npz,
     write_rgb_png,
 )
+from perception.grasps.grasp_set import GraspSet
 
 W, H = 80, 60
 K = np.array([[70.0, 0.0, 39.5], [0.0, 70.0, 29.5], [0.0, 0.0, 1.0]])

@@ -12,8 +12,8 @@ from planning.executor import (
     GripperCommand,
     TrajectoryExecutor,
 )
-from planning.time_parameterization import JointTrajectory, parameterize
-from planning.timing_errors import ExecutorError, TimingError
+from planning.timing import JointTrajectory, parameterize
+from planning.timing.errors import ExecutorError, TimingError
 
 Q0 = np.zeros(6)
 Q1 = np.array([0.5, -0.4, 0.3, 0.2, -0.1, 0.6])

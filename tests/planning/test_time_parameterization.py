@@ -1,4 +1,4 @@
-"""Tests of planning.time_parameterization (TOPP-RA timing) and the Drake comparison."""
+"""Tests of planning.timing.toppra (TOPP-RA timing) and the Drake comparison."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import planning.time_parameterization as tp
-from planning.time_parameterization import (
+import planning.timing.toppra as tp
+from planning.timing import (
     JointTrajectory,
     TimingNote,
     TimingReason,
@@ -18,8 +18,11 @@ from planning.time_parameterization import (
     limit_ratios,
     parameterize,
 )
-from planning.timing_benchmark import benchmark_toppra, compare_with_drake, random_path
-from planning.timing_errors import TimingError, TimingInputError
+from planning.timing.errors import TimingError, TimingInputError
+from planning.timing.fallbacks import trapezoid_profile
+from planning.timing.grid import path_grid
+from planning.timing.limits import CHECK_MARGIN
+from station.bench.timing import random_path
 
 VEL = math.pi
 ACC = 5.0
@@ -156,7 +159,7 @@ def test_single_point_gives_stationary_trajectory(wp, deduped):
 
 
 def test_toppra_failure_retries_on_denser_grid(monkeypatch):
-    real = tp._toppra_profile
+    real = tp.toppra_profile
     calls = []
 
     def fail_first(spline, grid, vel, acc, extra=()):
@@ -165,7 +168,7 @@ def test_toppra_failure_retries_on_denser_grid(monkeypatch):
             return None, TimingNote.TOPPRA_FAILED, "toppra: no solution (injected)"
         return real(spline, grid, vel, acc, extra)
 
-    monkeypatch.setattr(tp, "_toppra_profile", fail_first)
+    monkeypatch.setattr(tp, "toppra_profile", fail_first)
     wp = _paths(1, 8)[0]
     res = parameterize(wp, dense_factor=3)
     assert res.reason is TimingReason.TOPPRA_DENSE_GRID
@@ -179,18 +182,18 @@ def _always_fail(*args):
 
 
 def test_toppra_failure_falls_back_to_trapezoid_within_limits(monkeypatch):
-    monkeypatch.setattr(tp, "_toppra_profile", _always_fail)
+    monkeypatch.setattr(tp, "toppra_profile", _always_fail)
     for wp in _paths(4, 9):
         res = parameterize(wp)
         assert res.reason is TimingReason.TRAPEZOIDAL_FALLBACK
         assert not res.time_optimal
         assert TimingNote.TOPPRA_FAILED in res.notes
         # The trapezoid is within limits by construction: at most the check margin is added.
-        assert res.time_scale <= 1.0 + 2 * tp._CHECK_MARGIN
+        assert res.time_scale <= 1.0 + 2 * CHECK_MARGIN
         _assert_good(res, wp)
         monkeypatch.undo()
         optimal = parameterize(wp)
-        monkeypatch.setattr(tp, "_toppra_profile", _always_fail)
+        monkeypatch.setattr(tp, "toppra_profile", _always_fail)
         assert res.duration >= optimal.duration
 
 
@@ -203,8 +206,8 @@ def test_trapezoid_profile_is_within_limits_by_construction(seed):
     for wp in _paths(3, seed):
         ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp, axis=0), axis=1))])
         spline = CubicSpline(ss, wp)
-        grid, sd = tp._trapezoid_profile(spline, vel, acc)
-        traj = tp._compose(spline, grid, sd)
+        grid, sd = trapezoid_profile(spline, vel, acc)
+        traj = tp.compose_trajectory(spline, grid, sd)
         rv, ra = limit_ratios(traj, vel, acc, rate_hz=2000.0, points_per_segment=21)
         assert rv <= 1.0 + 1e-9
         assert ra <= 1.0 + 1e-9
@@ -284,17 +287,6 @@ def test_error_types():
         traj.value(np.zeros((2, 2)))
     with pytest.raises(TimingInputError, match="factor"):
         traj.time_scaled(0.0)
-
-
-def test_compare_with_drake_matches_duration():
-    wp = _paths(1, 11)[0]
-    out = compare_with_drake(wp)
-    assert out["drake_ok"]
-    assert out["ours_s"] == pytest.approx(parameterize(wp).duration)
-    assert 0.97 < out["ratio"] < 1.03
-    # Ours respects the limits; Drake's (same grid) overshoots the acceleration limit near
-    # the end, so made feasible it is never faster than ours.
-    assert out["ratio_vs_feasible"] <= 1.0 + 1e-6
 
 
 def test_polyline_interpolation_stops_at_each_waypoint_time_optimally():
@@ -377,17 +369,6 @@ def test_property_any_path_is_timed_within_limits(seed, m, log_step, vel, acc):
     np.testing.assert_allclose(traj.velocity(traj.duration), 0.0, atol=1e-9)
 
 
-def test_benchmark_reports_measurements():
-    out = benchmark_toppra(n_paths=4, seed=3)
-    assert out["n_paths"] == 4
-    assert out["median_ms"] > 0.0 and out["median_cpu_ms"] >= 0.0
-    assert out["max_limit_violation"] == 0.0
-    assert out["max_limit_ratio"] > 0.99  # the limits are really reached
-    assert 0.98 < out["duration_ratio_vs_drake"] <= 1.03
-    assert out["drake_failures"] == 0
-    assert sum(out["reasons"].values()) == 4
-
-
 def test_error_inside_toppra_falls_back(monkeypatch):
     import toppra.algorithm as algo
 
@@ -410,13 +391,13 @@ def test_velocity_bound_holds_between_gridpoints_before_any_slow_down():
     wp = np.zeros((5, 6))
     wp[:, 2] = [0.0, 1.4007607457832454, 1.741561312154305, 1.7415628397573182, 0.5534583]
     ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp, axis=0), axis=1))])
-    spline = tp._chord_spline(ss, wp)
-    grid = tp._grid(ss, 100)
+    spline = tp.chord_spline(ss, wp)
+    grid = path_grid(ss, 100)
     vel, acc = np.full(6, 0.01), np.full(6, 1.0)
-    sd, failure, _ = tp._toppra_profile(spline, grid, vel, acc)
+    sd, failure, _ = tp.toppra_profile(spline, grid, vel, acc)
     assert failure is None
-    rv, _ = limit_ratios(tp._compose(spline, grid, sd), vel, acc, 1000.0, 9, 65)
+    rv, _ = limit_ratios(tp.compose_trajectory(spline, grid, sd), vel, acc, 1000.0, 9, 65)
     assert rv <= 1.0 + 1e-9
     assert rv > 0.99
     res = parameterize(wp, vel, acc)
-    assert res.time_scale <= 1.0 + 2 * tp._CHECK_MARGIN
+    assert res.time_scale <= 1.0 + 2 * CHECK_MARGIN

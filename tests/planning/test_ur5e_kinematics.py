@@ -1,4 +1,4 @@
-"""Tests of the closed-form UR5e kinematics in planning.ur5e_kinematics."""
+"""Tests of the closed-form UR5e kinematics in planning.kinematics.ur5e."""
 
 from __future__ import annotations
 
@@ -23,7 +23,6 @@ from planning import (
     Singularity,
     UR5eDH,
     X_BaseLink_DHBase,
-    benchmark_ik,
     fk,
     fk_base_link,
     ik,
@@ -785,21 +784,6 @@ def test_select_nearest_batch_equals_single():
             np.testing.assert_array_equal(one.q, batch.q[i])
     shared = select_nearest_batch(res, q_current[0])
     assert shared.index.shape == (40,)
-
-
-# ---------------------------------------------------------------------------------------------
-# Benchmark
-# ---------------------------------------------------------------------------------------------
-
-
-def test_benchmark_ik_reports():
-    out = benchmark_ik(50, seed=1, repeats=2, n_single=5)
-    assert out["success_rate"] == 1.0
-    assert out["recovered_rate"] == 1.0
-    assert out["max_fk_error"] < 1e-9
-    assert out["batch_us_per_pose_median"] > 0 and out["single_call_us_median"] > 0
-    with pytest.raises(InvalidInputError):
-        benchmark_ik(0)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -5,7 +5,7 @@ import os
 
 import pytest
 
-from station.batch_runner import BatchError, run_batch
+from station.runner import BatchError, run_batch
 
 
 def square_plus(config, index):

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from station.cli import main
+from station.cli.main import main
 
 TINY = "{clutter: {settle_time: 0.1}, simulation_duration: 0.1}"
 
@@ -104,9 +104,9 @@ def test_bench_planning_quick_json(tmp_path):
 )
 def test_bad_input_is_one_line_exit_2_no_traceback(tmp_path, args, fragment):
     proc = subprocess.run(
-        [sys.executable, "-m", "station.cli", *args, "--out", str(tmp_path)]
+        [sys.executable, "-m", "station.cli.main", *args, "--out", str(tmp_path)]
         if args[0] == "scene"
-        else [sys.executable, "-m", "station.cli", *args],
+        else [sys.executable, "-m", "station.cli.main", *args],
         capture_output=True,
         text=True,
         cwd=tmp_path,

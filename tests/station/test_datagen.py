@@ -10,17 +10,12 @@ import pytest
 import trimesh
 from scipy.spatial import cKDTree
 
-from perception.gripper_geometry import GripperBoxModel
-from perception.scene_dataset import SCENE_FILE, SceneDataset, depth_to_points, scene_dir_name
-from station.bench_datagen import bench_datagen
-from station.cli import main as datagen_main
-from station.datagen import (
-    DatagenError,
-    generate_dataset,
-    generate_scene,
-    load_datagen_config,
-    scene_scenario,
-)
+from perception.dataset import SCENE_FILE, SceneDataset, depth_to_points, scene_dir_name
+from perception.grasps.gripper_geometry import GripperBoxModel
+from station.bench.datagen import bench_datagen
+from station.cli.main import main as datagen_main
+from station.datagen import DatagenError, generate_dataset, generate_scene, load_datagen_config
+from station.datagen.config import scene_scenario
 from station.errors import ScenarioError
 from station.station_builder import gripper_spec_of
 
@@ -37,7 +32,7 @@ seed: 5
 
 
 def fake_trial(geometry, X_WO, grasps):
-    """A deterministic stand-in for station.grasp_trial: top-down-ish grasps succeed."""
+    """A deterministic stand-in for station.trials.trial: top-down-ish grasps succeed."""
     return grasps.approaches[:, 2] < -0.5
 
 
@@ -306,7 +301,7 @@ def test_cli_datagen_summary_and_one_line_errors(tmp_path, capsys):
 def test_register_adds_the_subcommand():
     import argparse
 
-    from station.cli_datagen import register
+    from station.cli.datagen import register
 
     parser = argparse.ArgumentParser()
     register(parser.add_subparsers(dest="command"))
@@ -321,8 +316,8 @@ def test_bench_datagen_reports_scenes_per_minute():
 
 
 def test_spec_box_model_is_the_station_gripper():
-    from station.grasp_trial import TrialConfig
-    from station.scene_labels import LabelConfig, box_model_of
+    from station.datagen.labels import LabelConfig, box_model_of
+    from station.trials.trial import TrialConfig
 
     spec = gripper_spec_of(scene_scenario(_tiny(), 0))
     # Swept over the simulated trial's approach by default, so the labels are executable.
@@ -341,7 +336,7 @@ def test_spec_box_model_is_the_station_gripper():
 
 def test_simulated_outcomes_are_stored_per_label(tmp_path):
     """simulate_outcomes runs the real trials; the reader returns one bool per label."""
-    from perception.scene_dataset import SceneDataset
+    from perception.dataset import SceneDataset
 
     cfg = _tiny("simulate_outcomes: true\n")
     cfg.num_scenes = 1

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 import trimesh
 
-from perception.grasp_eval import GraspEvalConfig
-from perception.grasp_set import GraspSet
-from station import eval_grasps as eg
-from station.cli import main
-from station.cli_eval import register
+from perception.evaluation.metrics import GraspEvalConfig
+from perception.grasps.grasp_set import GraspSet
+from station.cli.evaluation import register
+from station.cli.main import main
+from station.evaluation import scenes as eg
 from station.scenario import load_scenario
 
 TEXT = (
@@ -92,7 +92,7 @@ def test_default_trials_call_run_grasp_trials_per_object(scene, monkeypatch):
         calls.append((geometry.name, X_WO.GetAsMatrix4(), grasps, len(obstacles), seed))
         return types.SimpleNamespace(success=np.full(len(grasps), geometry.name == "cuboid_0"))
 
-    from station import grasp_trial
+    from station.trials import trial as grasp_trial
 
     monkeypatch.setattr(grasp_trial, "run_grasp_trials", run_grasp_trials)
     lab = scene.labels
@@ -109,7 +109,7 @@ def test_default_trials_call_run_grasp_trials_per_object(scene, monkeypatch):
 
 
 def test_singulated_object_without_simulation():
-    from station.object_library import make_object
+    from station.objects.library import make_object
 
     mug = make_object("mug", "mug_0", np.random.default_rng(2))
     X = np.eye(4)
@@ -145,8 +145,8 @@ class FakeDataset:
         return types.SimpleNamespace(objects=objs)
 
     def labels_world(self, i):
-        from perception.antipodal import AntipodalSamplerConfig, sample_antipodal_grasps
-        from perception.gripper import robotiq_2f85
+        from perception.grasps.antipodal import AntipodalSamplerConfig, sample_antipodal_grasps
+        from perception.grasps.gripper import robotiq_2f85
 
         cfg = AntipodalSamplerConfig(num_contact_samples=100, num_rotations=4)
         sets = [
@@ -229,7 +229,7 @@ def test_cli_bad_input_is_one_line(tmp_path, capsys, extra, message):
 
 
 def test_register_plugs_into_the_main_parser():
-    from station.cli import build_parser
+    from station.cli.main import build_parser
 
     parser = build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
@@ -242,7 +242,7 @@ def test_register_plugs_into_the_main_parser():
 def test_a_generated_dataset_scene_scores_its_own_labels(tmp_path):
     """The real pipeline: datagen writes a scene, the reader loads it, the evaluator scores
     the scene's labels against themselves."""
-    from perception.scene_dataset import SceneDataset
+    from perception.dataset import SceneDataset
     from station.datagen import generate_dataset, load_datagen_config
 
     cfg = load_datagen_config(
@@ -268,9 +268,9 @@ def test_a_generated_dataset_scene_scores_its_own_labels(tmp_path):
 
 
 def test_simulated_success_with_the_real_trials():
-    """The default trial function runs station.grasp_trial: labels on a singulated box
+    """The default trial function runs station.trials.trial: labels on a singulated box
     mostly succeed, the same grasps moved 10 cm up into the air all miss."""
-    from station.object_library import make_object
+    from station.objects.library import make_object
 
     box = make_object("cuboid", "box", np.random.default_rng(3))
     X = np.eye(4)

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
-from perception.grasp_set import GraspSet
-from perception.gripper import GripperSpec
+from perception.grasps.grasp_set import GraspSet
+from perception.grasps.gripper import GripperSpec
 from station.errors import ScenarioError
-from station.grasp_trial import TrialConfig, TrialOutcome, run_grasp_trials
-from station.object_geometry import ObjectGeometry, Piece, mass_properties_of_pieces, pose_matrix
+from station.objects.geometry import ObjectGeometry, Piece, mass_properties_of_pieces, pose_matrix
+from station.trials.trial import TrialConfig, TrialOutcome, run_grasp_trials
 
 SPEC = GripperSpec()
 
@@ -137,7 +137,7 @@ def test_empty_grasp_set():
 
 @pytest.mark.slow
 def test_benchmark_reports_rate_and_agreement():
-    from station.grasp_trial_bench import benchmark_trials
+    from station.bench.trials import benchmark_trials
 
     out = benchmark_trials(n=9, seed=0)
     assert out["trials"] == 9

@@ -2,11 +2,11 @@
 
 import numpy as np
 
-from perception.antipodal import AntipodalSamplerConfig, sample_antipodal_grasps
-from perception.gripper import GripperSpec
-from station import grasp_trial
-from station.grasp_trial import TrialConfig
-from station.grasp_trial_bench import bench_objects, label_sampler
+from perception.grasps.antipodal import AntipodalSamplerConfig, sample_antipodal_grasps
+from perception.grasps.gripper import GripperSpec
+from station.bench.trials import bench_objects, label_sampler
+from station.trials import trial as grasp_trial
+from station.trials.trial import TrialConfig
 
 SPEC = GripperSpec()
 

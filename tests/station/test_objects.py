@@ -6,9 +6,9 @@ import trimesh
 from scipy.spatial import ConvexHull
 
 from station.errors import MeshImportError, ObjectSpecError
-from station.mesh_import import mesh_object
-from station.object_geometry import Piece, mass_properties_of_pieces
-from station.object_library import CATEGORIES, make_object
+from station.objects.geometry import Piece, mass_properties_of_pieces
+from station.objects.library import CATEGORIES, make_object
+from station.objects.mesh_import import mesh_object
 
 GPNET_CATEGORIES = {
     "bowl",

@@ -17,7 +17,7 @@ from planning import (
     solve_ik_numeric,
     voxelize,
 )
-from station.bench_planning import build_suite
+from station.bench.planning import build_suite
 from station.planning_model import make_planning_model
 from station.scenario import load_scenario
 
@@ -194,8 +194,8 @@ def test_failure_reasons_in_the_cell(cell):
 def test_torque_limited_timing_respects_the_torques():
     from perception import robotiq_2f85
     from planning import TimingNote, parameterize
-    from planning.dynamics import drake_inverse_dynamics
-    from planning.time_parameterization import torque_ratio
+    from planning.timing import torque_ratio
+    from planning.timing.dynamics import drake_inverse_dynamics
     from station.arm_control import make_controller_plant
 
     spec = robotiq_2f85()

@@ -5,7 +5,7 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import ImageDepth32F
 
-from perception.gripper import robotiq_2f85
+from perception.grasps.gripper import robotiq_2f85
 from station.depth_noise import DepthNoiseSystem, apply_depth_noise
 from station.errors import ScenarioError
 from station.gripper_model import GripperCommandInterpolator, GripperSensor

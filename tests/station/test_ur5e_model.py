@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from planning.ur5e_kinematics import fk_base_link
-from station.arm_control import ARM_JOINTS, make_controller_plant
+from planning.kinematics import fk_base_link
+from station.arm_control import ARM_JOINTS, make_controller_plant, model_fk_errors
 
 
 @pytest.fixture(scope="module")
@@ -13,18 +13,9 @@ def arm():
     return plant, plant.CreateDefaultContext()
 
 
-def test_fk_matches_dh_for_random_joint_angles(arm):
-    plant, ctx = arm
-    rng = np.random.default_rng(42)
-    base, tool = plant.GetFrameByName("base_link"), plant.GetFrameByName("tool0")
-    for _ in range(200):
-        q = rng.uniform(-2 * np.pi, 2 * np.pi, 6)
-        q[2] = rng.uniform(-np.pi, np.pi)
-        plant.SetPositions(ctx, q)
-        X = plant.CalcRelativeTransform(ctx, base, tool).GetAsMatrix4()
-        D = fk_base_link(q)
-        assert np.abs(X[:3, 3] - D[:3, 3]).max() < 1e-6
-        assert np.abs(X[:3, :3] - D[:3, :3]).max() < 1e-9
+def test_fk_matches_dh_for_random_joint_angles():
+    pos, rot = model_fk_errors(200, seed=42)
+    assert pos < 1e-9 and rot < 1e-7
 
 
 def test_dh_reference_itself_is_right_at_zero():

@@ -1,0 +1,77 @@
+"""Grasps and the gripper: grasp sets, NMS, gripper geometry, quality, antipodal sampling,
+mesh queries."""
+
+from perception.grasps.antipodal import AntipodalSamplerConfig, sample_antipodal_grasps
+from perception.grasps.grasp_set import GRASPNET_ROW_LENGTH, UNKNOWN_OBJECT_ID, GraspSet
+from perception.grasps.gripper import GRIPPER_PRESETS, GripperSpec, robotiq_2f85, robotiq_2f140
+from perception.grasps.gripper_geometry import (
+    BOX_NAMES,
+    GRASPNET_BOX_MODEL,
+    CollisionCheck,
+    GripperBoxes,
+    GripperBoxModel,
+    MeshCollisionChecker,
+    check_mesh,
+    check_point_cloud,
+    gripper_boxes,
+    support_plane_collision,
+)
+from perception.grasps.mesh_query import MeshQuery, RayHits
+from perception.grasps.nms import nms, nms_indices, symmetric_rotation_distance
+from perception.grasps.quality import (
+    GRASPNET_FRICTION_GRID,
+    NO_FORCE_CLOSURE,
+    ContactStatus,
+    GraspContacts,
+    GraspQuality,
+    GraspQualityConfig,
+    QualityReason,
+    closing_centres,
+    contact_wrenches,
+    evaluate_grasps,
+    ferrari_canny_epsilon,
+    find_contacts,
+    is_force_closure,
+    pair_required_friction,
+)
+
+__all__ = [
+    "AntipodalSamplerConfig",
+    "BOX_NAMES",
+    "CollisionCheck",
+    "ContactStatus",
+    "GRASPNET_BOX_MODEL",
+    "GRASPNET_FRICTION_GRID",
+    "GRASPNET_ROW_LENGTH",
+    "GRIPPER_PRESETS",
+    "GraspContacts",
+    "GraspQuality",
+    "GraspQualityConfig",
+    "GraspSet",
+    "GripperBoxModel",
+    "GripperBoxes",
+    "GripperSpec",
+    "MeshCollisionChecker",
+    "MeshQuery",
+    "NO_FORCE_CLOSURE",
+    "QualityReason",
+    "RayHits",
+    "UNKNOWN_OBJECT_ID",
+    "check_mesh",
+    "check_point_cloud",
+    "closing_centres",
+    "contact_wrenches",
+    "evaluate_grasps",
+    "ferrari_canny_epsilon",
+    "find_contacts",
+    "gripper_boxes",
+    "is_force_closure",
+    "nms",
+    "nms_indices",
+    "pair_required_friction",
+    "robotiq_2f140",
+    "robotiq_2f85",
+    "sample_antipodal_grasps",
+    "support_plane_collision",
+    "symmetric_rotation_distance",
+]

@@ -1,0 +1,60 @@
+"""``pickstation bench TARGET``: the benchmarks (station/bench/), JSON on stdout and to a file."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from station.cli.args import add_scenario_args, load_scenario_args
+from station.errors import StationError
+
+TARGETS = ("station", "planning", "data", "trials")
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    if args.target == "station":
+        from station.bench.station import bench_station
+
+        result = bench_station(
+            load_scenario_args(args), log=lambda m: print(m, file=sys.stderr), quick=args.quick
+        )
+    elif args.target == "data":
+        from station.bench.data import bench_data
+
+        result = bench_data(quick=args.quick, log=lambda m: print(m, file=sys.stderr))
+    elif args.target == "trials":
+        from station.bench.trials import benchmark_trials
+
+        result = benchmark_trials(9 if args.quick else 90, log=lambda m: print(m, file=sys.stderr))
+    elif args.target == "planning":
+        from station.bench.planning import bench_planning
+
+        scenes, per_scene = (1, 10) if args.quick else (5, 40)
+        result = bench_planning(scenes, per_scene, log=lambda m: print(m, file=sys.stderr))
+    else:  # argparse restricts the choices
+        raise StationError(
+            f"unknown benchmark {args.target!r}; valid: station, planning, data, trials"
+        )
+    text = json.dumps(result, indent=2)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(text + "\n")
+    print(text)
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``pickstation bench`` to the sub-command parsers."""
+    bench = sub.add_parser("bench", help="benchmarks with JSON output")
+    bench.add_argument(
+        "target",
+        choices=list(TARGETS),
+        help="what to measure (trials: grasp trials only, also part of data)",
+    )
+    add_scenario_args(bench)
+    bench.add_argument("--json", type=Path, default=None, help="also write the JSON here")
+    bench.add_argument("--quick", action="store_true", help="short runs (smoke test)")
+    bench.set_defaults(func=_cmd_bench)
+    return bench

@@ -1,0 +1,484 @@
+"""Grasp evaluation in a scene: compose ground truth, trials and ``perception.evaluation.metrics``.
+
+A :class:`StationEvalScene` holds what the evaluator and the trials need about one scene,
+in the world frame W (z up, table top z = 0): each object's geometry and settled pose X_WO,
+ground-truth labels (antipodal grasps sampled per object on its posed mesh), the gripper,
+and optionally one camera view (for camera-frame grasps and the picture). It comes from
+
+* a scenario (:func:`scene_from_scenario`): the station is built and its clutter dropped
+  and settled exactly as ``pickstation scene`` does (same seed, same episode), or
+* a scene dataset (:func:`scene_from_dataset`): any reader with the
+  :class:`SceneDatasetReader` shape (``perception.dataset.SceneDataset`` once it lands).
+
+:func:`evaluate_scene_grasps` runs ``perception.evaluation.metrics.evaluate_grasp_set`` with
+simulated trials from an injectable ``trial_fn``; the default uses
+``station.trials.trial.run_grasp_trials`` when that module exists and otherwise reports the
+simulation metrics as unavailable, with the reason.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import trimesh
+
+from perception.errors import PerceptionError
+from perception.evaluation.metrics import (
+    NO_OBJECT,
+    EvalScene,
+    GraspEvalConfig,
+    GraspEvalReport,
+    SceneObject,
+    assign_grasps_to_objects,
+    evaluate_grasp_set,
+    scene_collisions,
+)
+from perception.grasps.antipodal import AntipodalSamplerConfig, sample_antipodal_grasps
+from perception.grasps.grasp_set import GraspSet
+from perception.grasps.gripper import GripperSpec, robotiq_2f85
+from station.errors import StationError
+from station.objects.geometry import ObjectGeometry
+
+WORLD = "world"
+TABLE_Z = 0.0
+"""Height of the table top in W [m] (README: table top at z = 0)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class CameraView:
+    """One rendered camera view: rgb (H, W, 3) uint8, intrinsics K (3, 3) [px], X_WC (4, 4)."""
+
+    name: str
+    rgb: np.ndarray
+    K: np.ndarray
+    X_WC: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class EvalObject:
+    """An object of the scene: name, id (labels' ``object_id``), mesh in O, pose X_WO.
+
+    ``geometry`` is the station's ``ObjectGeometry`` when known (needed by trials); dataset
+    objects have only a mesh.
+    """
+
+    name: str
+    object_id: int
+    mesh: trimesh.Trimesh
+    X_WO: np.ndarray
+    geometry: ObjectGeometry | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class StationEvalScene:
+    """Everything the evaluation needs about one scene, in W.
+
+    Attributes:
+      objects: the objects and their poses.
+      labels: ground-truth grasps in W (``object_id`` = ``EvalObject.object_id``).
+      gripper: the gripper the labels were made for and trials use.
+      seed: the scene's seed (trials derive theirs from it).
+      source: a one-line description ("scenario clutter seed 0", "dataset DIR scene 3").
+      camera: a rendered view, when the scene has a camera.
+      plane_z: support plane height in W [m].
+    """
+
+    objects: tuple[EvalObject, ...]
+    labels: GraspSet
+    gripper: GripperSpec
+    seed: int
+    source: str
+    camera: CameraView | None = None
+    plane_z: float = TABLE_Z
+
+    def eval_scene(self) -> EvalScene:
+        """The pure-perception view of this scene."""
+        return EvalScene(
+            WORLD,
+            tuple(SceneObject(o.name, o.mesh, o.X_WO, o.object_id) for o in self.objects),
+            labels=self.labels,
+            plane_z=self.plane_z,
+        )
+
+
+# --------------------------------------------------------------------------- labels
+
+
+def label_objects(
+    objects: Sequence[EvalObject],
+    gripper: GripperSpec,
+    rng: np.random.Generator,
+    config: AntipodalSamplerConfig | None = None,
+    *,
+    plane_z: float = TABLE_Z,
+    drop_scene_collisions: bool = True,
+) -> GraspSet:
+    """Antipodal labels of every object, sampled on its mesh posed in W.
+
+    Sampling on the posed mesh lets the sampler drop grasps through the table (its support
+    plane is z = ``plane_z`` of W); ``drop_scene_collisions`` then drops labels whose gripper
+    boxes hit any object or the table by the evaluator's test (``scene_collisions``).
+    """
+    base = config or AntipodalSamplerConfig()
+    cfg = dataclasses.replace(base, plane_z=plane_z, check_support_plane=True)
+    sets = []
+    for o in objects:
+        mesh_W = o.mesh.copy()
+        mesh_W.apply_transform(o.X_WO)
+        sets.append(
+            sample_antipodal_grasps(
+                mesh_W, gripper, rng, cfg, frame=WORLD, object_id=int(o.object_id)
+            )
+        )
+    labels = GraspSet.concatenate(sets, frame=WORLD)
+    if drop_scene_collisions and len(labels):
+        # The evaluator's own test (every object and the table), so labels never count as
+        # collisions when scored against themselves.
+        scene = EvalScene(
+            WORLD,
+            tuple(SceneObject(p.name, p.mesh, p.X_WO, p.object_id) for p in objects),
+            plane_z=plane_z,
+        )
+        hit, _ = scene_collisions(labels, scene, GraspEvalConfig(box_model=cfg.box_model))
+        labels = labels[~hit]
+    return labels
+
+
+# --------------------------------------------------------------------------- scenario scenes
+
+
+def scene_from_scenario(
+    scenario: Any,
+    *,
+    base_dir: Path | None = None,
+    label_config: AntipodalSamplerConfig | None = None,
+    camera: str | None = None,
+    render: bool = True,
+) -> StationEvalScene:
+    """Build, drop and settle a scenario as ``pickstation scene`` does; label its objects.
+
+    Args:
+      scenario: a ``station.Scenario``.
+      base_dir: where relative mesh paths in the scenario are looked up.
+      label_config: antipodal label parameters (seeded from ``scenario.random_seed``).
+      camera: the camera to render (default: the scenario's first), when ``render``.
+      render: render the camera view (for camera-frame grasps and pictures).
+    Raises:
+      StationError: an object has no geometry (a user model file) or no camera exists.
+    """
+    from station.clutter import drop_and_settle
+    from station.images import rgb_array
+
+    settled = drop_and_settle(scenario, base_dir=base_dir)
+    station, simulator, report = settled.station, settled.simulator, settled.report
+    root = simulator.get_mutable_context()
+    if root.get_time() < scenario.simulation_duration:
+        simulator.AdvanceTo(scenario.simulation_duration)
+    from station.clutter import object_poses
+
+    poses = object_poses(station, root)
+    objects = []
+    for i, so in enumerate(station.objects):
+        if so.geometry is None:
+            raise StationError(
+                f"object {so.name!r} comes from a model file and has no mesh for evaluation; "
+                "use procedural (category) or MeshObject objects"
+            )
+        if so.name in report.lost:
+            continue  # fell off the table: not part of the scene any more
+        objects.append(
+            EvalObject(
+                so.name, i, so.geometry.surface_mesh(), poses[so.name].GetAsMatrix4(), so.geometry
+            )
+        )
+    rng = np.random.default_rng([scenario.random_seed, 1])
+    labels = label_objects(objects, station.gripper_spec, rng, label_config)
+    view = None
+    if render and station.cameras:
+        from station.cameras import intrinsics_matrix
+
+        names = [c.name for c in station.cameras]
+        name = camera or names[0]
+        if name not in names:
+            raise StationError(f"camera {name!r} is not in the scenario; valid: {names}")
+        spec = station.cameras[names.index(name)]
+        d = station.diagram
+        view = CameraView(
+            name,
+            rgb_array(d.GetOutputPort(f"{name}.rgb_image").Eval(root)),
+            intrinsics_matrix(spec),
+            d.GetOutputPort(f"{name}.X_WC").Eval(root).GetAsMatrix4(),
+        )
+    elif camera is not None:
+        raise StationError(f"camera {camera!r} was asked for but the scenario has no cameras")
+    return StationEvalScene(
+        tuple(objects),
+        labels,
+        station.gripper_spec,
+        int(scenario.random_seed),
+        f"scenario seed {scenario.random_seed}, {len(objects)} objects",
+        view,
+    )
+
+
+def scene_from_objects(
+    placed: Sequence[tuple[ObjectGeometry, Any]],
+    *,
+    gripper: GripperSpec | None = None,
+    seed: int = 0,
+    label_config: AntipodalSamplerConfig | None = None,
+) -> StationEvalScene:
+    """A scene of objects at given poses, no simulation (e.g. one singulated object).
+
+    Args:
+      placed: (geometry, X_WO) pairs; X_WO a 4x4 array or RigidTransform, resting on the
+        table z = 0 for the support-plane checks to mean something.
+      gripper: the labels' gripper (default Robotiq 2F-85).
+      seed: seeds the labels.
+    """
+    objects = []
+    for i, (geometry, X) in enumerate(placed):
+        M = X.GetAsMatrix4() if hasattr(X, "GetAsMatrix4") else np.asarray(X, dtype=float)
+        objects.append(EvalObject(geometry.name, i, geometry.surface_mesh(), M, geometry))
+    spec = gripper or robotiq_2f85()
+    labels = label_objects(objects, spec, np.random.default_rng([seed, 1]), label_config)
+    return StationEvalScene(
+        tuple(objects), labels, spec, int(seed), f"{len(objects)} placed objects, seed {seed}"
+    )
+
+
+# --------------------------------------------------------------------------- dataset scenes
+
+
+class DatasetSceneObject(Protocol):
+    """One object of a dataset scene as the reader gives it (the assumed contract)."""
+
+    object_id: int
+    X_WO: Any  # 4x4 array or RigidTransform
+
+
+class DatasetScene(Protocol):
+    """A dataset scene: its objects (with ids and poses in W)."""
+
+    objects: Sequence[DatasetSceneObject]
+
+
+class SceneDatasetReader(Protocol):
+    """What :func:`scene_from_dataset` needs of ``perception.dataset.SceneDataset``.
+
+    ``scene(i).objects`` lists objects with ``object_id`` and ``X_WO``; ``labels_world(i)``
+    is a GraspSet in frame "world" whose ``object_id`` refers to those ids;
+    ``object_mesh(i, object_id)`` is the object's closed mesh in its frame O [m]. This is
+    the contract assumed until the reader lands; adapt here, not in the evaluator.
+    """
+
+    def scene(self, i: int) -> DatasetScene: ...
+
+    def labels_world(self, i: int) -> GraspSet: ...
+
+    def object_mesh(self, i: int, object_id: int) -> trimesh.Trimesh: ...
+
+
+def scene_from_dataset(
+    reader: SceneDatasetReader, index: int, gripper: GripperSpec | None = None
+) -> StationEvalScene:
+    """A dataset scene as a :class:`StationEvalScene` (no camera view, no geometries, so
+    the default trials are unavailable; inject a ``trial_fn`` that can simulate meshes)."""
+    try:
+        scene = reader.scene(index)
+        labels = reader.labels_world(index)
+        objects = []
+        for so in scene.objects:
+            oid = int(so.object_id)
+            X = so.X_WO.GetAsMatrix4() if hasattr(so.X_WO, "GetAsMatrix4") else so.X_WO
+            objects.append(
+                EvalObject(f"object_{oid}", oid, reader.object_mesh(index, oid), np.asarray(X))
+            )
+    except (IndexError, KeyError) as e:
+        raise StationError(f"dataset scene {index} could not be read: {e}") from e
+    if not isinstance(labels, GraspSet) or labels.frame != WORLD:
+        raise StationError(
+            f"dataset labels_world({index}) must be a GraspSet in frame 'world', got "
+            f"{getattr(labels, 'frame', type(labels).__name__)!r}"
+        )
+    return StationEvalScene(
+        tuple(objects),
+        labels,
+        gripper or robotiq_2f85(),
+        int(index),
+        f"dataset scene {index}, {len(objects)} objects",
+    )
+
+
+def open_dataset(root: Path) -> SceneDatasetReader:
+    """``perception.dataset.SceneDataset(root)``; a StationError if there is no folder."""
+    from perception.dataset import SceneDataset
+
+    if not Path(root).is_dir():
+        raise StationError(f"dataset folder {str(root)!r} does not exist")
+    return SceneDataset(root)
+
+
+# --------------------------------------------------------------------------- trials
+
+TrialFn = Callable[[StationEvalScene, GraspSet], np.ndarray]
+"""Simulated trials: (scene, kept grasps in W best first) -> (N,) bool success."""
+
+
+class TrialsUnavailable(StationError):
+    """The simulated trials cannot run here; the message says why."""
+
+
+def grasp_owners(scene: StationEvalScene, grasps: GraspSet) -> np.ndarray:
+    """(N,) index into ``scene.objects`` of the object each grasp closes on, -1 for none."""
+    owner, _ = assign_grasps_to_objects(grasps, scene.eval_scene().objects)
+    return owner
+
+
+def default_trial_fn() -> TrialFn:
+    """Trials by ``station.trials.trial.run_grasp_trials``, one call per grasped object.
+
+    Each grasp goes to the object its jaws close on (grasps closing on nothing fail without
+    a trial); the other objects are passed as obstacles ``[(ObjectGeometry, X_WO), ...]``.
+    The call is ``run_grasp_trials(geometry, X_WO, grasps, spec=..., seed=..., obstacles=...)``
+    with the default ``TrialConfig``, and its result's ``.success``. A grasped object without
+    an ``ObjectGeometry`` (a dataset mesh) raises ``TrialsUnavailable`` when the trials run.
+    """
+    from station.trials import trial as grasp_trial
+
+    def trials(scene: StationEvalScene, grasps: GraspSet) -> np.ndarray:
+        from pydrake.math import RigidTransform
+        from tqdm import tqdm
+
+        success = np.zeros(len(grasps), dtype=bool)
+        owner = grasp_owners(scene, grasps)
+        # Trials take about half a second each: show progress (on stderr) for long runs.
+        bar = tqdm(
+            total=int(np.sum(owner >= 0)),
+            desc="trials",
+            unit="grasp",
+            mininterval=1.0,
+            disable=int(np.sum(owner >= 0)) < 20,
+        )
+        for j, obj in enumerate(scene.objects):
+            idx = np.flatnonzero(owner == j)
+            if len(idx) == 0:
+                continue
+            if obj.geometry is None:
+                raise TrialsUnavailable(
+                    f"object {obj.name!r} has no ObjectGeometry (a dataset mesh); trials need one"
+                )
+            obstacles = [
+                (o.geometry, RigidTransform(o.X_WO))
+                for o in scene.objects
+                if o is not obj and o.geometry is not None
+            ]
+            result = grasp_trial.run_grasp_trials(
+                obj.geometry,
+                RigidTransform(obj.X_WO),
+                grasps[idx],
+                spec=scene.gripper,
+                seed=scene.seed * 1000 + j,
+                obstacles=obstacles,
+            )
+            success[idx] = np.asarray(result.success, dtype=bool)
+            bar.update(len(idx))
+        bar.close()
+        return success
+
+    return trials
+
+
+_DEFAULT = object()
+
+
+def evaluate_scene_grasps(
+    grasps: GraspSet,
+    scene: StationEvalScene,
+    config: GraspEvalConfig | None = None,
+    *,
+    trial_fn: TrialFn | None | object = _DEFAULT,
+    run_sim: bool = True,
+) -> GraspEvalReport:
+    """Evaluate world-frame grasps on a scene (``perception.evaluation.metrics`` definitions).
+
+    Args:
+      grasps: grasps in frame "world".
+      scene: the ground truth.
+      config: evaluation parameters.
+      trial_fn: simulated trials on the kept grasps; default ``default_trial_fn()``; None
+        or ``run_sim=False`` skips the simulation metrics.
+    """
+    if grasps.frame != WORLD:
+        raise StationError(
+            f"grasps must be in frame 'world' for a scene evaluation, got {grasps.frame!r}; "
+            "transform them with the camera pose (GraspSet.transformed(X_WC, 'world'))"
+        )
+    reason = None
+    fn: TrialFn | None = None
+    if not run_sim:
+        reason = "simulation skipped (--no-sim)"
+    elif trial_fn is _DEFAULT:
+        try:
+            fn = default_trial_fn()
+        except TrialsUnavailable as e:
+            reason = str(e)
+    elif trial_fn is None:
+        reason = "no trial function was given"
+    else:
+        fn = trial_fn  # type: ignore[assignment]
+
+    ev = scene.eval_scene()
+    if fn is None:
+        return evaluate_grasp_set(grasps, ev, config, sim_unavailable_reason=reason)
+    unavailable: list[str] = []
+
+    def sim(kept: GraspSet) -> np.ndarray:
+        try:
+            return np.asarray(fn(scene, kept), dtype=bool)
+        except TrialsUnavailable as e:
+            unavailable.append(str(e))
+            return np.zeros(len(kept), dtype=bool)
+
+    report = evaluate_grasp_set(grasps, ev, config, sim_success=sim)
+    if unavailable:  # the trials could not run after all: report that, not zeros
+        report = evaluate_grasp_set(grasps, ev, config, sim_unavailable_reason=unavailable[0])
+    return report
+
+
+def grasps_in_world(grasps: GraspSet, X_WC: np.ndarray | None) -> GraspSet:
+    """Grasps in "world": as they are, or camera-frame grasps moved by X_WC."""
+    if grasps.frame == WORLD:
+        return grasps
+    if X_WC is None:
+        raise StationError(
+            f"grasps in frame {grasps.frame!r} need a camera pose X_WC to move them to 'world'"
+        )
+    try:
+        return grasps.transformed(X_WC, WORLD)
+    except PerceptionError as e:
+        raise StationError(f"invalid camera pose: {e}") from e
+
+
+__all__ = [
+    "NO_OBJECT",
+    "CameraView",
+    "EvalObject",
+    "SceneDatasetReader",
+    "StationEvalScene",
+    "TrialFn",
+    "TrialsUnavailable",
+    "default_trial_fn",
+    "evaluate_scene_grasps",
+    "grasp_owners",
+    "grasps_in_world",
+    "label_objects",
+    "open_dataset",
+    "scene_from_dataset",
+    "scene_from_objects",
+    "scene_from_scenario",
+]
