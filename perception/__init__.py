@@ -3,15 +3,20 @@
 from perception.dataset import FORMAT_VERSION as SCENE_DATASET_FORMAT_VERSION
 from perception.dataset import (
     DatasetFormatError,
+    LabelsRecord,
     ObjectRecord,
     ObjectSample,
     SceneDataset,
     SceneRecord,
+    SceneWriter,
+    SettleRecord,
     ViewRecord,
+    check_scene,
     depth_to_points,
 )
 from perception.errors import (
     FrameMismatchError,
+    InvalidFrameError,
     InvalidGraspSetError,
     InvalidGripperSpecError,
     InvalidMeshError,
@@ -40,6 +45,7 @@ from perception.evaluation import (
     success_at_k,
     top_count,
 )
+from perception.frames import RgbdFrame
 from perception.grasps import (
     BOX_NAMES,
     GRASPNET_BOX_MODEL,
@@ -82,6 +88,12 @@ from perception.grasps import (
 )
 
 __all__ = [
+    "InvalidFrameError",
+    "LabelsRecord",
+    "RgbdFrame",
+    "SceneWriter",
+    "SettleRecord",
+    "check_scene",
     "AP_TOP_K",
     "AntipodalSamplerConfig",
     "BOX_NAMES",

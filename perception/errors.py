@@ -23,3 +23,7 @@ class InvalidMeshError(PerceptionError, ValueError):
 
 class InvalidParameterError(PerceptionError, ValueError):
     """A numeric parameter or configuration field is out of its valid range."""
+
+
+class InvalidFrameError(PerceptionError, ValueError):
+    """An RGBD frame's images, intrinsics or pose have the wrong shape, type or values."""

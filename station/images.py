@@ -14,8 +14,10 @@ def rgb_array(image) -> np.ndarray:
 
 
 def depth_array(image) -> np.ndarray:
-    """HxW float32 depth [m] from a Drake depth image; invalid pixels are 0, NaN or inf."""
-    return np.array(image.data, copy=True)[:, :, 0].astype(np.float32)
+    """HxW float32 depth [m] from a Drake depth image; every invalid pixel (Drake's too-close
+    0, too-far inf, NaN) is 0, as everywhere in pickstation's outputs."""
+    d = np.array(image.data, copy=True)[:, :, 0].astype(np.float32)
+    return np.where(np.isfinite(d) & (d > 0), d, np.float32(0.0)).astype(np.float32)
 
 
 def label_array(image) -> np.ndarray:

@@ -84,7 +84,7 @@ def capture_camera(station: Station, root, name: str, out_dir: Path) -> list[Pat
         "K": intrinsics_matrix(spec).tolist(),
         "X_WC": X_WC.tolist(),
         "depth_unit": "m",
-        "invalid_depth": "0 or non-finite",
+        "invalid_depth": 0.0,
     }
     p = out_dir / f"{name}_camera.json"
     p.write_text(json.dumps(meta, indent=2))

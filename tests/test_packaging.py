@@ -1,4 +1,5 @@
-"""The distribution installs every package of the tree, and the layers import in one direction."""
+"""The distribution installs every package of the tree; library inits export no benchmarks.
+(The import direction is checked in tests/perception/test_package.py and the planning tests.)"""
 
 import ast
 from pathlib import Path
@@ -23,26 +24,6 @@ def test_pyproject_lists_every_package():
     )
     missing = _packages_in_tree() - listed
     assert not missing, f"add to [tool.setuptools] packages: {sorted(missing)}"
-
-
-def _imported_tops(path: Path) -> set[str]:
-    tops = set()
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.Import):
-            tops |= {a.name.split(".")[0] for a in node.names}
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            tops.add(node.module.split(".")[0])
-    return tops
-
-
-def test_perception_and_planning_never_import_station_or_each_other():
-    for pkg, forbidden in (
-        ("perception", {"station", "planning"}),
-        ("planning", {"station", "perception"}),
-    ):
-        for path in (ROOT / pkg).rglob("*.py"):
-            bad = _imported_tops(path) & forbidden
-            assert not bad, f"{path.relative_to(ROOT)} imports {sorted(bad)}"
 
 
 def test_library_inits_do_not_export_benchmarks():

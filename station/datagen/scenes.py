@@ -20,8 +20,6 @@ import dataclasses
 import functools
 import json
 import os
-import shutil
-import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -33,17 +31,16 @@ from perception.dataset import (
     DATASET_FILE,
     FORMAT_NAME,
     FORMAT_VERSION,
-    LABELS_FILE,
     SCENE_FILE,
-    mesh_file_name,
-    outcomes_file_name,
+    LabelsRecord,
+    ObjectRecord,
+    SceneRecord,
+    SceneWriter,
+    SettleRecord,
+    check_scene,
     scene_dir_name,
-    view_file_names,
-    write_mask_png,
-    write_npy,
-    write_npz,
-    write_rgb_png,
 )
+from perception.frames import RgbdFrame
 from perception.grasps.grasp_set import GraspSet
 from perception.grasps.gripper import GripperSpec
 from perception.grasps.gripper_geometry import MeshCollisionChecker
@@ -61,7 +58,6 @@ from station.datagen.config import (
 )
 from station.datagen.labels import label_object, world_mesh
 from station.datagen.views import (
-    RenderedView,
     instance_mask,
     object_render_labels,
     render_at,
@@ -88,15 +84,13 @@ class SceneOutcome:
 
 
 def scene_is_finished(scene_dir: Path) -> bool:
-    """A scene folder is finished when its ``scene.json`` parses with a known version."""
-    try:
-        meta = json.loads((scene_dir / SCENE_FILE).read_text())
-    except (OSError, json.JSONDecodeError):
-        return False
-    return isinstance(meta.get("format_version"), int) and meta["format_version"] <= FORMAT_VERSION
+    """A scene folder is finished when its manifest is there and every file matches it
+    (size and SHA-256): a truncated depth file or a deleted label file makes it unfinished,
+    and a resumed run redoes it."""
+    return check_scene(scene_dir).ok
 
 
-def _settled_station(config: DatagenConfig, index: int) -> tuple[Station, Simulator, dict]:
+def _settled_station(config: DatagenConfig, index: int) -> tuple[Station, Simulator, SettleRecord]:
     scenario = scene_scenario(config, index)
 
     def refuse_model_files(station: Station, simulator: Simulator) -> None:
@@ -113,26 +107,20 @@ def _settled_station(config: DatagenConfig, index: int) -> tuple[Station, Simula
         before_settle=refuse_model_files,
     )
     station, simulator, report = scene.station, scene.simulator, scene.report
-    settle_meta = {
-        "settled": report.settled,
-        "time_s": report.time,
-        "max_speed_m_per_s": report.max_speed,
-        "lost": report.lost,
-    }
-    return station, simulator, settle_meta
+    settle = SettleRecord(report.settled, report.time, report.max_speed, tuple(report.lost))
+    return station, simulator, settle
 
 
-def _views(config: DatagenConfig, index: int, station: Station, root) -> list[RenderedView]:
-    views = [render_fixed_camera(station, root, spec) for spec in station.cameras]
+def _views(
+    config: DatagenConfig, index: int, station: Station, root
+) -> list[tuple[str, RgbdFrame]]:
+    """(kind, frame) of every view: the fixed cameras, then the random hemisphere views."""
+    views = [("fixed", render_fixed_camera(station, root, spec)) for spec in station.cameras]
     rng = np.random.default_rng([config.seed, index, STREAM_VIEWS])
     spec = station.cameras[0]
     for k, X_WC in enumerate(sample_view_poses(config.views, rng)):
-        views.append(render_at(station, root, spec, X_WC, f"random_{k}"))
+        views.append(("random", render_at(station, root, spec, X_WC, f"random_{k}")))
     return views
-
-
-def _json_matrix(X: np.ndarray) -> list[list[float]]:
-    return [[float(v) for v in row] for row in np.asarray(X, dtype=float)]
 
 
 def generate_scene(
@@ -141,16 +129,12 @@ def generate_scene(
     """Generate scene ``index`` into ``out_dir/scene_<index>`` (see the module docstring);
     skip it when that folder is already finished."""
     t0 = time.perf_counter()
-    out = Path(out_dir)
-    final = out / scene_dir_name(index)
+    final = Path(out_dir) / scene_dir_name(index)
     if scene_is_finished(final):
-        meta = json.loads((final / SCENE_FILE).read_text())
-        return SceneOutcome(index, "skipped", meta["labels"]["count"], len(meta["views"]), 0.0)
-    out.mkdir(parents=True, exist_ok=True)
-    for stale in out.glob(f".{final.name}.tmp-*"):
-        shutil.rmtree(stale, ignore_errors=True)
+        rec = SceneRecord.from_json(json.loads((final / SCENE_FILE).read_text()), str(final))
+        return SceneOutcome(index, "skipped", rec.num_labels, len(rec.views), 0.0)
 
-    station, simulator, settle_meta = _settled_station(config, index)
+    station, simulator, settle = _settled_station(config, index)
     if trial_fn is None and config.simulate_outcomes:
         trial_fn = functools.partial(simulated_outcomes, spec=station.gripper_spec)
     root = simulator.get_mutable_context()
@@ -165,11 +149,10 @@ def generate_scene(
         )
         for k, (m, X) in enumerate(zip(meshes, poses, strict=True))
     ]
-    lost = set(settle_meta["lost"])
+    lost = set(settle.lost)
 
-    tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-", dir=out))
-    try:
-        label_sets, objects_meta = [], []
+    with SceneWriter(out_dir, index) as writer:
+        label_sets, objects = [], []
         totals = {"sampled": 0, "dropped_table": 0, "dropped_objects": 0}
         for k, o in enumerate(station.objects):
             g = o.geometry
@@ -191,77 +174,50 @@ def generate_scene(
                 totals["dropped_table"] += res.dropped_table
                 totals["dropped_objects"] += res.dropped_objects
             label_sets.append(grasps)
-            write_npz(
-                tmp / mesh_file_name(k),
-                vertices=np.asarray(meshes[k].vertices, dtype=np.float64),
-                faces=np.asarray(meshes[k].faces, dtype=np.int64),
-            )
-            outcomes_name = None
+            mesh_file = writer.add_object_mesh(k, meshes[k].vertices, meshes[k].faces)
+            outcomes_file = None
             if trial_fn is not None:
                 success = _run_trials(trial_fn, g, poses[k], grasps, o.name)
-                outcomes_name = outcomes_file_name(k)
-                write_npy(tmp / outcomes_name, success)
-            objects_meta.append(
-                {
-                    "object_id": k,
-                    "name": o.name,
-                    "category": g.category,
-                    "X_WO": _json_matrix(poses[k]),
-                    "dimensions": {str(a): float(b) for a, b in g.dimensions.items()},
-                    "mass": float(g.mass),
-                    "friction": float(g.friction),
-                    "lost": o.name in lost,
-                    "mesh": mesh_file_name(k),
-                    "num_labels": len(grasps),
-                    "outcomes": outcomes_name,
-                }
+                outcomes_file = writer.add_outcomes(k, success)
+            objects.append(
+                ObjectRecord(
+                    object_id=k,
+                    name=o.name,
+                    category=g.category,
+                    X_WO=poses[k],
+                    dimensions=dict(g.dimensions),
+                    mass=g.mass,
+                    friction=g.friction,
+                    lost=o.name in lost,
+                    num_labels=len(grasps),
+                    mesh_file=mesh_file,
+                    outcomes_file=outcomes_file,
+                )
             )
         labels = GraspSet.concatenate(label_sets, frame="world")
-        write_npy(tmp / LABELS_FILE, labels.to_graspnet_array())
+        writer.add_labels(labels)
 
         render_labels = object_render_labels(station)
-        views_meta = []
-        for v, view in enumerate(_views(config, index, station, root)):
-            files = view_file_names(v)
-            depth = view.depth
+        views = []
+        for v, (kind, frame) in enumerate(_views(config, index, station, root)):
+            depth = frame.depth
             if config.depth_noise.enabled:
                 rng = np.random.default_rng([config.seed, index, STREAM_NOISE + v])
                 depth = apply_depth_noise(depth, config.depth_noise, rng)
-            write_rgb_png(tmp / files["rgb"], view.rgb)
-            write_npy(tmp / files["depth"], depth.astype(np.float32))
-            write_mask_png(tmp / files["mask"], instance_mask(view.labels, render_labels))
-            views_meta.append(
-                {
-                    "view_id": v,
-                    "camera": view.camera,
-                    "kind": view.kind,
-                    "K": _json_matrix(view.K),
-                    "width": view.width,
-                    "height": view.height,
-                    "X_WC": _json_matrix(view.X_WC),
-                    "depth_noise": bool(config.depth_noise.enabled),
-                    **files,
-                }
+            stored = frame.replace(depth=depth, labels=instance_mask(frame.labels, render_labels))
+            views.append(writer.add_view(v, stored, kind, config.depth_noise.enabled))
+        writer.commit(
+            SceneRecord(
+                index=int(index),
+                name=final.name,
+                scenario_seed=station.scenario.random_seed,
+                objects=tuple(objects),
+                views=tuple(views),
+                labels=LabelsRecord(count=len(labels), **totals),
+                settle=settle,
             )
-        meta = {
-            "format_version": FORMAT_VERSION,
-            "index": int(index),
-            "name": final.name,
-            "scenario_seed": station.scenario.random_seed,
-            "objects": objects_meta,
-            "views": views_meta,
-            "labels": {"file": LABELS_FILE, "frame": "world", "count": len(labels), **totals},
-            "settle": settle_meta,
-        }
-        (tmp / SCENE_FILE).write_text(json.dumps(meta, indent=1) + "\n")  # last: marks done
-        if final.exists():  # a folder without a valid scene.json: half-written by hand
-            shutil.rmtree(final)
-        tmp.chmod(0o755)  # mkdtemp makes it private
-        os.rename(tmp, final)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return SceneOutcome(index, "written", len(labels), len(views_meta), time.perf_counter() - t0)
+        )
+    return SceneOutcome(index, "written", len(labels), len(views), time.perf_counter() - t0)
 
 
 def _run_trials(
@@ -358,10 +314,10 @@ def finalize_dataset(out_dir: str | Path) -> dict:
     counts = {"scenes": 0, "labels": 0, "views": 0}
     for d in sorted(out.glob("scene_[0-9][0-9][0-9][0-9][0-9][0-9]")):
         if scene_is_finished(d):
-            meta = json.loads((d / SCENE_FILE).read_text())
+            rec = SceneRecord.from_json(json.loads((d / SCENE_FILE).read_text()), str(d))
             counts["scenes"] += 1
-            counts["labels"] += int(meta["labels"]["count"])
-            counts["views"] += len(meta["views"])
+            counts["labels"] += rec.num_labels
+            counts["views"] += len(rec.views)
     info = json.loads((out / DATASET_FILE).read_text())
     info["counts"] = counts
     _write_json_atomic(out / DATASET_FILE, info)

@@ -23,6 +23,8 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context
 
 from perception.dataset import BACKGROUND_ID
+from perception.frames import RgbdFrame
+from station.camera_frames import camera_frame
 from station.cameras import RENDERER, camera_info, intrinsics_matrix
 from station.images import depth_array, label_array, rgb_array
 from station.scenario import CameraSpec
@@ -77,49 +79,17 @@ def sample_view_poses(sampling: ViewSampling, rng: np.random.Generator) -> list[
     return poses
 
 
-@dataclasses.dataclass
-class RenderedView:
-    """One rendered view: rgb HxWx3 uint8, ideal depth HxW float32 [m] (0 = invalid),
-    raw Drake labels HxW int16, intrinsics K (3x3) and the camera pose X_WC (4x4)."""
-
-    camera: str
-    kind: str
-    rgb: np.ndarray
-    depth: np.ndarray
-    labels: np.ndarray
-    K: np.ndarray
-    X_WC: np.ndarray
-    width: int
-    height: int
-
-
-def _clean_depth(depth: np.ndarray) -> np.ndarray:
-    d = np.asarray(depth, dtype=np.float32)
-    return np.where(np.isfinite(d) & (d > 0), d, np.float32(0.0)).astype(np.float32)
-
-
-def render_fixed_camera(station: Station, root: Context, spec: CameraSpec) -> RenderedView:
-    """The station's own camera ``spec.name`` through its ports (ideal depth)."""
-    d = station.diagram
-    return RenderedView(
-        camera=spec.name,
-        kind="fixed",
-        rgb=rgb_array(d.GetOutputPort(f"{spec.name}.rgb_image").Eval(root)),
-        depth=_clean_depth(
-            depth_array(d.GetOutputPort(f"{spec.name}.depth_image_ideal").Eval(root))
-        ),
-        labels=label_array(d.GetOutputPort(f"{spec.name}.label_image").Eval(root)),
-        K=intrinsics_matrix(spec),
-        X_WC=d.GetOutputPort(f"{spec.name}.X_WC").Eval(root).GetAsMatrix4(),
-        width=spec.width,
-        height=spec.height,
-    )
+def render_fixed_camera(station: Station, root: Context, spec: CameraSpec) -> RgbdFrame:
+    """The station's own camera ``spec.name`` through its ports: ideal depth (0 = invalid),
+    ``labels`` the renderer's raw labels (see :func:`instance_mask`)."""
+    return camera_frame(station, root, spec.name, ideal_depth=True, labels=True)
 
 
 def render_at(
     station: Station, root: Context, spec: CameraSpec, X_WC: np.ndarray, name: str
-) -> RenderedView:
-    """Render with ``spec``'s intrinsics and clipping at camera pose X_WC (4x4, C in W)."""
+) -> RgbdFrame:
+    """Render with ``spec``'s intrinsics and clipping at camera pose X_WC (4x4, C in W), as
+    the frame of camera ``name`` (raw render labels in ``labels``, depth 0 = invalid)."""
     query = station.diagram.GetOutputPort("query_object").Eval(root)
     core = RenderCameraCore(
         RENDERER, camera_info(spec), ClippingRange(spec.near, spec.far), RigidTransform()
@@ -128,16 +98,13 @@ def render_at(
     depth_cam = DepthRenderCamera(core, DepthRange(spec.depth_min, spec.depth_max))
     world = station.scene_graph.world_frame_id()
     X = RigidTransform(X_WC)
-    return RenderedView(
-        camera=name,
-        kind="random",
+    return RgbdFrame(
         rgb=rgb_array(query.RenderColorImage(color, world, X)),
-        depth=_clean_depth(depth_array(query.RenderDepthImage(depth_cam, world, X))),
-        labels=label_array(query.RenderLabelImage(color, world, X)),
+        depth=depth_array(query.RenderDepthImage(depth_cam, world, X)),
         K=intrinsics_matrix(spec),
         X_WC=np.asarray(X_WC, dtype=float),
-        width=spec.width,
-        height=spec.height,
+        camera=name,
+        labels=label_array(query.RenderLabelImage(color, world, X)),
     )
 
 

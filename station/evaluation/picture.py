@@ -12,8 +12,8 @@ import cv2
 import numpy as np
 
 from perception.evaluation.metrics import GraspEvalReport
+from perception.frames import RgbdFrame
 from station.errors import StationError
-from station.evaluation.scenes import CameraView
 from station.images import contact_sheet
 
 GREEN = (40, 200, 60)
@@ -35,7 +35,7 @@ def outcome_of(report: GraspEvalReport) -> tuple[np.ndarray, str]:
     return free, "no collision"
 
 
-def project(points_W: np.ndarray, view: CameraView) -> tuple[np.ndarray, np.ndarray]:
+def project(points_W: np.ndarray, view: RgbdFrame) -> tuple[np.ndarray, np.ndarray]:
     """(P, 2) pixel coordinates of world points and (P,) bool, in front of the camera."""
     X_CW = np.linalg.inv(view.X_WC)
     p_C = points_W @ X_CW[:3, :3].T + X_CW[:3, 3]
@@ -47,7 +47,7 @@ def project(points_W: np.ndarray, view: CameraView) -> tuple[np.ndarray, np.ndar
 
 
 def draw_grasps(
-    view: CameraView, report: GraspEvalReport, max_grasps: int = 100
+    view: RgbdFrame, report: GraspEvalReport, max_grasps: int = 100
 ) -> tuple[np.ndarray, str]:
     """The camera image with the best ``max_grasps`` kept grasps drawn, and a caption."""
     ok, meaning = outcome_of(report)
@@ -91,13 +91,15 @@ def draw_grasps(
     return img, legend
 
 
-def evaluation_picture(view: CameraView, report: GraspEvalReport) -> np.ndarray:
+def evaluation_picture(view: RgbdFrame, report: GraspEvalReport) -> np.ndarray:
     """A titled sheet: the plain view and the view with grasps, plus the legend."""
     drawn, count = draw_grasps(view, report)
     _, meaning = outcome_of(report)
-    title = f"{view.name}: {count}"
+    title = f"{view.camera}: {count}"
     rule = report.rule_success_at
     if rule is not None:
         k = min(rule)
         title += f", rule success@{k}% {100 * rule[k]:.0f}%"
-    return contact_sheet([(view.name, view.rgb), (title, drawn)], [(meaning, GREEN), ("not", RED)])
+    return contact_sheet(
+        [(view.camera, view.rgb), (title, drawn)], [(meaning, GREEN), ("not", RED)]
+    )

@@ -7,13 +7,12 @@ and optionally one camera view (for camera-frame grasps and the picture). It com
 
 * a scenario (:func:`scene_from_scenario`): the station is built and its clutter dropped
   and settled exactly as ``pickstation scene`` does (same seed, same episode), or
-* a scene dataset (:func:`scene_from_dataset`): any reader with the
-  :class:`SceneDatasetReader` shape (``perception.dataset.SceneDataset`` once it lands).
+* a scene dataset (:func:`scene_from_dataset`): a ``perception.dataset.SceneDataset`` scene.
 
 :func:`evaluate_scene_grasps` runs ``perception.evaluation.metrics.evaluate_grasp_set`` with
-simulated trials from an injectable ``trial_fn``; the default uses
-``station.trials.trial.run_grasp_trials`` when that module exists and otherwise reports the
-simulation metrics as unavailable, with the reason.
+simulated trials from an injectable ``trial_fn``; the default runs
+``station.trials.run_grasp_trials`` on objects with a station geometry and reports the
+simulation metrics as unavailable, with the reason, for dataset meshes.
 """
 
 from __future__ import annotations
@@ -21,11 +20,12 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import trimesh
 
+from perception.dataset import SceneDataset
 from perception.errors import PerceptionError
 from perception.evaluation.metrics import (
     NO_OBJECT,
@@ -37,25 +37,17 @@ from perception.evaluation.metrics import (
     evaluate_grasp_set,
     scene_collisions,
 )
+from perception.frames import RgbdFrame
 from perception.grasps.antipodal import AntipodalSamplerConfig, sample_antipodal_grasps
 from perception.grasps.grasp_set import GraspSet
 from perception.grasps.gripper import GripperSpec, robotiq_2f85
+from station.camera_frames import camera_frame
 from station.errors import StationError
 from station.objects.geometry import ObjectGeometry
 
 WORLD = "world"
 TABLE_Z = 0.0
 """Height of the table top in W [m] (README: table top at z = 0)."""
-
-
-@dataclasses.dataclass(frozen=True)
-class CameraView:
-    """One rendered camera view: rgb (H, W, 3) uint8, intrinsics K (3, 3) [px], X_WC (4, 4)."""
-
-    name: str
-    rgb: np.ndarray
-    K: np.ndarray
-    X_WC: np.ndarray
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,7 +84,7 @@ class StationEvalScene:
     gripper: GripperSpec
     seed: int
     source: str
-    camera: CameraView | None = None
+    camera: RgbdFrame | None = None
     plane_z: float = TABLE_Z
 
     def eval_scene(self) -> EvalScene:
@@ -171,7 +163,6 @@ def scene_from_scenario(
       StationError: an object has no geometry (a user model file) or no camera exists.
     """
     from station.clutter import drop_and_settle
-    from station.images import rgb_array
 
     settled = drop_and_settle(scenario, base_dir=base_dir)
     station, simulator, report = settled.station, settled.simulator, settled.report
@@ -199,20 +190,7 @@ def scene_from_scenario(
     labels = label_objects(objects, station.gripper_spec, rng, label_config)
     view = None
     if render and station.cameras:
-        from station.cameras import intrinsics_matrix
-
-        names = [c.name for c in station.cameras]
-        name = camera or names[0]
-        if name not in names:
-            raise StationError(f"camera {name!r} is not in the scenario; valid: {names}")
-        spec = station.cameras[names.index(name)]
-        d = station.diagram
-        view = CameraView(
-            name,
-            rgb_array(d.GetOutputPort(f"{name}.rgb_image").Eval(root)),
-            intrinsics_matrix(spec),
-            d.GetOutputPort(f"{name}.X_WC").Eval(root).GetAsMatrix4(),
-        )
+        view = camera_frame(station, root, camera)
     elif camera is not None:
         raise StationError(f"camera {camera!r} was asked for but the scenario has no cameras")
     return StationEvalScene(
@@ -254,37 +232,8 @@ def scene_from_objects(
 # --------------------------------------------------------------------------- dataset scenes
 
 
-class DatasetSceneObject(Protocol):
-    """One object of a dataset scene as the reader gives it (the assumed contract)."""
-
-    object_id: int
-    X_WO: Any  # 4x4 array or RigidTransform
-
-
-class DatasetScene(Protocol):
-    """A dataset scene: its objects (with ids and poses in W)."""
-
-    objects: Sequence[DatasetSceneObject]
-
-
-class SceneDatasetReader(Protocol):
-    """What :func:`scene_from_dataset` needs of ``perception.dataset.SceneDataset``.
-
-    ``scene(i).objects`` lists objects with ``object_id`` and ``X_WO``; ``labels_world(i)``
-    is a GraspSet in frame "world" whose ``object_id`` refers to those ids;
-    ``object_mesh(i, object_id)`` is the object's closed mesh in its frame O [m]. This is
-    the contract assumed until the reader lands; adapt here, not in the evaluator.
-    """
-
-    def scene(self, i: int) -> DatasetScene: ...
-
-    def labels_world(self, i: int) -> GraspSet: ...
-
-    def object_mesh(self, i: int, object_id: int) -> trimesh.Trimesh: ...
-
-
 def scene_from_dataset(
-    reader: SceneDatasetReader, index: int, gripper: GripperSpec | None = None
+    reader: SceneDataset, index: int, gripper: GripperSpec | None = None
 ) -> StationEvalScene:
     """A dataset scene as a :class:`StationEvalScene` (no camera view, no geometries, so
     the default trials are unavailable; inject a ``trial_fn`` that can simulate meshes)."""
@@ -294,10 +243,7 @@ def scene_from_dataset(
         objects = []
         for so in scene.objects:
             oid = int(so.object_id)
-            X = so.X_WO.GetAsMatrix4() if hasattr(so.X_WO, "GetAsMatrix4") else so.X_WO
-            objects.append(
-                EvalObject(f"object_{oid}", oid, reader.object_mesh(index, oid), np.asarray(X))
-            )
+            objects.append(EvalObject(so.name, oid, reader.object_mesh(index, oid), so.X_WO))
     except (IndexError, KeyError) as e:
         raise StationError(f"dataset scene {index} could not be read: {e}") from e
     if not isinstance(labels, GraspSet) or labels.frame != WORLD:
@@ -314,10 +260,8 @@ def scene_from_dataset(
     )
 
 
-def open_dataset(root: Path) -> SceneDatasetReader:
+def open_dataset(root: Path) -> SceneDataset:
     """``perception.dataset.SceneDataset(root)``; a StationError if there is no folder."""
-    from perception.dataset import SceneDataset
-
     if not Path(root).is_dir():
         raise StationError(f"dataset folder {str(root)!r} does not exist")
     return SceneDataset(root)
@@ -466,9 +410,7 @@ def grasps_in_world(grasps: GraspSet, X_WC: np.ndarray | None) -> GraspSet:
 
 __all__ = [
     "NO_OBJECT",
-    "CameraView",
     "EvalObject",
-    "SceneDatasetReader",
     "StationEvalScene",
     "TrialFn",
     "TrialsUnavailable",

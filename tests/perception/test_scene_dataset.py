@@ -6,6 +6,7 @@ by a camera straight above it whose depth and mask are computed analytically.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 
@@ -19,9 +20,13 @@ from perception.dataset import (
     FORMAT_NAME,
     FORMAT_VERSION,
     LABELS_FILE,
+    MANIFEST_FILE,
     SCENE_FILE,
     DatasetFormatError,
     SceneDataset,
+    SceneRecord,
+    SceneWriter,
+    check_scene,
     depth_to_points,
     invert_rigid,
     mesh_file_name,
@@ -140,7 +145,7 @@ def write_hand_made_dataset(root, with_outcomes: bool = True) -> dict:
             }
         ],
         "labels": {"file": LABELS_FILE, "frame": "world", "count": 7},
-        "settle": {"settled": True},
+        "settle": {"settled": True, "time_s": 1.0, "max_speed_m_per_s": 0.0, "lost": []},
     }
     (d / SCENE_FILE).write_text(json.dumps(meta))
     return dict(
@@ -168,11 +173,15 @@ def test_round_trip_of_every_array(hand_made):
     rec = ds.scene(0)
     assert rec.index == 0 and len(rec.objects) == 1 and len(rec.views) == 1
     v = rec.views[0]
-    np.testing.assert_array_equal(v.rgb, truth["rgb"])
-    np.testing.assert_array_equal(v.depth, truth["depth"])
-    np.testing.assert_array_equal(v.mask, truth["mask"])
-    assert v.mask.dtype == np.int16 and v.depth.dtype == np.float32
+    frame = ds.frame(0, 0)
+    np.testing.assert_array_equal(frame.rgb, truth["rgb"])
+    np.testing.assert_array_equal(frame.depth, truth["depth"])
+    np.testing.assert_array_equal(frame.labels, truth["mask"])
+    assert frame.labels.dtype == np.int16 and frame.depth.dtype == np.float32
     np.testing.assert_array_equal(v.X_WC, truth["X_WC"])
+    np.testing.assert_array_equal(frame.X_WC, truth["X_WC"])
+    np.testing.assert_array_equal(frame.K, K)
+    assert frame.camera == v.camera == "top"
     np.testing.assert_array_equal(rec.objects[0].X_WO, truth["X_WO"])
     assert ds.labels_world(0).allclose(truth["labels"], atol=0)
     mesh = ds.object_mesh(0, 0)
@@ -181,15 +190,14 @@ def test_round_trip_of_every_array(hand_made):
     np.testing.assert_array_equal(ds.outcomes(0, 0), truth["outcomes"])
 
 
-def test_views_load_lazily(tmp_path):
+def test_images_load_only_as_frames(tmp_path):
     write_hand_made_dataset(tmp_path)
-    ds = SceneDataset(tmp_path)
-    v = ds.scene(0).views[0]
-    assert "depth" not in v.__dict__  # nothing read yet
     (tmp_path / scene_dir_name(0) / view_file_names(0)["rgb"]).unlink()
-    assert v.depth.shape == (H, W)  # other images still load
+    ds = SceneDataset(tmp_path)
+    rec = ds.scene(0)  # metadata reads without any image
+    assert rec.views[0].width == W
     with pytest.raises(DatasetFormatError, match="missing or not a readable PNG"):
-        _ = v.rgb
+        ds.frame(0, 0)
 
 
 def test_camera_frame_labels_are_world_labels_transformed(hand_made):
@@ -273,7 +281,7 @@ def test_bad_datasets_raise_format_errors(tmp_path):
     write_hand_made_dataset(tmp_path)
     info = json.loads((tmp_path / DATASET_FILE).read_text())
     (tmp_path / DATASET_FILE).write_text(json.dumps({**info, "format_version": 99}))
-    with pytest.raises(DatasetFormatError, match="versions 1 to 1"):
+    with pytest.raises(DatasetFormatError, match=f"versions 1 to {FORMAT_VERSION}"):
         SceneDataset(tmp_path)
     (tmp_path / DATASET_FILE).write_text(json.dumps({**info, "format": "other"}))
     with pytest.raises(DatasetFormatError, match="valid: 'pickstation.scene_dataset'"):
@@ -304,3 +312,80 @@ def test_unfinished_scene_folders_are_not_listed(tmp_path):
     (tmp_path / scene_dir_name(1)).mkdir()  # no scene.json: not finished
     (tmp_path / ".scene_000002.tmp-abc").mkdir()
     assert len(SceneDataset(tmp_path)) == 1
+
+
+def _record_of_hand_made(tmp_path):
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    write_hand_made_dataset(tmp_path)
+    return SceneDataset(tmp_path), SceneDataset(tmp_path).scene(0)
+
+
+def test_scene_record_json_round_trip(tmp_path):
+    _, rec = _record_of_hand_made(tmp_path)
+    again = SceneRecord.from_json(json.loads(json.dumps(rec.to_json())), "round trip")
+    assert again.to_json() == rec.to_json()
+    np.testing.assert_array_equal(again.objects[0].X_WO, rec.objects[0].X_WO)
+
+
+def test_scene_record_names_a_missing_or_bad_field(tmp_path):
+    _, rec = _record_of_hand_made(tmp_path)
+    d = rec.to_json()
+    del d["views"][0]["K"]
+    with pytest.raises(DatasetFormatError, match=r"views\[0\] lacks field 'K'"):
+        SceneRecord.from_json(d, "scene.json")
+    d = rec.to_json()
+    d["objects"][0]["X_WO"] = [[1, 0], [0, 1]]
+    with pytest.raises(DatasetFormatError, match=r"objects\[0\].*X_WO"):
+        SceneRecord.from_json(d, "scene.json")
+
+
+def _write_with_writer(ds, rec, out):
+    frame = ds.frame(0, 0)
+    with SceneWriter(out, 0) as w:
+        w.add_object_mesh(0, ds.object_mesh(0, 0).vertices, ds.object_mesh(0, 0).faces)
+        w.add_labels(ds.labels_world(0))
+        views = (w.add_view(0, frame, "fixed", False),)
+        final = w.commit(dataclasses.replace(rec, views=views, path=None))
+    return final
+
+
+def test_writer_makes_a_checked_scene_and_the_reader_reads_it(tmp_path):
+    ds, rec = _record_of_hand_made(tmp_path / "a")
+    final = _write_with_writer(ds, rec, tmp_path / "b")
+    assert check_scene(final).ok
+    assert not list((tmp_path / "b").glob(".scene_*"))  # no temporary folder left
+    (tmp_path / "b" / DATASET_FILE).write_text((tmp_path / "a" / DATASET_FILE).read_text())
+    back = SceneDataset(tmp_path / "b")
+    np.testing.assert_array_equal(back.frame(0, 0).depth, ds.frame(0, 0).depth)
+    assert back.check(0).ok
+
+
+@pytest.mark.parametrize(
+    "damage, fragment",
+    [
+        (lambda d: d.joinpath(view_file_names(0)["depth"]).write_bytes(b"x"), "bytes"),
+        (lambda d: d.joinpath(LABELS_FILE).unlink(), "missing"),
+        (lambda d: d.joinpath(MANIFEST_FILE).unlink(), "no manifest"),
+        (lambda d: _flip_last_byte(d / view_file_names(0)["rgb"]), "SHA-256"),
+    ],
+)
+def test_check_scene_catches_damage(tmp_path, damage, fragment):
+    ds, rec = _record_of_hand_made(tmp_path / "a")
+    final = _write_with_writer(ds, rec, tmp_path / "b")
+    damage(final)
+    check = check_scene(final)
+    assert not check.ok and fragment in check.reason
+
+
+def _flip_last_byte(path):
+    data = bytearray(path.read_bytes())
+    data[-1] ^= 0xFF
+    path.write_bytes(bytes(data))
+
+
+def test_a_failing_writer_leaves_nothing(tmp_path):
+    with pytest.raises(RuntimeError, match="boom"):
+        with SceneWriter(tmp_path, 3) as w:
+            w.add_outcomes(0, np.ones(2, bool))
+            raise RuntimeError("boom")
+    assert list(tmp_path.iterdir()) == []

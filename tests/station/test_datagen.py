@@ -76,16 +76,18 @@ def test_round_trip_write_read(dataset):
         rec = ds.scene(i)
         assert rec.index == i and len(rec.objects) == 2
         assert [v.kind for v in rec.views] == ["fixed", "random"]
-        for v in rec.views:
-            assert v.rgb.shape == (120, 160, 3) and v.depth.shape == (120, 160)
+        for k, v in enumerate(rec.views):
+            frame = ds.frame(i, k)
+            assert frame.rgb.shape == (120, 160, 3) and frame.depth.shape == (120, 160)
             assert v.K[0, 2] == pytest.approx(79.5)
+        assert ds.check(i).ok  # every file matches the scene's manifest
         labels = ds.labels_world(i)
         assert labels.frame == "world" and len(labels) == rec.num_labels
         assert sorted(set(labels.object_ids.tolist())) <= [0, 1]
         assert np.all(labels.scores > 0)  # force closure (Ferrari-Canny epsilon > 0)
         # The stored objects are the scenario's: same meshes, same names.
         scenario = scene_scenario(_tiny(), i)
-        assert scenario.random_seed == rec.meta["scenario_seed"]
+        assert scenario.random_seed == rec.scenario_seed
         for obj in rec.objects:
             mesh = ds.object_mesh(i, obj.object_id)
             assert len(mesh.faces) > 0 and obj.category in obj.name
@@ -117,7 +119,7 @@ def test_kept_labels_clear_the_table_and_the_other_objects(dataset):
     checked = 0
     for i in range(len(ds)):
         rec = ds.scene(i)
-        dropped += rec.meta["labels"]["dropped_table"] + rec.meta["labels"]["dropped_objects"]
+        dropped += rec.labels.dropped_table + rec.labels.dropped_objects
         labels = ds.labels_world(i)
         boxes, _ = model.local_boxes(labels)  # (N, 3, 2, 3) in each grasp frame
         X = labels.as_matrices()
@@ -148,8 +150,9 @@ def test_depth_agrees_with_the_mask(dataset):
     ds = SceneDataset(dataset[0])
     for i in range(len(ds)):
         rec = ds.scene(i)
-        for view in rec.views:
-            depth, mask = view.depth, view.mask
+        for k, view in enumerate(rec.views):
+            frame = ds.frame(i, k)
+            depth, mask = frame.depth, frame.labels
             assert set(np.unique(mask).tolist()) <= {-1, 0, 1}
             objects = mask >= 0
             assert objects.any(), "the tiny scene's objects should be in view"
@@ -188,6 +191,26 @@ def test_resume_skips_finished_and_completes_half_written(dataset, tmp_path):
     assert (summary.written, summary.skipped, summary.failed) == (1, 1, [])
     assert finished.stat().st_mtime_ns == mtime
     assert not list(out.glob(".scene_*"))
+    _assert_same_tree(src, out)
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [
+        lambda d: d.joinpath("view_000_depth.npy").write_bytes(
+            d.joinpath("view_000_depth.npy").read_bytes()[:-100]
+        ),
+        lambda d: d.joinpath("labels_world.npy").unlink(),
+    ],
+    ids=["truncated depth", "deleted labels"],
+)
+def test_resume_redoes_a_scene_whose_files_fail_the_manifest(dataset, tmp_path, damage):
+    src, _ = dataset
+    out = tmp_path / "damaged"
+    shutil.copytree(src, out)
+    damage(out / scene_dir_name(1))  # scene.json itself is intact
+    summary = generate_dataset(_tiny(), out, workers=1, trial_fn=fake_trial, progress=False)
+    assert (summary.written, summary.skipped, summary.failed) == (1, 1, [])
     _assert_same_tree(src, out)
 
 

@@ -131,7 +131,7 @@ def test_singulated_object_without_simulation():
 
 
 class FakeDataset:
-    """The SceneDatasetReader contract: two boxes side by side, labels on each."""
+    """A stand-in with the SceneDataset methods the adapter uses: two boxes side by side."""
 
     def __init__(self):
         self.mesh = trimesh.creation.box((0.04, 0.06, 0.08))
@@ -141,7 +141,10 @@ class FakeDataset:
     def scene(self, i):
         if i != 0:
             raise IndexError(f"scene {i} out of range (1 scene)")
-        objs = [types.SimpleNamespace(object_id=k, X_WO=X) for k, X in self.poses.items()]
+        objs = [
+            types.SimpleNamespace(object_id=k, name=f"box_{k}", X_WO=X)
+            for k, X in self.poses.items()
+        ]
         return types.SimpleNamespace(objects=objs)
 
     def labels_world(self, i):
