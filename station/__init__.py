@@ -22,11 +22,11 @@ from station.errors import (
 )
 from station.evaluation import (
     StationEvalScene,
-    default_trial_fn,
     evaluate_scene_grasps,
     scene_from_dataset,
     scene_from_objects,
     scene_from_scenario,
+    scene_trials,
 )
 from station.objects import (
     CATEGORIES,
@@ -53,7 +53,15 @@ from station.scenario import (
 )
 from station.scene_job import SceneResult, run_scene
 from station.station_builder import Station, StationObject, make_station
-from station.trials import TrialConfig, TrialOutcome, TrialResult, run_grasp_trials
+from station.trials import (
+    SimulatedTrials,
+    TrialConfig,
+    TrialFn,
+    TrialOutcome,
+    TrialResult,
+    TrialTarget,
+    run_grasp_trials,
+)
 
 __all__ = [
     "CATEGORIES",
@@ -86,12 +94,15 @@ __all__ = [
     "StationEvalScene",
     "StationObject",
     "TaskResult",
+    "SimulatedTrials",
     "TrialConfig",
+    "TrialFn",
     "TrialOutcome",
     "TrialResult",
+    "TrialTarget",
     "ViewSampling",
     "add_object_to_plant",
-    "default_trial_fn",
+    "scene_trials",
     "dump_scenario",
     "evaluate_scene_grasps",
     "generate_dataset",

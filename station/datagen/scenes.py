@@ -17,11 +17,9 @@ gives byte-identical files, whatever the backend or worker count.
 """
 
 import dataclasses
-import functools
 import json
 import os
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +40,6 @@ from perception.dataset import (
 )
 from perception.frames import RgbdFrame
 from perception.grasps.grasp_set import GraspSet
-from perception.grasps.gripper import GripperSpec
 from perception.grasps.gripper_geometry import MeshCollisionChecker
 from station.clutter import drop_and_settle
 from station.datagen.config import (
@@ -65,11 +62,8 @@ from station.datagen.views import (
     sample_view_poses,
 )
 from station.depth_noise import apply_depth_noise
-from station.objects.geometry import ObjectGeometry
 from station.station_builder import Station
-
-TrialFn = Callable[[ObjectGeometry, np.ndarray, GraspSet], np.ndarray]
-"""trial_fn(geometry, X_WO (4x4), grasps in frame ``world``) -> (N,) bool success."""
+from station.trials.protocol import SimulatedTrials, TrialFn, TrialTarget, run_trials
 
 
 @dataclasses.dataclass
@@ -136,7 +130,7 @@ def generate_scene(
 
     station, simulator, settle = _settled_station(config, index)
     if trial_fn is None and config.simulate_outcomes:
-        trial_fn = functools.partial(simulated_outcomes, spec=station.gripper_spec)
+        trial_fn = SimulatedTrials()
     root = simulator.get_mutable_context()
     pc = station.plant_context(root)
     poses = [station.plant.EvalBodyPoseInWorld(pc, o.body).GetAsMatrix4() for o in station.objects]
@@ -177,7 +171,9 @@ def generate_scene(
             mesh_file = writer.add_object_mesh(k, meshes[k].vertices, meshes[k].faces)
             outcomes_file = None
             if trial_fn is not None:
-                success = _run_trials(trial_fn, g, poses[k], grasps, o.name)
+                # GPNet's singulated protocol: the object alone on the table.
+                target = TrialTarget(o.name, g, poses[k].copy(), station.gripper_spec)
+                success = run_trials(trial_fn, target, grasps)
                 outcomes_file = writer.add_outcomes(k, success)
             objects.append(
                 ObjectRecord(
@@ -218,30 +214,6 @@ def generate_scene(
             )
         )
     return SceneOutcome(index, "written", len(labels), len(views), time.perf_counter() - t0)
-
-
-def _run_trials(
-    trial_fn: TrialFn, geometry: ObjectGeometry, X_WO: np.ndarray, grasps: GraspSet, name: str
-) -> np.ndarray:
-    if len(grasps) == 0:
-        return np.zeros(0, dtype=bool)
-    success = np.asarray(trial_fn(geometry, X_WO.copy(), grasps))
-    if success.shape != (len(grasps),) or success.dtype.kind not in "biu":
-        raise DatagenError(
-            f"trial_fn returned {success.shape} {success.dtype} for {name}'s {len(grasps)} "
-            f"grasps; it must return ({len(grasps)},) bool"
-        )
-    return success.astype(bool)
-
-
-def simulated_outcomes(
-    geometry: ObjectGeometry, X_WO: np.ndarray, grasps: GraspSet, spec: GripperSpec
-) -> np.ndarray:
-    """The ``trial_fn`` of ``simulate_outcomes``: ``station.trials.trial.run_grasp_trials`` of
-    each label with the scene's gripper, the object alone on the table. (N,) bool."""
-    from station.trials.trial import run_grasp_trials
-
-    return run_grasp_trials(geometry, X_WO, grasps, spec).success
 
 
 # ---------------------------------------------------------------------------- a dataset

@@ -3,16 +3,16 @@
 from station.evaluation.picture import evaluation_picture
 from station.evaluation.scenes import (
     StationEvalScene,
-    default_trial_fn,
     evaluate_scene_grasps,
     scene_from_dataset,
     scene_from_objects,
     scene_from_scenario,
+    scene_trials,
 )
 
 __all__ = [
     "StationEvalScene",
-    "default_trial_fn",
+    "scene_trials",
     "evaluate_scene_grasps",
     "evaluation_picture",
     "scene_from_dataset",

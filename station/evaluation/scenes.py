@@ -18,7 +18,7 @@ simulation metrics as unavailable, with the reason, for dataset meshes.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +44,13 @@ from perception.grasps.gripper import GripperSpec, robotiq_2f85
 from station.camera_frames import camera_frame
 from station.errors import StationError
 from station.objects.geometry import ObjectGeometry
+from station.trials.protocol import (
+    SimulatedTrials,
+    TrialFn,
+    TrialsUnavailable,
+    run_trials,
+    targets_of,
+)
 
 WORLD = "world"
 TABLE_Z = 0.0
@@ -269,13 +276,6 @@ def open_dataset(root: Path) -> SceneDataset:
 
 # --------------------------------------------------------------------------- trials
 
-TrialFn = Callable[[StationEvalScene, GraspSet], np.ndarray]
-"""Simulated trials: (scene, kept grasps in W best first) -> (N,) bool success."""
-
-
-class TrialsUnavailable(StationError):
-    """The simulated trials cannot run here; the message says why."""
-
 
 def grasp_owners(scene: StationEvalScene, grasps: GraspSet) -> np.ndarray:
     """(N,) index into ``scene.objects`` of the object each grasp closes on, -1 for none."""
@@ -283,58 +283,30 @@ def grasp_owners(scene: StationEvalScene, grasps: GraspSet) -> np.ndarray:
     return owner
 
 
-def default_trial_fn() -> TrialFn:
-    """Trials by ``station.trials.trial.run_grasp_trials``, one call per grasped object.
+def scene_trials(scene: StationEvalScene, trial_fn: TrialFn, grasps: GraspSet) -> np.ndarray:
+    """(N,) bool: each grasp tried on the object its jaws close on, with the scene's other
+    objects as obstacles (grasps closing on nothing fail without a trial). One
+    ``trial_fn(target, grasps)`` call per grasped object; a progress bar for long runs."""
+    from tqdm import tqdm
 
-    Each grasp goes to the object its jaws close on (grasps closing on nothing fail without
-    a trial); the other objects are passed as obstacles ``[(ObjectGeometry, X_WO), ...]``.
-    The call is ``run_grasp_trials(geometry, X_WO, grasps, spec=..., seed=..., obstacles=...)``
-    with the default ``TrialConfig``, and its result's ``.success``. A grasped object without
-    an ``ObjectGeometry`` (a dataset mesh) raises ``TrialsUnavailable`` when the trials run.
-    """
-    from station.trials import trial as grasp_trial
-
-    def trials(scene: StationEvalScene, grasps: GraspSet) -> np.ndarray:
-        from pydrake.math import RigidTransform
-        from tqdm import tqdm
-
-        success = np.zeros(len(grasps), dtype=bool)
-        owner = grasp_owners(scene, grasps)
-        # Trials take about half a second each: show progress (on stderr) for long runs.
-        bar = tqdm(
-            total=int(np.sum(owner >= 0)),
-            desc="trials",
-            unit="grasp",
-            mininterval=1.0,
-            disable=int(np.sum(owner >= 0)) < 20,
-        )
-        for j, obj in enumerate(scene.objects):
+    success = np.zeros(len(grasps), dtype=bool)
+    owner = grasp_owners(scene, grasps)
+    targets = targets_of(
+        [o.name for o in scene.objects],
+        [o.geometry for o in scene.objects],
+        [o.X_WO for o in scene.objects],
+        scene.gripper,
+        scene.seed,
+    )
+    total = int(np.sum(owner >= 0))
+    # Trials take a fraction of a second each: show progress (on stderr) for long runs.
+    with tqdm(total=total, desc="trials", unit="grasp", mininterval=1.0, disable=total < 20) as bar:
+        for j, target in enumerate(targets):
             idx = np.flatnonzero(owner == j)
-            if len(idx) == 0:
-                continue
-            if obj.geometry is None:
-                raise TrialsUnavailable(
-                    f"object {obj.name!r} has no ObjectGeometry (a dataset mesh); trials need one"
-                )
-            obstacles = [
-                (o.geometry, RigidTransform(o.X_WO))
-                for o in scene.objects
-                if o is not obj and o.geometry is not None
-            ]
-            result = grasp_trial.run_grasp_trials(
-                obj.geometry,
-                RigidTransform(obj.X_WO),
-                grasps[idx],
-                spec=scene.gripper,
-                seed=scene.seed * 1000 + j,
-                obstacles=obstacles,
-            )
-            success[idx] = np.asarray(result.success, dtype=bool)
-            bar.update(len(idx))
-        bar.close()
-        return success
-
-    return trials
+            if len(idx):
+                success[idx] = run_trials(trial_fn, target, grasps[idx])
+                bar.update(len(idx))
+    return success
 
 
 _DEFAULT = object()
@@ -354,8 +326,9 @@ def evaluate_scene_grasps(
       grasps: grasps in frame "world".
       scene: the ground truth.
       config: evaluation parameters.
-      trial_fn: simulated trials on the kept grasps; default ``default_trial_fn()``; None
-        or ``run_sim=False`` skips the simulation metrics.
+      trial_fn: the trials of the kept grasps, called once per grasped object (see
+        :func:`scene_trials`); default ``SimulatedTrials()``; None or ``run_sim=False``
+        skips the simulation metrics.
     """
     if grasps.frame != WORLD:
         raise StationError(
@@ -367,10 +340,7 @@ def evaluate_scene_grasps(
     if not run_sim:
         reason = "simulation skipped (--no-sim)"
     elif trial_fn is _DEFAULT:
-        try:
-            fn = default_trial_fn()
-        except TrialsUnavailable as e:
-            reason = str(e)
+        fn = SimulatedTrials()
     elif trial_fn is None:
         reason = "no trial function was given"
     else:
@@ -383,7 +353,7 @@ def evaluate_scene_grasps(
 
     def sim(kept: GraspSet) -> np.ndarray:
         try:
-            return np.asarray(fn(scene, kept), dtype=bool)
+            return scene_trials(scene, fn, kept)
         except TrialsUnavailable as e:
             unavailable.append(str(e))
             return np.zeros(len(kept), dtype=bool)
@@ -412,9 +382,7 @@ __all__ = [
     "NO_OBJECT",
     "EvalObject",
     "StationEvalScene",
-    "TrialFn",
-    "TrialsUnavailable",
-    "default_trial_fn",
+    "scene_trials",
     "evaluate_scene_grasps",
     "grasp_owners",
     "grasps_in_world",

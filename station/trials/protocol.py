@@ -80,7 +80,9 @@ class SimulatedTrials:
             spec=target.gripper,
             config=self.config,
             seed=target.seed,
-            obstacles=[(g, RigidTransform(np.asarray(X, dtype=float))) for g, X in target.obstacles],
+            obstacles=[
+                (g, RigidTransform(np.asarray(X, dtype=float))) for g, X in target.obstacles
+            ],
         )
         return np.asarray(result.success, dtype=bool)
 
@@ -114,5 +116,7 @@ def targets_of(
             for j, (gj, Xj) in enumerate(zip(geometries, poses, strict=True))
             if j != k and gj is not None
         )
-        out.append(TrialTarget(name, g, np.asarray(X, dtype=float), gripper, seed * 1000 + k, obstacles))
+        out.append(
+            TrialTarget(name, g, np.asarray(X, dtype=float), gripper, seed * 1000 + k, obstacles)
+        )
     return out

@@ -31,12 +31,13 @@ seed: 5
 """
 
 
-def fake_trial(geometry, X_WO, grasps):
-    """A deterministic stand-in for station.trials.trial: top-down-ish grasps succeed."""
+def fake_trial(target, grasps):
+    """A deterministic stand-in for the physics trials: top-down-ish grasps succeed."""
+    assert target.obstacles == ()  # datagen's outcomes are singulated trials
     return grasps.approaches[:, 2] < -0.5
 
 
-def bad_trial(geometry, X_WO, grasps):
+def bad_trial(target, grasps):
     return np.zeros(len(grasps) + 1, dtype=bool)
 
 
@@ -93,7 +94,7 @@ def test_round_trip_write_read(dataset):
             assert len(mesh.faces) > 0 and obj.category in obj.name
             outcomes = ds.outcomes(i, obj.object_id)
             grasps = ds.labels_of_object(i, obj.object_id, "world")
-            np.testing.assert_array_equal(outcomes, fake_trial(None, obj.X_WO, grasps))
+            np.testing.assert_array_equal(outcomes, grasps.approaches[:, 2] < -0.5)
 
 
 def test_camera_frame_labels_equal_world_labels_transformed(dataset):
@@ -264,7 +265,7 @@ def test_trial_fn_with_a_wrong_shape_fails_the_scene_with_its_traceback(tmp_path
     )
     assert summary.written == 0 and len(summary.failed) == 1
     index, error, tb = summary.failed[0]
-    assert index == 0 and "DatagenError" in error and "must return" in error
+    assert index == 0 and "TrialOutputError" in error and "must return" in error
     assert "Traceback" in tb
     assert not (tmp_path / scene_dir_name(0)).exists()
     assert not list(tmp_path.glob(".scene_*"))

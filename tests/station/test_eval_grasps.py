@@ -65,20 +65,23 @@ def test_scenario_scene_is_the_scene_job_episode(tmp_path, scene):
 def test_injected_trials_see_the_kept_world_grasps(scene):
     seen: list[GraspSet] = []
 
-    def trials(s: eg.StationEvalScene, kept: GraspSet) -> np.ndarray:
-        assert s is scene
+    def trials(target, kept: GraspSet) -> np.ndarray:
+        obj = next(o for o in scene.objects if o.name == target.name)
+        assert np.all(kept.object_ids == obj.object_id)  # one call per grasped object
+        np.testing.assert_array_equal(target.X_WO, obj.X_WO)
+        assert len(target.obstacles) == len(scene.objects) - 1
         seen.append(kept)
         return kept.object_ids == 0  # only the cuboid's grasps "succeed"
 
     r = eg.evaluate_scene_grasps(scene.labels, scene, trial_fn=trials)
-    (kept,) = seen
+    kept = GraspSet.concatenate(seen)
     assert kept.frame == "world" and len(kept) == r.num_kept < len(scene.labels)
-    assert np.all(np.diff(kept.scores) <= 0)
+    assert all(np.all(np.diff(k.scores) <= 0) for k in seen)  # best first per object
     assert r.sim_success_at[100] == pytest.approx(np.mean(kept.object_ids == 0))
     no = eg.evaluate_scene_grasps(scene.labels, scene, trial_fn=trials, run_sim=False)
     assert no.sim_success_at is None and "--no-sim" in no.unavailable["sim"]
 
-    def broken(s, kept):
+    def broken(target, kept):
         raise eg.TrialsUnavailable("the trial runner is down")
 
     rb = eg.evaluate_scene_grasps(scene.labels, scene, trial_fn=broken)
@@ -88,7 +91,7 @@ def test_injected_trials_see_the_kept_world_grasps(scene):
 def test_default_trials_call_run_grasp_trials_per_object(scene, monkeypatch):
     calls = []
 
-    def run_grasp_trials(geometry, X_WO, grasps, *, spec, seed, obstacles):
+    def run_grasp_trials(geometry, X_WO, grasps, *, spec, config, seed, obstacles):
         calls.append((geometry.name, X_WO.GetAsMatrix4(), grasps, len(obstacles), seed))
         return types.SimpleNamespace(success=np.full(len(grasps), geometry.name == "cuboid_0"))
 
