@@ -44,6 +44,7 @@ from perception.grasps.gripper import GripperSpec, robotiq_2f85
 from station.camera_frames import camera_frame
 from station.errors import StationError
 from station.objects.geometry import ObjectGeometry
+from station.poses import pose_matrix_of
 from station.trials.protocol import (
     SimulatedTrials,
     TrialFn,
@@ -227,7 +228,7 @@ def scene_from_objects(
     """
     objects = []
     for i, (geometry, X) in enumerate(placed):
-        M = X.GetAsMatrix4() if hasattr(X, "GetAsMatrix4") else np.asarray(X, dtype=float)
+        M = pose_matrix_of(X, f"placed[{i}] X_WO")
         objects.append(EvalObject(geometry.name, i, geometry.surface_mesh(), M, geometry))
     spec = gripper or robotiq_2f85()
     labels = label_objects(objects, spec, np.random.default_rng([seed, 1]), label_config)

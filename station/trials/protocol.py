@@ -19,6 +19,7 @@ from perception.grasps.grasp_set import GraspSet
 from perception.grasps.gripper import GripperSpec
 from station.errors import StationError
 from station.objects.geometry import ObjectGeometry
+from station.poses import rigid_transform_of
 
 
 class TrialsUnavailable(StationError):
@@ -65,8 +66,6 @@ class SimulatedTrials:
     config: object | None = None
 
     def __call__(self, target: TrialTarget, grasps: GraspSet) -> np.ndarray:
-        from pydrake.math import RigidTransform
-
         from station.trials.trial import run_grasp_trials
 
         if target.geometry is None:
@@ -75,14 +74,12 @@ class SimulatedTrials:
             )
         result = run_grasp_trials(
             target.geometry,
-            RigidTransform(np.asarray(target.X_WO, dtype=float)),
+            rigid_transform_of(target.X_WO, f"{target.name} X_WO"),
             grasps,
             spec=target.gripper,
             config=self.config,
             seed=target.seed,
-            obstacles=[
-                (g, RigidTransform(np.asarray(X, dtype=float))) for g, X in target.obstacles
-            ],
+            obstacles=[(g, rigid_transform_of(X, "obstacle X_WO")) for g, X in target.obstacles],
         )
         return np.asarray(result.success, dtype=bool)
 
