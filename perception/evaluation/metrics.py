@@ -62,7 +62,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from perception.errors import FrameMismatchError, InvalidParameterError
-from perception.grasps.grasp_set import GraspSet, _rigid_matrix
+from perception.grasps.grasp_set import GraspSet, rigid_matrix
 from perception.grasps.gripper_geometry import (
     GRASPNET_BOX_MODEL,
     GripperBoxModel,
@@ -155,7 +155,7 @@ class SceneObject:
     object_id: int = -1
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "X_FO", _rigid_matrix(self.X_FO, f"SceneObject {self.name} X_FO"))
+        object.__setattr__(self, "X_FO", rigid_matrix(self.X_FO, f"SceneObject {self.name} X_FO"))
         if not isinstance(self.mesh, trimesh.Trimesh) or len(self.mesh.faces) == 0:
             raise InvalidParameterError(
                 f"SceneObject {self.name!r} needs a non-empty trimesh.Trimesh, got "

@@ -61,7 +61,7 @@ def _check_rotations(R: np.ndarray, tol: float = ROTATION_TOLERANCE) -> None:
         )
 
 
-def _rigid_matrix(X: Any, name: str) -> np.ndarray:
+def rigid_matrix(X: Any, name: str) -> np.ndarray:
     """A 4x4 float array from a 4x4 array or anything with ``GetAsMatrix4`` (RigidTransform)."""
     if hasattr(X, "GetAsMatrix4"):
         X = X.GetAsMatrix4()
@@ -355,7 +355,7 @@ class GraspSet:
             frame F in the new frame A.
           new_frame: name of A.
         """
-        M = _rigid_matrix(X_AF, "X_AF")
+        M = rigid_matrix(X_AF, "X_AF")
         R_AF, p_AF = M[:3, :3], M[:3, 3]
         return dataclasses.replace(
             self,
