@@ -10,6 +10,7 @@ force per finger. A frame ``tcp`` marks the tool centre point (see ``perception.
 
 from __future__ import annotations
 
+import enum
 import math
 
 import numpy as np
@@ -24,9 +25,18 @@ from station.paths import make_parser
 # Rubber-like finger pads: compliant hydroelastic contact gives a pressure patch, so a grasp
 # holds with a torsional friction moment like a real pad, not on a single point.
 PAD_HYDRO_MODULUS = 5.0e6  # Pa
-PAD_CONTACTS = ("hydroelastic", "points")
-"""How the finger pads touch: a compliant hydroelastic box (a pressure patch), or a grid of
-small spheres in point contact, one contact each (the pad's compliance spread over them)."""
+
+
+class PadContact(str, enum.Enum):
+    """How the finger pads touch: a compliant hydroelastic box (a pressure patch), or a grid
+    of point contacts whose springs add up to the pad's rubber."""
+
+    HYDROELASTIC = "hydroelastic"
+    POINTS = "points"
+
+
+PAD_CONTACTS = tuple(m.value for m in PadContact)
+"""The valid ``pad_contact`` values."""
 PAD_POINT_RADIUS = 0.001  # [m]
 RIGID_PART_STIFFNESS = 1.0e7  # point-contact stiffness of fingers and housing [N/m]
 LEFT_JOINT = "left_finger_joint"

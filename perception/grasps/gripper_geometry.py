@@ -16,7 +16,7 @@ Approach sweep: with ``approach_clearance`` a > 0 every finger and palm box reac
 further a back along -x (its lower x bound becomes x0 - a, resp. x0 - pt - a). A box that
 translates along its own x axis from -a to 0 sweeps exactly that longer box, so the boxes
 are then the volume the open gripper sweeps on its straight approach from the pre-grasp
-pose t - a * x to the grasp (as ``station.trials.trial`` moves it), and every collision test
+pose t - a * x to the grasp (as ``station.trials.run`` moves it), and every collision test
 here (points, meshes, the support plane) covers the whole approach. The closing region
 stays at the grasp pose (x in (x0, d')).
 

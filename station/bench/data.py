@@ -2,7 +2,7 @@
 
 Keys: ``labels_per_s`` (antipodal labels sampled, filtered and scored per second of process
 CPU time on one core, over the procedural categories), ``trials_per_s`` and
-``label_trial_agreement`` (simulated trials, see ``station.trials.trial``), ``scenes_per_min``
+``label_trial_agreement`` (simulated trials, see ``station.trials.run``), ``scenes_per_min``
 (rendered views with filtered labels, ``station.bench.datagen``).
 """
 

@@ -3,7 +3,7 @@
 ``label_trial_agreement`` samples force-closure antipodal labels
 (``perception.sample_antipodal_grasps``, Ferrari-Canny epsilon > 0 at the sampler's friction)
 on a fixed, seeded set of procedural objects resting upright on the table at the origin, runs
-one GPNet-protocol trial per label (``station.trials.trial``) and reports the share that
+one GPNet-protocol trial per label (``station.trials.run``) and reports the share that
 succeed. The labels are filtered with the trial's gripper (fingers and housing) swept over
 the trial's approach from the pre-grasp pose (``AntipodalSamplerConfig.for_gripper``), so
 they are labels that gripper can execute. ``benchmark_trials`` adds the trial rate per core.
@@ -21,7 +21,8 @@ from perception.grasps.antipodal import AntipodalSamplerConfig, sample_antipodal
 from perception.grasps.gripper import GripperSpec
 from station.errors import ScenarioError
 from station.objects.library import make_object
-from station.trials.trial import TrialConfig, TrialOutcome, TrialResult, run_grasp_trials
+from station.trials.config import TrialConfig
+from station.trials.run import TrialOutcome, TrialResult, run_grasp_trials
 
 BENCH_CATEGORIES = ("cuboid", "cylinder", "soda_can")
 """The procedural categories of the fixed benchmark set."""
@@ -62,10 +63,10 @@ def label_sampler(
 ) -> AntipodalSamplerConfig:
     """The benchmark's label sampler: force-closure antipodal labels whose gripper ``spec``
     (default 2F-85 class), fingers and housing, clears the object and the table all along the
-    trial's approach (``config.approach_distance``, default ``TrialConfig()``'s)."""
+    trial's approach (``config.protocol.approach_distance``, default ``TrialConfig()``'s)."""
     spec = GripperSpec() if spec is None else spec
     config = TrialConfig() if config is None else config
-    return AntipodalSamplerConfig.for_gripper(spec, config.approach_distance)
+    return AntipodalSamplerConfig.for_gripper(spec, config.protocol.approach_distance)
 
 
 def label_trial_agreement(

@@ -15,6 +15,7 @@ from station.datagen.views import (
 )
 from station.errors import ScenarioError, StationError
 from station.scenario import DepthNoise, Scenario, load_scenario
+from station.trials.config import TrialConfig, TrialConfigError, validate_trial_config
 
 STREAM_DROP, STREAM_VIEWS, STREAM_NOISE = 10**6, 10**6 + 1, 2 * 10**6
 STREAM_SCENARIO, STREAM_CHECKER = 3 * 10**6, 4 * 10**6
@@ -36,8 +37,10 @@ class DatagenConfig:
     image_size [width, height] rescales every camera's intrinsics when given; num_scenes;
     views: the random views besides the scenario's fixed cameras; depth_noise: the noise
     model applied to every view's depth when enabled; labels: label sampling;
-    simulate_outcomes: run a simulated trial (``station.trials.trial``) of every kept label and
+    simulate_outcomes: run a simulated trial (``station.trials.run``) of every kept label and
     store its outcome (GPNet trains on those; about 28 trials per second per core);
+    trials: those trials' configuration (``station.trials.TrialConfig``: ``protocol``,
+    ``physics``, ``criteria``; YAML like ``trials: {physics: {time_step: 0.002}}``);
     seed.
     """
 
@@ -54,6 +57,7 @@ class DatagenConfig:
     depth_noise: DepthNoise = dataclasses.field(default_factory=DepthNoise)
     labels: LabelConfig = dataclasses.field(default_factory=LabelConfig)
     simulate_outcomes: bool = False
+    trials: TrialConfig = dataclasses.field(default_factory=TrialConfig)
     seed: int = 0
 
 
@@ -95,6 +99,10 @@ def validate_datagen_config(c: DatagenConfig) -> DatagenConfig:
     if not lab.collision_spacing > 0:
         raise ScenarioError(f"labels.collision_spacing must be > 0 m, got {lab.collision_spacing}")
     box_model_of(lab, GripperSpec())  # checks box_model and approach_clearance
+    try:
+        validate_trial_config(c.trials)
+    except TrialConfigError as e:
+        raise TrialConfigError(f"trials.{e}") from None
     return c
 
 

@@ -32,7 +32,7 @@ from perception.grasps.gripper_geometry import (
     support_plane_collision,
 )
 from station.errors import ScenarioError
-from station.trials.trial import TrialConfig
+from station.trials.config import TrialProtocol
 
 BOX_MODELS = ("spec", "graspnet")
 TABLE_Z = 0.0
@@ -50,7 +50,7 @@ class LabelConfig:
     collision_spacing: surface sample spacing of the mesh collision tests [m];
     approach_clearance: the boxes also cover the straight approach from this far back along
     the grasp's -x [m] (the pre-grasp pose; default the simulated trial's
-    ``TrialConfig.approach_distance``, 0 = the grasp pose only).
+    ``TrialProtocol.approach_distance``, 0 = the grasp pose only).
     """
 
     per_object: int = 64
@@ -60,7 +60,7 @@ class LabelConfig:
     depths: list[float] = dataclasses.field(default_factory=lambda: [0.01, 0.02, 0.03])
     box_model: str = "spec"
     collision_spacing: float = 0.003
-    approach_clearance: float = TrialConfig.approach_distance
+    approach_clearance: float = TrialProtocol.approach_distance
 
 
 def box_model_of(cfg: LabelConfig, spec: GripperSpec) -> GripperBoxModel:

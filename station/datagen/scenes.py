@@ -130,7 +130,7 @@ def generate_scene(
 
     station, simulator, settle = _settled_station(config, index)
     if trial_fn is None and config.simulate_outcomes:
-        trial_fn = SimulatedTrials()
+        trial_fn = SimulatedTrials(config.trials)
     root = simulator.get_mutable_context()
     pc = station.plant_context(root)
     poses = [station.plant.EvalBodyPoseInWorld(pc, o.body).GetAsMatrix4() for o in station.objects]

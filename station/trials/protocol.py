@@ -3,7 +3,7 @@
 A trial function takes a :class:`TrialTarget` (the object the grasps close on, its pose, the
 scene's other objects, the gripper) and grasps in the world frame, and returns whether each
 grasp succeeded. :class:`SimulatedTrials` is the default, the physics trials of
-:func:`station.trials.trial.run_grasp_trials`; tests and users inject any callable of the same
+:func:`station.trials.run.run_grasp_trials`; tests and users inject any callable of the same
 shape (a stand-in, another simulator, a real robot's log).
 """
 
@@ -66,7 +66,7 @@ class SimulatedTrials:
     config: object | None = None
 
     def __call__(self, target: TrialTarget, grasps: GraspSet) -> np.ndarray:
-        from station.trials.trial import run_grasp_trials
+        from station.trials.run import run_grasp_trials
 
         if target.geometry is None:
             raise TrialsUnavailable(

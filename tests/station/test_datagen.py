@@ -18,6 +18,7 @@ from station.datagen import DatagenError, generate_dataset, generate_scene, load
 from station.datagen.config import scene_scenario
 from station.errors import ScenarioError
 from station.station_builder import gripper_spec_of
+from station.trials import TrialConfig
 
 TINY = """
 num_scenes: 2
@@ -341,11 +342,11 @@ def test_bench_datagen_reports_scenes_per_minute():
 
 def test_spec_box_model_is_the_station_gripper():
     from station.datagen.labels import LabelConfig, box_model_of
-    from station.trials.trial import TrialConfig
+    from station.trials import TrialConfig
 
     spec = gripper_spec_of(scene_scenario(_tiny(), 0))
     # Swept over the simulated trial's approach by default, so the labels are executable.
-    approach = TrialConfig().approach_distance
+    approach = TrialConfig().protocol.approach_distance
     assert LabelConfig().approach_clearance == approach
     assert box_model_of(LabelConfig(box_model="spec"), spec) == GripperBoxModel.from_spec(
         spec, approach_clearance=approach
@@ -376,3 +377,14 @@ def test_simulated_outcomes_are_stored_per_label(tmp_path):
         assert out is not None and out.dtype == bool and out.shape == (len(labels),)
         total += len(labels)
     assert total > 0
+
+
+def test_trial_config_loads_from_the_datagen_yaml():
+    c = load_datagen_config(
+        text="{simulate_outcomes: true, trials: {physics: {time_step: 0.002}, "
+        "protocol: {close_time: 0.2}}}"
+    )
+    assert (c.trials.physics.time_step, c.trials.protocol.close_time) == (0.002, 0.2)
+    assert c.trials.criteria == TrialConfig().criteria
+    with pytest.raises(ScenarioError, match="trials.physics.time_step must be a finite number"):
+        load_datagen_config(text="{trials: {physics: {time_step: -1}}}")

@@ -95,7 +95,7 @@ def test_default_trials_call_run_grasp_trials_per_object(scene, monkeypatch):
         calls.append((geometry.name, X_WO.GetAsMatrix4(), grasps, len(obstacles), seed))
         return types.SimpleNamespace(success=np.full(len(grasps), geometry.name == "cuboid_0"))
 
-    from station.trials import trial as grasp_trial
+    from station.trials import run as grasp_trial
 
     monkeypatch.setattr(grasp_trial, "run_grasp_trials", run_grasp_trials)
     lab = scene.labels
@@ -274,7 +274,7 @@ def test_a_generated_dataset_scene_scores_its_own_labels(tmp_path):
 
 
 def test_simulated_success_with_the_real_trials():
-    """The default trial function runs station.trials.trial: labels on a singulated box
+    """The default trial function runs station.trials.run: labels on a singulated box
     mostly succeed, the same grasps moved 10 cm up into the air all miss."""
     from station.objects.library import make_object
 

@@ -10,7 +10,7 @@ from perception.grasps.grasp_set import GraspSet
 from perception.grasps.gripper import GripperSpec
 from station.errors import ScenarioError
 from station.objects.geometry import ObjectGeometry, Piece, mass_properties_of_pieces, pose_matrix
-from station.trials.trial import TrialConfig, TrialOutcome, run_grasp_trials
+from station.trials import TrialConfig, TrialConfigError, TrialOutcome, run_grasp_trials
 
 SPEC = GripperSpec()
 
@@ -82,7 +82,7 @@ def test_heavy_slippery_bar_squeezed_softly_drops():
     # cannot carry its 10.2 N weight, so it slides out during the lift. With the default
     # pads (mu 1.0 on the bar's 0.6: 0.75 combined) and 100 N the same grasp holds.
     grasp = _grasps(_top_down((0.0, 0.0, 0.03)), width=0.05)
-    weak = TrialConfig(force_limit=15.0, pad_friction=0.2, object_friction=0.2)
+    weak = TrialConfig.of(force_limit=15.0, pad_friction=0.2, object_friction=0.2)
     r = run_grasp_trials(BAR, np.eye(4), grasp, SPEC, weak)
     assert r.outcomes.tolist() == [TrialOutcome.DROPPED]
     assert r.object_lift[0] < 0.05
@@ -102,8 +102,8 @@ def test_batch_equals_singles():
     inside = _top_down((0.0, 0.0, 0.02 - 0.05))
     corner = _top_down((0.0, 0.035, 0.02))  # the pads catch only the box's end
     g = GraspSet.concatenate([_grasps(GOOD, IN_AIR, corner), _grasps(inside, width=0.02)])
-    batch = run_grasp_trials(BOX, np.eye(4), g, SPEC, TrialConfig(batch_size=4))
-    singles = run_grasp_trials(BOX, np.eye(4), g, SPEC, TrialConfig(batch_size=1))
+    batch = run_grasp_trials(BOX, np.eye(4), g, SPEC, TrialConfig.of(batch_size=4))
+    singles = run_grasp_trials(BOX, np.eye(4), g, SPEC, TrialConfig.of(batch_size=1))
     np.testing.assert_array_equal(batch.outcomes, singles.outcomes)
     np.testing.assert_allclose(batch.final_widths, singles.final_widths, atol=2e-4)
     np.testing.assert_allclose(batch.object_lift, singles.object_lift, atol=2e-3)
@@ -122,10 +122,14 @@ def test_object_pose_off_the_origin():
 def test_bad_input_says_what_is_valid():
     with pytest.raises(ScenarioError, match="frame 'world'"):
         run_grasp_trials(BOX, np.eye(4), dataclasses.replace(_grasps(GOOD), frame="camera"), SPEC)
-    with pytest.raises(ScenarioError, match="time_step must be"):
-        TrialConfig(time_step=0.0)
-    with pytest.raises(ScenarioError, match="contact_model must be one of"):
-        TrialConfig(contact_model="soft")
+    with pytest.raises(TrialConfigError, match="physics.time_step must be a finite number > 0"):
+        TrialConfig.of(time_step=0.0)
+    with pytest.raises(TrialConfigError, match="contact_model must be one of"):
+        TrialConfig.of(contact_model="soft")
+    with pytest.raises(TrialConfigError, match="no field 'time_stp'; valid: .*time_step"):
+        TrialConfig.of(time_stp=0.001)
+    with pytest.raises(TrialConfigError, match="close_time must be a finite number"):
+        TrialConfig.of(close_time=float("nan"))
     with pytest.raises(ScenarioError, match="4x4"):
         run_grasp_trials(BOX, np.eye(3), _grasps(GOOD), SPEC)
 
@@ -147,7 +151,8 @@ def test_benchmark_reports_rate_and_agreement():
 
 def test_reference_config_agrees_on_clear_cases():
     ref = TrialConfig.reference()
-    assert (ref.time_step, ref.pad_contact, ref.support_shape) == (0.002, "hydroelastic", "box")
+    ph = ref.physics
+    assert (ph.time_step, ph.pad_contact, ph.support_shape) == (0.002, "hydroelastic", "box")
     r = run_grasp_trials(BOX, np.eye(4), _grasps(GOOD, IN_AIR), SPEC, ref)
     assert r.outcomes.tolist() == [TrialOutcome.SUCCESS, TrialOutcome.MISSED]
     assert r.object_lift[0] == pytest.approx(0.10, abs=0.005)
@@ -176,26 +181,50 @@ def test_pad_points_lie_in_the_pad_face():
     # 5 MPa rubber, 22 x 37.5 mm, 7 mm thick.
     assert pad_spring_stiffness(SPEC) == pytest.approx(5e6 * 0.022 * 0.0375 / 0.007)
     assert TrialConfig().pad_stiffness_for(SPEC) == pad_spring_stiffness(SPEC)
-    assert TrialConfig(pad_stiffness=1e5).pad_stiffness_for(SPEC) == 1e5
+    assert TrialConfig.of(pad_stiffness=1e5).pad_stiffness_for(SPEC) == 1e5
 
 
 def test_hydroelastic_and_point_pads_hold_the_bar_alike():
     grasp = _grasps(_top_down((0.0, 0.0, 0.03)), width=0.05)
-    for cfg in (TrialConfig(), TrialConfig(pad_contact="hydroelastic")):
+    for cfg in (TrialConfig(), TrialConfig.of(pad_contact="hydroelastic")):
         r = run_grasp_trials(BAR, np.eye(4), grasp, SPEC, cfg)
-        assert r.outcomes.tolist() == [TrialOutcome.SUCCESS], cfg.pad_contact
+        assert r.outcomes.tolist() == [TrialOutcome.SUCCESS], cfg.physics.pad_contact
         assert r.object_lift[0] == pytest.approx(0.10, abs=0.01)
 
 
 def test_new_options_say_what_is_valid():
-    with pytest.raises(ScenarioError, match="pad_contact must be one of hydroelastic, points"):
-        TrialConfig(pad_contact="soft")
-    with pytest.raises(ScenarioError, match="support_shape must be one of half_space, box"):
-        TrialConfig(support_shape="plane")
-    with pytest.raises(ScenarioError, match="needs object_compliance='compliant'"):
-        TrialConfig(object_compliance="rigid")
-    TrialConfig(object_compliance="rigid", support_shape="box")
-    with pytest.raises(ScenarioError, match="pad_grid must be a tuple"):
-        TrialConfig(pad_grid=(0, 3))
-    with pytest.raises(ScenarioError, match="pad_stiffness must be > 0"):
-        TrialConfig(pad_stiffness=-1.0)
+    with pytest.raises(TrialConfigError, match="pad_contact must be one of hydroelastic, points"):
+        TrialConfig.of(pad_contact="soft")
+    with pytest.raises(TrialConfigError, match="support_shape must be one of half_space, box"):
+        TrialConfig.of(support_shape="plane")
+    with pytest.raises(TrialConfigError, match="needs object_compliance 'compliant'"):
+        TrialConfig.of(object_compliance="rigid")
+    TrialConfig.of(object_compliance="rigid", support_shape="box")
+    with pytest.raises(TrialConfigError, match=r"pad_grid must be \[rows, cols\]"):
+        TrialConfig.of(pad_grid=[0, 3])
+    with pytest.raises(TrialConfigError, match="pad_stiffness must be a finite number > 0 or null"):
+        TrialConfig.of(pad_stiffness=-1.0)
+
+
+def test_trial_config_yaml_round_trip_and_partial_override():
+    from pydrake.common.yaml import yaml_dump_typed
+
+    from station.config_io import load_typed
+
+    ref = TrialConfig.reference()
+    back = load_typed(TrialConfig, "trial config", data=yaml_dump_typed(ref))
+    assert back == ref
+    part = load_typed(TrialConfig, "trial config", data="{physics: {time_step: 0.001}}")
+    assert part.physics.time_step == 0.001 and part.protocol == TrialConfig().protocol
+
+
+def test_open_to_max_needs_a_close_phase_long_enough_to_reach_the_object():
+    # 2F-85: 85 mm open, 0.15 m/s close speed -> 0.23 s to reach a 50 mm object.
+    narrow = _grasps(_top_down((0.0, 0.0, 0.03)), width=0.05)
+    need = (SPEC.max_opening - 0.05) / SPEC.max_speed
+    with pytest.raises(TrialConfigError, match=f"close_time >= {need:.3f}"):
+        run_grasp_trials(BAR, np.eye(4), narrow, SPEC, TrialConfig.of(open_to_max=True))
+    ok = TrialConfig.of(open_to_max=True, close_time=need + 0.05)
+    assert run_grasp_trials(BAR, np.eye(4), narrow, SPEC, ok).outcomes.tolist() == [
+        TrialOutcome.SUCCESS
+    ]

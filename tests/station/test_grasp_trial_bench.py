@@ -5,8 +5,9 @@ import numpy as np
 from perception.grasps.antipodal import AntipodalSamplerConfig, sample_antipodal_grasps
 from perception.grasps.gripper import GripperSpec
 from station.bench.trials import bench_objects, label_sampler
-from station.trials import trial as grasp_trial
-from station.trials.trial import TrialConfig
+from station.trials import TrialConfig
+from station.trials.rig import start_collisions
+from station.trials.timeline import trial_plans
 
 SPEC = GripperSpec()
 
@@ -19,10 +20,8 @@ def _start_collisions(sampler: AntipodalSamplerConfig, config: TrialConfig) -> t
     for geometry in bench_objects(0):
         g = sample_antipodal_grasps(geometry.surface_mesh(), SPEC, rng, sampler)
         g = g[: min(len(g), 40)].transformed(np.eye(4), "world")
-        plans = grasp_trial._plans(g, SPEC, config)
-        hits += int(
-            grasp_trial._start_collisions(geometry, np.eye(4), [], SPEC, plans, config).sum()
-        )
+        plans = trial_plans(g, SPEC, config)
+        hits += int(start_collisions(geometry, np.eye(4), [], SPEC, plans, config).sum())
         labels += len(g)
     return labels, hits
 
@@ -30,7 +29,7 @@ def _start_collisions(sampler: AntipodalSamplerConfig, config: TrialConfig) -> t
 def test_bench_labels_start_clear_of_object_and_table():
     config = TrialConfig()
     sampler = label_sampler(SPEC, config)
-    assert sampler.box_model.approach_clearance == config.approach_distance
+    assert sampler.box_model.approach_clearance == config.protocol.approach_distance
     labels, hits = _start_collisions(sampler, config)
     assert labels > 60 and hits == 0
     # graspnetAPI's small boxes (the sampler's default) let the housing start in the table.
