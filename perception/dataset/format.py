@@ -51,8 +51,9 @@ repr, so they read back bit-exact. The instance mask and the meshes are for trai
 evaluation only: a detector sees rgb, depth, K and X_WC, as from a real camera.
 
 Format versions: readers accept ``format_version <= FORMAT_VERSION`` and refuse newer ones;
-version 1 is the first; version 2 adds ``manifest.json`` (a version-1 scene has none, reads as
-before, and a resumed generator redoes it).
+version 1 is the first. ``manifest.json`` came later as an addition old readers ignore (so
+the version stayed); a scene written before it has none, reads as before, and a resumed
+generator redoes it.
 
 The records (:mod:`perception.dataset.records`) are the one definition of these JSON files:
 the generator writes them with :class:`perception.dataset.writer.SceneWriter` and
@@ -74,7 +75,7 @@ import numpy as np
 from perception.errors import PerceptionError
 
 FORMAT_NAME = "pickstation.scene_dataset"
-FORMAT_VERSION = 2
+FORMAT_VERSION = 1
 DATASET_FILE = "dataset.json"
 SCENE_FILE = "scene.json"
 LABELS_FILE = "labels_world.npy"

@@ -108,8 +108,8 @@ class SceneDataset:
         return SceneRecord.from_json(read_json(d / SCENE_FILE), str(d / SCENE_FILE), path=d)
 
     def check(self, i: int, verify_hashes: bool = True) -> SceneCheck:
-        """Scene i's folder against its manifest (version-2 scenes; a version-1 scene has
-        none and fails the check)."""
+        """Scene i's folder against its manifest (a scene written before manifests existed
+        has none and fails the check)."""
         return check_scene(self.scene(i).path, verify_hashes)
 
     # ------------------------------------------------------------------ images
