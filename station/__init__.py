@@ -1,6 +1,7 @@
 """The simulated pick cell: scenarios, the station diagram, objects and clutter, the data engine,
 grasp trials, evaluation, the batch runner and the CLI."""
 
+from station.camera_frames import camera_frame
 from station.clutter import SettleReport, object_poses, place_clutter, sample_drop_poses, settle
 from station.datagen import (
     DatagenConfig,
@@ -102,6 +103,7 @@ __all__ = [
     "TrialTarget",
     "ViewSampling",
     "add_object_to_plant",
+    "camera_frame",
     "scene_trials",
     "dump_scenario",
     "evaluate_scene_grasps",
