@@ -4,7 +4,11 @@ Keys: ``fk_max_error_m`` (plant FK of tool0 against the UR5e DH forward kinemati
 random joint angles), ``settle_drift_m`` (largest object displacement in 5 s at rest after
 the default clutter settles), ``realtime_factor`` (simulated / wall seconds of the default
 clutter scene with the arm tracking a motion, no rendering), ``render_ms`` (median time of
-one 640x480 RGB + depth frame), ``objects`` (count).
+one 640x480 RGB + depth frame), ``objects`` (count); ``drop_max_energy_gain``,
+``drop_max_rebound_ratio``, ``drop_max_rest_penetration_m`` and ``bin_rest_penetration_m``
+(the drop-test matrix, ``station.drop_test``); ``clutter_seeds_unstable`` and
+``clutter_seeds_unsettled`` (of ``clutter_seeds`` default-clutter seeds, 0-199; 0-9 with
+``quick``; ``station.settle_survey``).
 """
 
 from __future__ import annotations
@@ -135,6 +139,14 @@ def bench_station(
     out["settle_drift_m"] = drift
     out["settled"] = settled
     out["objects"] = count
+    from station.drop_test import drop_figures
+    from station.settle_survey import survey_seeds
+
+    log("drop tests: every category and two meshes onto the table and into the bin ...")
+    out.update(drop_figures(scenario, quick=quick, log=log))
+    n_seeds = 10 if quick else 200
+    log(f"clutter: drop and settle {n_seeds} seeds ...")
+    out.update(survey_seeds(scenario, range(n_seeds), log=log).to_json())
     log("realtime factor: arm tracking a motion, no rendering ...")
     out["realtime_factor"] = realtime_factor(scenario, sim_s=0.5 if quick else 5.0)
     if scenario.cameras:
