@@ -123,6 +123,22 @@ def object_poses(station: Station, root: Context) -> dict[str, RigidTransform]:
     return {o.name: station.plant.EvalBodyPoseInWorld(pc, o.body) for o in station.objects}
 
 
+def _within_table_edges(X: RigidTransform) -> bool:
+    """Whether a pose's origin is inside the table's outline (x, y), at any height."""
+    p = X.translation()
+    return TABLE_X[0] < p[0] < TABLE_X[1] and TABLE_Y[0] < p[1] < TABLE_Y[1]
+
+
+def _over_table(X: RigidTransform) -> bool:
+    """Whether a pose's origin is over the table and not below it."""
+    return _within_table_edges(X) and X.translation()[2] > -0.05
+
+
+def _within_edges(station: Station, root: Context) -> np.ndarray:
+    """1.0 for each object inside the table's outline, 0.0 for one that went over an edge."""
+    return np.array([float(_within_table_edges(X)) for X in object_poses(station, root).values()])
+
+
 def settle(
     station: Station,
     simulator: Simulator,
@@ -144,7 +160,10 @@ def settle(
     speeds = np.zeros(len(station.objects))
     while root.get_time() < t_end - 1e-9:
         simulator.AdvanceTo(min(root.get_time() + check_period, t_end))
-        speeds = object_speeds(station, root)
+        # An object that went over the table's edge falls freely (10 m/s after 1 s): it is
+        # lost (in the report), not unstable, and not waited for. One that falls through the
+        # table stays inside the outline and still counts.
+        speeds = object_speeds(station, root) * _within_edges(station, root)
         if len(speeds) and speeds.max() > EXPLODED_SPEED:
             worst = station.objects[int(np.argmax(speeds))].name
             raise SimulationError(
@@ -158,15 +177,7 @@ def settle(
         if calm >= rest_checks:
             break
     poses = object_poses(station, root)
-    lost = [
-        n
-        for n, X in poses.items()
-        if not (
-            TABLE_X[0] < X.translation()[0] < TABLE_X[1]
-            and TABLE_Y[0] < X.translation()[1] < TABLE_Y[1]
-            and X.translation()[2] > -0.05
-        )
-    ]
+    lost = [n for n, X in poses.items() if not _over_table(X)]
     return SettleReport(
         poses=poses,
         settled=calm >= rest_checks,
