@@ -163,9 +163,7 @@ class Scenario:
         default_factory=lambda: MultibodyPlantConfig(
             time_step=0.002,
             contact_model="hydroelastic_with_fallback",
-            # Not "sap": SAP ignores Hunt-Crossley dissipation and made energy in flat
-            # impacts (README, "Physics choices"); "similar" is solved by SAP too (implicit PD).
-            discrete_contact_approximation="similar",
+            discrete_contact_approximation="sap",
         )
     )
     directives: list[ModelDirective] = dataclasses.field(default_factory=list)
