@@ -64,6 +64,7 @@ from pydrake.systems.framework import (
     State,
 )
 
+from planning.system_lifetime import weak_callback
 from planning.time_parameterization import JointTrajectory, TimingResult
 from planning.timing_errors import ExecutorError
 
@@ -188,6 +189,8 @@ class TrajectoryExecutor(LeafSystem):
             so they take effect at the next multiple of the period whatever the step size.
     """
 
+    __slots__ = ()  # see planning.system_lifetime: lets a deleted diagram be freed
+
     def __init__(
         self,
         num_joints: int = 6,
@@ -220,15 +223,20 @@ class TrajectoryExecutor(LeafSystem):
         )
         prereqs = {self.time_ticket(), self.abstract_state_ticket(self._plan_index)}
         self.DeclareVectorOutputPort(
-            "arm_desired_state", 2 * n, self._calc_desired, prerequisites_of_calc=prereqs
+            "arm_desired_state",
+            2 * n,
+            weak_callback(self._calc_desired),
+            prerequisites_of_calc=prereqs,
         )
         self.DeclareVectorOutputPort(
-            "gripper_command", 1, self._calc_gripper, prerequisites_of_calc=prereqs
+            "gripper_command", 1, weak_callback(self._calc_gripper), prerequisites_of_calc=prereqs
         )
         self.DeclareVectorOutputPort(
-            "progress", 2, self._calc_progress, prerequisites_of_calc=prereqs
+            "progress", 2, weak_callback(self._calc_progress), prerequisites_of_calc=prereqs
         )
-        self.DeclareVectorOutputPort("done", 1, self._calc_done, prerequisites_of_calc=prereqs)
+        self.DeclareVectorOutputPort(
+            "done", 1, weak_callback(self._calc_done), prerequisites_of_calc=prereqs
+        )
         if command_period is None:
             self.DeclarePerStepUnrestrictedUpdateEvent(self._apply_port_command)
         elif command_period > 0.0 and math.isfinite(command_period):

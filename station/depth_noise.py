@@ -6,6 +6,7 @@ import numpy as np
 from pydrake.systems.framework import Context, LeafSystem
 from pydrake.systems.sensors import ImageDepth32F
 
+from planning.system_lifetime import weak_callback
 from station.scenario import DepthNoise
 
 
@@ -42,13 +43,15 @@ class DepthNoiseSystem(LeafSystem):
     Deterministic: the noise at time t comes from a generator seeded by (seed, t in us).
     """
 
+    __slots__ = ()  # see planning.system_lifetime: lets a deleted diagram be freed
+
     def __init__(self, width: int, height: int, cfg: DepthNoise, seed: int):
         super().__init__()
         self._cfg = cfg
         self._seed = int(seed)
         self.DeclareAbstractInputPort("depth_image", _image_value(width, height))
         self.DeclareAbstractOutputPort(
-            "depth_image", lambda: _image_value(width, height), self._calc
+            "depth_image", lambda: _image_value(width, height), weak_callback(self._calc)
         )
 
     def _calc(self, context: Context, output) -> None:  # noqa: ANN001

@@ -18,6 +18,7 @@ from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from perception.gripper import GripperSpec
+from planning.system_lifetime import weak_callback
 from station.errors import ScenarioError
 from station.paths import make_parser
 
@@ -277,6 +278,8 @@ class GripperCommandInterpolator(LeafSystem):
     the force limit: that is the squeeze.
     """
 
+    __slots__ = ()  # see planning.system_lifetime: lets a deleted diagram be freed
+
     def __init__(self, spec: GripperSpec, speed: float, period: float, initial_width: float):
         super().__init__()
         if not (spec.min_speed <= speed <= spec.max_speed):
@@ -293,8 +296,8 @@ class GripperCommandInterpolator(LeafSystem):
         self.DeclareVectorInputPort("command", 1)
         self._width = self.DeclareDiscreteState(np.array([w0, 0.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-        self.DeclareVectorOutputPort("desired_state", 4, self._calc_desired)
-        self.DeclareVectorOutputPort("width_setpoint", 1, self._calc_setpoint)
+        self.DeclareVectorOutputPort("desired_state", 4, weak_callback(self._calc_desired))
+        self.DeclareVectorOutputPort("width_setpoint", 1, weak_callback(self._calc_setpoint))
 
     def _update(self, context: Context, discrete_state) -> None:  # noqa: ANN001
         w, _ = context.get_discrete_state(self._width).value()
@@ -321,12 +324,14 @@ class GripperSensor(LeafSystem):
     ``measured_force`` (1): the squeeze per finger [N], positive when closing on something.
     """
 
+    __slots__ = ()  # see planning.system_lifetime: lets a deleted diagram be freed
+
     def __init__(self):
         super().__init__()
         self.DeclareVectorInputPort("state", 4)
         self.DeclareVectorInputPort("net_actuation", 2)
-        self.DeclareVectorOutputPort("measured_width", 1, self._calc_width)
-        self.DeclareVectorOutputPort("measured_force", 1, self._calc_force)
+        self.DeclareVectorOutputPort("measured_width", 1, weak_callback(self._calc_width))
+        self.DeclareVectorOutputPort("measured_force", 1, weak_callback(self._calc_force))
 
     def _calc_width(self, context: Context, output: BasicVector) -> None:
         x = self.get_input_port(0).Eval(context)
