@@ -4,11 +4,15 @@ Keys: ``fk_max_error_m`` (plant FK of tool0 against the UR5e DH forward kinemati
 random joint angles), ``settle_drift_m`` (largest object displacement in 5 s at rest after
 the default clutter settles), ``realtime_factor`` (simulated / wall seconds of the default
 clutter scene with the arm tracking a motion, no rendering), ``render_ms`` (median time of
-one 640x480 RGB + depth frame), ``objects`` (count).
+one 640x480 RGB + depth frame), ``objects`` (count), ``rss_growth_mb_per_100_stations``
+(resident memory kept per 100 stations built, settled and freed in one process; see
+``station.bench_memory``) and ``user_mesh_realtime_factor`` with ``user_mesh_pieces`` (six
+decomposed concave user meshes settling; see ``station.bench_user_meshes``).
 """
 
 from __future__ import annotations
 
+import copy
 import os
 import platform
 import time
@@ -19,6 +23,8 @@ from pydrake.systems.analysis import Simulator
 
 from planning.ur5e_kinematics import fk_base_link
 from station.arm_control import make_controller_plant
+from station.bench_memory import rss_growth
+from station.bench_user_meshes import user_mesh_figures
 from station.clutter import drop_and_settle, object_poses
 from station.scenario import Scenario, load_scenario
 from station.station_builder import make_station
@@ -141,4 +147,19 @@ def bench_station(
         log("render: 640x480 RGB + depth ...")
         out["render_ms"] = render_ms(scenario, frames=3 if quick else 20)
         out["render_resolution"] = [scenario.cameras[0].width, scenario.cameras[0].height]
+    log("memory: stations built, settled and freed in one process ...")
+    mem_scenario = scenario
+    if quick:
+        mem_scenario = copy.deepcopy(scenario)
+        mem_scenario.clutter.settle_time = 0.2
+    growth = rss_growth(mem_scenario, stations=8 if quick else 40, warmup=3 if quick else 5)
+    out["rss_growth_mb_per_100_stations"] = growth.growth_mb_per_100_stations
+    out["rss_growth"] = growth.to_json()
+    log("user meshes: six decomposed concave meshes settling ...")
+    quick_meshes = ["l_bracket", "torus"]  # two of the six: decomposition takes seconds each
+    out.update(
+        user_mesh_figures(
+            scenario, settle_time=0.5 if quick else 4.0, names=quick_meshes if quick else None
+        )
+    )
     return out

@@ -17,6 +17,7 @@ from pydrake.systems.framework import Context
 
 from station.errors import SimulationError
 from station.scenario import ClutterConfig
+from station.sim_failure import simulation_failure
 from station.station_builder import Station, make_station
 
 # Faster than this, an object has not been dropped but shot: the simulation is unstable.
@@ -134,7 +135,8 @@ def settle(
     """Advance ``simulator`` until every object has been slower than the tolerance for
     ``rest_checks`` checks in a row, or ``config.settle_time`` has passed.
 
-    progress(t, t_max) is called after each check (for progress bars).
+    progress(t, t_max) is called after each check (for progress bars). A failed step or an
+    exploding object raises :class:`SimulationError` with a one-line reason naming objects.
     """
     config = config or station.scenario.clutter
     root = simulator.get_mutable_context()
@@ -143,7 +145,10 @@ def settle(
     calm = 0
     speeds = np.zeros(len(station.objects))
     while root.get_time() < t_end - 1e-9:
-        simulator.AdvanceTo(min(root.get_time() + check_period, t_end))
+        try:
+            simulator.AdvanceTo(min(root.get_time() + check_period, t_end))
+        except RuntimeError as e:  # Drake's step failed: a reason naming the objects
+            raise simulation_failure(station, root, e, root.get_time() - t_start) from e
         speeds = object_speeds(station, root)
         if len(speeds) and speeds.max() > EXPLODED_SPEED:
             worst = station.objects[int(np.argmax(speeds))].name

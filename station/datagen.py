@@ -51,6 +51,7 @@ from perception.scene_dataset import (
 from station.clutter import drop_and_settle
 from station.depth_noise import apply_depth_noise
 from station.errors import ScenarioError, StationError
+from station.mesh_validation import check_scenario_meshes
 from station.object_geometry import ObjectGeometry
 from station.scenario import DepthNoise, Scenario, load_scenario
 from station.scene_labels import LabelConfig, box_model_of, label_object, world_mesh
@@ -550,7 +551,8 @@ def generate_dataset(
 
     t0 = time.perf_counter()
     validate_datagen_config(config)
-    scene_scenario(config, 0)  # a bad scenario fails here, once, with one message
+    # A bad scenario or mesh file fails here, once, with one message.
+    check_scenario_meshes(scene_scenario(config, 0))
     prepare_dataset(config, out_dir)
     # Absolute: workers (a Ray cluster's included) may run in another working directory.
     job = SceneJob(config, str(Path(out_dir).resolve()), trial_fn)

@@ -3,6 +3,9 @@
 Collision geometry is the convex hull, or for concave shapes (mugs, bowls) a convex
 decomposition by CoACD; ``auto`` decomposes when the hull is more than ``concavity_ratio``
 times the mesh's volume. Mass properties come from the (closed) mesh and a density.
+Vertices split at texture seams are merged before a mesh is judged closed, decomposition
+pieces are cleaned and bounded (``station.mesh_cleaning``), and flat or non-finite meshes are
+refused when read (``station.mesh_validation``).
 """
 
 from __future__ import annotations
@@ -14,6 +17,8 @@ import numpy as np
 import trimesh
 
 from station.errors import MeshImportError
+from station.mesh_cleaning import MAX_PIECES, clean_pieces, solid_mesh
+from station.mesh_validation import check_mesh_arrays
 from station.object_geometry import ObjectGeometry, Piece
 
 MESH_SUFFIXES = (".obj", ".stl", ".ply")
@@ -21,7 +26,8 @@ COLLISION_MODES = ("auto", "convex_hull", "decomposition")
 
 
 def load_mesh_file(path: str | Path, scale: float = 1.0) -> trimesh.Trimesh:
-    """Read one mesh file as a single triangle mesh, scaled uniformly [m]."""
+    """Read one mesh file as a single triangle mesh, scaled uniformly [m]. A mesh with
+    non-finite coordinates or no thickness is refused (:class:`MeshImportError`)."""
     p = Path(path)
     if p.suffix.lower() not in MESH_SUFFIXES:
         raise MeshImportError(
@@ -32,17 +38,24 @@ def load_mesh_file(path: str | Path, scale: float = 1.0) -> trimesh.Trimesh:
     if not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0):
         raise MeshImportError(f"mesh scale must be a positive number, got {scale!r}")
     try:
-        loaded = trimesh.load(str(p), force="mesh", process=True)
+        # Unprocessed first: processing would silently drop non-finite vertices.
+        loaded = trimesh.load(str(p), force="mesh", process=False)
     except Exception as e:  # trimesh raises many types on bad files
         raise MeshImportError(f"could not read mesh {str(p)!r}: {e}") from e
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise MeshImportError(f"mesh {str(p)!r} holds no triangles")
+    check_mesh_arrays(np.asarray(loaded.vertices) * float(scale), loaded.faces, repr(str(p)))
+    loaded.process()
     loaded.apply_scale(float(scale))
     return loaded
 
 
-def decompose(mesh: trimesh.Trimesh, threshold: float = 0.05, seed: int = 0) -> list[np.ndarray]:
-    """Convex pieces (each an (V,3) vertex array) of ``mesh`` by CoACD, deterministic by seed."""
+def decompose(
+    mesh: trimesh.Trimesh, threshold: float = 0.05, seed: int = 0, closed: bool = False
+) -> list[np.ndarray]:
+    """Convex pieces (each an (V,3) vertex array) of ``mesh`` by CoACD, deterministic by seed.
+    ``closed`` (a watertight mesh) skips CoACD's remeshing preprocess, which took 100-150 s
+    of a mug's decomposition; the search is bounded for the same reason (15 s for a mug)."""
     import coacd
 
     coacd.set_log_level("error")
@@ -50,7 +63,11 @@ def decompose(mesh: trimesh.Trimesh, threshold: float = 0.05, seed: int = 0) -> 
         coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)),
         threshold=threshold,
         seed=int(seed),
-        max_convex_hull=32,
+        max_convex_hull=MAX_PIECES,
+        preprocess_mode="off" if closed else "auto",
+        resolution=1000,
+        mcts_iterations=60,
+        mcts_nodes=10,
     )
     return [np.asarray(v, dtype=float) for v, _ in parts]
 
@@ -75,16 +92,20 @@ def mesh_object(
         raise MeshImportError(f"density must be a positive number of kg/m^3, got {density!r}")
     mesh = load_mesh_file(path, scale)
     hull = mesh.convex_hull
-    watertight = mesh.is_watertight and mesh.volume > 0
-    solid = mesh if watertight else hull
-    concave = watertight and hull.volume > concavity_ratio * mesh.volume
+    # Closed as written, or closed once seams are merged and defects dropped.
+    closed = mesh if (mesh.is_watertight and mesh.volume > 0) else solid_mesh(mesh)
+    watertight = closed.is_watertight and closed.volume > 0
+    solid = closed if watertight else hull
+    concave = watertight and hull.volume > concavity_ratio * closed.volume
     use_decomp = collision == "decomposition" or (collision == "auto" and concave)
+    vertex_sets = []
     if use_decomp:
         try:
-            vertex_sets = decompose(mesh, seed=seed)
+            vertex_sets = decompose(closed if watertight else mesh, seed=seed, closed=watertight)
         except Exception as e:
             raise MeshImportError(f"convex decomposition of {str(path)!r} failed: {e}") from e
-    else:
+        vertex_sets = clean_pieces(vertex_sets, size=float(mesh.extents.max()))
+    if not vertex_sets:  # the hull, asked for or because no decomposition piece was fit
         vertex_sets = [np.asarray(hull.vertices)]
     pieces = [Piece("convex", vertices=v, rgba=rgba) for v in vertex_sets if len(v) >= 4]
     if not pieces:

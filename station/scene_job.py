@@ -25,6 +25,7 @@ from station.images import (
 )
 from station.replay import frame_cell, make_meshcat, start_recording, write_html_replay
 from station.scenario import Scenario, dump_scenario
+from station.sim_failure import simulation_failure
 from station.station_builder import Station
 
 
@@ -136,7 +137,10 @@ def run_scene(
     station, simulator, report = settled.station, settled.simulator, settled.report
     root = simulator.get_mutable_context()
     if root.get_time() < scenario.simulation_duration:
-        simulator.AdvanceTo(scenario.simulation_duration)
+        try:
+            simulator.AdvanceTo(scenario.simulation_duration)
+        except RuntimeError as e:  # a failed step: one line naming the objects
+            raise simulation_failure(station, root, e, root.get_time()) from e
     files: list[Path] = []
     for cam in station.cameras:
         files += capture_camera(station, root, cam.name, out)

@@ -1,6 +1,7 @@
 """CLI smoke tests with tiny horizons, and the documented bad-input behaviour."""
 
 import json
+import math
 import subprocess
 import sys
 
@@ -59,6 +60,9 @@ def test_bench_station_quick_json(tmp_path):
     data = json.loads(path.read_text())
     for key in ("fk_max_error_m", "settle_drift_m", "realtime_factor", "render_ms", "objects"):
         assert key in data
+    assert data["rss_growth"]["stations"] == 8
+    assert math.isfinite(data["rss_growth_mb_per_100_stations"])
+    assert data["user_mesh_realtime_factor"] > 0 and "user_mesh_error" not in data
     assert data["fk_max_error_m"] < 1e-6 and data["objects"] == 6
 
 
