@@ -9,10 +9,15 @@ rendering), ``render_ms`` (median time of one 640x480 RGB + depth frame), ``obje
 and ``bin_rest_penetration_m`` (the drop-test matrix, ``station.drop_test``);
 ``clutter_seeds_unstable`` and ``clutter_seeds_unsettled`` (of ``clutter_seeds``
 default-clutter seeds, 0-199; 0-9 with ``quick``; ``station.bench.clutter_seeds``).
+``rss_growth_mb_per_100_stations`` (resident memory kept per 100 stations built, settled
+and freed in one process; ``station.bench.memory``) and ``user_mesh_realtime_factor`` with
+``user_mesh_pieces`` (six decomposed concave user meshes settling;
+``station.bench.user_meshes``).
 """
 
 from __future__ import annotations
 
+import copy
 import os
 import platform
 import time
@@ -22,6 +27,8 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from station.arm_control import model_fk_errors
+from station.bench.memory import rss_growth
+from station.bench.user_meshes import user_mesh_figures
 from station.clutter import drop_and_settle, object_poses
 from station.scenario import Scenario, load_scenario
 from station.station_builder import make_station
@@ -132,4 +139,19 @@ def bench_station(
         log("render: 640x480 RGB + depth ...")
         out["render_ms"] = render_ms(scenario, frames=3 if quick else 20)
         out["render_resolution"] = [scenario.cameras[0].width, scenario.cameras[0].height]
+    log("memory: stations built, settled and freed in one process ...")
+    mem_scenario = scenario
+    if quick:
+        mem_scenario = copy.deepcopy(scenario)
+        mem_scenario.clutter.settle_time = 0.2
+    growth = rss_growth(mem_scenario, stations=8 if quick else 40, warmup=3 if quick else 5)
+    out["rss_growth_mb_per_100_stations"] = growth.growth_mb_per_100_stations
+    out["rss_growth"] = growth.to_json()
+    log("user meshes: six decomposed concave meshes settling ...")
+    quick_meshes = ["l_bracket", "torus"]  # two of the six: decomposition takes seconds each
+    out.update(
+        user_mesh_figures(
+            scenario, settle_time=0.5 if quick else 4.0, names=quick_meshes if quick else None
+        )
+    )
     return out

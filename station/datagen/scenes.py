@@ -62,6 +62,7 @@ from station.datagen.views import (
     sample_view_poses,
 )
 from station.depth_noise import apply_depth_noise
+from station.objects.mesh_validation import check_scenario_meshes
 from station.station_builder import Station
 from station.trials.protocol import SimulatedTrials, TrialFn, TrialTarget, run_trials
 
@@ -336,7 +337,8 @@ def generate_dataset(
 
     t0 = time.perf_counter()
     validate_datagen_config(config)
-    scene_scenario(config, 0)  # a bad scenario fails here, once, with one message
+    # A bad scenario or mesh file fails here, once, with one message.
+    check_scenario_meshes(scene_scenario(config, 0))
     prepare_dataset(config, out_dir)
     # Absolute: workers (a Ray cluster's included) may run in another working directory.
     job = DatagenJob(config, str(Path(out_dir).resolve()), trial_fn)
