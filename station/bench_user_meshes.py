@@ -2,7 +2,8 @@
 of :mod:`station.sample_meshes`: a mug, a bowl, a ring, a blob, an L-bracket and a mug with
 converter defects) dropped on the table and settled, no cameras.
 
-``user_mesh_realtime_factor`` is simulated seconds per wall second of the settle;
+``user_mesh_realtime_factor`` is simulated seconds per wall second of the settle
+(``user_mesh_cpu_realtime_factor`` per CPU second of this process);
 ``user_mesh_pieces`` the convex pieces per object; a failed settle is reported as its
 one-line reason (``user_mesh_error``), not raised.
 """
@@ -70,14 +71,16 @@ def user_mesh_figures(
         "user_mesh_pieces": {o.name: len(o.geometry.pieces) for o in station.objects},
         "user_mesh_build_s": build_s,
     }
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         report = settle(station, sim)
         out["user_mesh_settled"] = report.settled
         out["user_mesh_lost"] = report.lost
     except SimulationError as e:
         out["user_mesh_error"] = str(e)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     out["user_mesh_sim_s"] = root.get_time()
     out["user_mesh_realtime_factor"] = root.get_time() / wall if wall > 0 else float("nan")
+    # Per CPU second of this process: the figure on a shared machine.
+    out["user_mesh_cpu_realtime_factor"] = root.get_time() / cpu if cpu > 0 else float("nan")
     return out
