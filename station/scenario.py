@@ -6,7 +6,6 @@ keys are errors. All quantities are SI (m, rad, s, kg, N).
 """
 
 import dataclasses
-import math
 from pathlib import Path
 from typing import Optional, Union
 
@@ -17,6 +16,7 @@ from pydrake.multibody.parsing import ModelDirective
 from pydrake.multibody.plant import MultibodyPlantConfig
 
 from perception.grasps.gripper import GRIPPER_PRESETS
+from station import validation as check
 from station.errors import ScenarioError
 from station.paths import scenarios_file
 
@@ -178,51 +178,69 @@ class Scenario:
 DEFAULT_SCENARIO_NAME = "clutter"
 
 
-def _positive(name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise ScenarioError(f"{name} must be a positive number, got {value!r}")
+def _pose(name: str, X: Transform | None) -> None:
+    """A scenario pose must be fixed (no random distributions) and finite."""
+    if X is None:
+        return
+    try:
+        M = X.GetDeterministicValue().GetAsMatrix4()
+    except (RuntimeError, ValueError) as e:
+        raise ScenarioError(
+            f"{name} must be a fixed pose (translation [x, y, z] m, rotation !Rpy {{deg: "
+            f"[r, p, y]}}): {' '.join(str(e).split())}"
+        ) from None
+    if not np.all(np.isfinite(M)):
+        raise ScenarioError(f"{name} must be a pose of finite numbers, got NaN or inf")
 
 
-def validate_scenario(s: Scenario) -> Scenario:
-    """Check field values that YAML types alone cannot; raise :class:`ScenarioError`."""
-    _positive("plant_config.time_step", s.plant_config.time_step)
-    if s.plant_config.discrete_contact_approximation not in ("sap", "lagged", "similar"):
-        raise ScenarioError(
-            "plant_config.discrete_contact_approximation must be one of sap, lagged, similar "
-            f"(the gripper uses SAP's implicit PD), got "
-            f"{s.plant_config.discrete_contact_approximation!r}"
-        )
-    _positive("simulation_duration", s.simulation_duration)
-    for field in ("initial_q", "kp", "kd", "ki"):
-        v = getattr(s.arm, field)
-        if len(v) != 6 or not all(math.isfinite(x) for x in v):
-            raise ScenarioError(f"arm.{field} needs 6 finite numbers, got {v!r}")
-    if any(k <= 0 for k in s.arm.kp) or any(k < 0 for k in s.arm.kd + s.arm.ki):
-        raise ScenarioError("arm.kp must be > 0 and arm.kd, arm.ki >= 0 for every joint")
-    if s.gripper.preset not in GRIPPER_PRESETS:
-        raise ScenarioError(
-            f"gripper.preset {s.gripper.preset!r} is not known; valid: "
-            f"{', '.join(sorted(GRIPPER_PRESETS))}"
-        )
+def validate_depth_noise(name: str, d: DepthNoise) -> None:
+    """Check a depth-noise model: sigmas >= 0 m, 0 <= dropout < 1, edge_jump > 0 m,
+    0 <= edge_dropout <= 1 (raises :class:`ScenarioError`)."""
+    check.non_negative(f"{name}.sigma_base", d.sigma_base, "m")
+    check.non_negative(f"{name}.sigma_per_m2", d.sigma_per_m2, "1/m")
+    check.in_range(f"{name}.dropout", d.dropout, 0.0, 1.0, hi_open=True)
+    check.positive(f"{name}.edge_jump", d.edge_jump, "m")
+    check.in_range(f"{name}.edge_dropout", d.edge_dropout, 0.0, 1.0)
+
+
+def _validate_camera(c: CameraSpec) -> None:
+    for f in ("width", "height"):
+        check.integer(f"cameras[{c.name}].{f}", getattr(c, f), 1, 16384, note="pixels")
+    for f in ("fx", "fy", "fps", "near", "far", "depth_min", "depth_max"):
+        check.positive(f"cameras[{c.name}].{f}", getattr(c, f))
+    check.finite(f"cameras[{c.name}].cx", c.cx, "px")
+    check.finite(f"cameras[{c.name}].cy", c.cy, "px")
+    if not (c.near < c.far and c.depth_min < c.depth_max):
+        raise ScenarioError(f"cameras[{c.name}] needs near < far and depth_min < depth_max")
+    if c.look_at is not None:
+        check.finite_list(f"cameras[{c.name}].look_at", c.look_at, 3, "[x, y, z]")
+    _pose(f"cameras[{c.name}].X_PC", c.X_PC)
+    validate_depth_noise(f"cameras[{c.name}].depth_noise", c.depth_noise)
+
+
+def _validate_objects(s: Scenario) -> int:
+    """Check the object list; returns how many library objects are dropped (unplaced)."""
     from station.objects.library import CATEGORIES
     from station.objects.mesh_import import COLLISION_MODES
 
+    unplaced = 0
     for i, o in enumerate(s.objects):
+        _pose(f"objects[{i}].X_WO", o.X_WO)
         if isinstance(o, ProceduralObject):
             if o.category not in CATEGORIES:
                 raise ScenarioError(
                     f"objects[{i}].category {o.category!r} is not known; valid: "
                     f"{', '.join(sorted(CATEGORIES))}"
                 )
-            if o.count < 0:
-                raise ScenarioError(f"objects[{i}].count must be >= 0, got {o.count}")
+            check.integer(f"objects[{i}].count", o.count, 0)
             if o.count != 1 and o.X_WO is not None:
                 raise ScenarioError(f"objects[{i}] gives X_WO, so count must be 1")
+            unplaced += o.count if o.X_WO is None else 0
         elif isinstance(o, MeshObject):
             if not o.file:
                 raise ScenarioError(f"objects[{i}] (!MeshObject) needs a file")
-            _positive(f"objects[{i}].scale", o.scale)
-            _positive(f"objects[{i}].density", o.density)
+            check.positive(f"objects[{i}].scale", o.scale)
+            check.positive(f"objects[{i}].density", o.density, "kg/m^3")
             if o.collision not in COLLISION_MODES:
                 raise ScenarioError(
                     f"objects[{i}].collision {o.collision!r} is not known; valid: "
@@ -230,29 +248,71 @@ def validate_scenario(s: Scenario) -> Scenario:
                 )
         elif isinstance(o, ModelFileObject) and not o.file:
             raise ScenarioError(f"objects[{i}] (!ModelFileObject) needs a file")
-    if s.clutter.random_objects < 0:
-        raise ScenarioError(f"clutter.random_objects must be >= 0, got {s.clutter.random_objects}")
-    for c in s.clutter.categories:
-        if c not in CATEGORIES:
+    return unplaced
+
+
+def _validate_clutter(c: ClutterConfig, unplaced: int) -> None:
+    from station.objects.library import CATEGORIES
+    from station.workspace_fit import check_object_count, check_region
+
+    check.integer("clutter.random_objects", c.random_objects, 0)
+    for cat in c.categories:
+        if cat not in CATEGORIES:
             raise ScenarioError(
-                f"clutter.categories has {c!r}; valid: {', '.join(sorted(CATEGORIES))}"
+                f"clutter.categories has {cat!r}; valid: {', '.join(sorted(CATEGORIES))}"
             )
-    r = s.clutter.region
-    if len(r) != 4 or not (r[0] < r[1] and r[2] < r[3]):
+    r = c.region
+    check.finite_list("clutter.region", r, 4, "[x_min, x_max, y_min, y_max]")
+    if not (r[0] < r[1] and r[2] < r[3]):
         raise ScenarioError(f"clutter.region must be [x_min, x_max, y_min, y_max], got {r!r}")
-    _positive("clutter.settle_time", s.clutter.settle_time)
-    _positive("clutter.speed_tolerance", s.clutter.speed_tolerance)
+    check_region(r)
+    check.in_range("clutter.drop_height", c.drop_height, 0.0, MAX_DROP_HEIGHT, unit="m")
+    check.positive("clutter.settle_time", c.settle_time, "s")
+    check.positive("clutter.speed_tolerance", c.speed_tolerance, "m/s")
+    check_object_count(unplaced + c.random_objects, r)
+
+
+#: Highest clutter.drop_height [m]: from 1 m an object hits the table at 4.4 m/s.
+MAX_DROP_HEIGHT = 1.0
+
+
+def validate_scenario(s: Scenario) -> Scenario:
+    """Check field values that YAML types alone cannot; raise :class:`ScenarioError`."""
+    check.seed("random_seed", s.random_seed)
+    check.positive("plant_config.time_step", s.plant_config.time_step, "s")
+    if s.plant_config.discrete_contact_approximation not in ("sap", "lagged", "similar"):
+        raise ScenarioError(
+            "plant_config.discrete_contact_approximation must be one of sap, lagged, similar "
+            f"(the gripper uses SAP's implicit PD), got "
+            f"{s.plant_config.discrete_contact_approximation!r}"
+        )
+    check.positive("simulation_duration", s.simulation_duration, "s")
+    check.positive("visualization_fps", s.visualization_fps, "1/s")
+    for field in ("initial_q", "kp", "kd", "ki"):
+        check.finite_list(f"arm.{field}", getattr(s.arm, field), 6)
+    if any(k <= 0 for k in s.arm.kp) or any(k < 0 for k in s.arm.kd + s.arm.ki):
+        raise ScenarioError("arm.kp must be > 0 and arm.kd, arm.ki >= 0 for every joint")
+    _pose("arm.X_WB", s.arm.X_WB)
+    g = s.gripper
+    if g.preset not in GRIPPER_PRESETS:
+        raise ScenarioError(
+            f"gripper.preset {g.preset!r} is not known; valid: {', '.join(sorted(GRIPPER_PRESETS))}"
+        )
+    for f, unit in (("force_limit", "N"), ("speed", "m/s")):
+        if getattr(g, f) is not None:
+            check.positive(f"gripper.{f}", getattr(g, f), unit)
+    if g.initial_width is not None:
+        check.non_negative("gripper.initial_width", g.initial_width, "m")
+    check.positive("gripper.kp", g.kp, "N/m")
+    check.non_negative("gripper.kd", g.kd, "N s/m")
+    unplaced = _validate_objects(s)
+    _validate_clutter(s.clutter, unplaced)
     names = set()
     for c in s.cameras:
         if c.name in names:
             raise ScenarioError(f"camera name {c.name!r} is used twice")
         names.add(c.name)
-        for f in ("width", "height", "fx", "fy", "fps", "near", "far", "depth_min", "depth_max"):
-            _positive(f"cameras[{c.name}].{f}", getattr(c, f))
-        if not (c.near < c.far and c.depth_min < c.depth_max):
-            raise ScenarioError(f"cameras[{c.name}] needs near < far and depth_min < depth_max")
-        if c.look_at is not None and len(c.look_at) != 3:
-            raise ScenarioError(f"cameras[{c.name}].look_at must be [x, y, z], got {c.look_at}")
+        _validate_camera(c)
     return s
 
 

@@ -47,6 +47,7 @@ from station.scenario import (
     ProceduralObject,
     Scenario,
 )
+from station.workspace_fit import check_workspace_fit
 
 
 @dataclasses.dataclass
@@ -199,7 +200,16 @@ def make_station(
     arm, gripper, spec = add_cell(plant, parser, scenario)
 
     objects: list[StationObject] = []
-    for item, X in make_object_geometries(scenario, base_dir):
+    items = make_object_geometries(scenario, base_dir)
+    check_workspace_fit(
+        scenario.clutter.region,
+        [
+            (item.name, item.aabb()[1] - item.aabb()[0])
+            for item, X in items
+            if X is None and isinstance(item, ObjectGeometry)
+        ],
+    )
+    for item, X in items:
         if isinstance(item, ModelFileObject):
             objects.append(_add_model_file_object(plant, scene_graph, parser, item, X))
         else:

@@ -2,19 +2,21 @@
 and each scene's scenario and seed."""
 
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
 from pydrake.common.yaml import yaml_dump_typed
 
 from perception.grasps.gripper import GripperSpec
+from station import validation as check
 from station.config_io import load_typed
 from station.datagen.labels import LabelConfig, box_model_of
 from station.datagen.views import (
     ViewSampling,
 )
 from station.errors import ScenarioError, StationError
-from station.scenario import DepthNoise, Scenario, load_scenario
+from station.scenario import DepthNoise, Scenario, load_scenario, validate_depth_noise
 
 STREAM_DROP, STREAM_VIEWS, STREAM_NOISE = 10**6, 10**6 + 1, 2 * 10**6
 STREAM_SCENARIO, STREAM_CHECKER = 3 * 10**6, 4 * 10**6
@@ -58,42 +60,46 @@ class DatagenConfig:
 
 
 def _range(name: str, v: list[float], lo: float, hi: float) -> None:
-    if len(v) != 2 or not (lo <= v[0] <= v[1] <= hi):
+    check.finite_list(name, v, 2, "[min, max]")
+    if not (lo <= v[0] <= v[1] <= hi):
         raise ScenarioError(f"{name} must be [min, max] with {lo} <= min <= max <= {hi}, got {v}")
 
 
 def validate_datagen_config(c: DatagenConfig) -> DatagenConfig:
     """Check values YAML types cannot; raise :class:`ScenarioError` saying what is valid."""
-    if c.num_scenes < 0:
-        raise ScenarioError(f"num_scenes must be >= 0, got {c.num_scenes}")
+    check.integer("num_scenes", c.num_scenes, 0)
+    check.seed("seed", c.seed)
     if c.objects_per_scene < 0 or (c.objects_per_scene == 0 and not c.keep_scenario_objects):
         raise ScenarioError(
             f"objects_per_scene must be >= 1 (or >= 0 with keep_scenario_objects), got "
             f"{c.objects_per_scene}"
         )
-    if c.settle_time < 0:
-        raise ScenarioError(f"settle_time must be >= 0 s (0 = the scenario's), got {c.settle_time}")
-    if c.image_size and (len(c.image_size) != 2 or min(c.image_size) < 8):
-        raise ScenarioError(f"image_size must be [width, height] >= 8 px, got {c.image_size}")
+    check.non_negative("settle_time", c.settle_time, "s", note="0 = the scenario's")
+    if c.image_size and (
+        len(c.image_size) != 2 or min(c.image_size) < 8 or max(c.image_size) > 16384
+    ):
+        raise ScenarioError(
+            f"image_size must be [width, height] with 8 <= each <= 16384 px, got {c.image_size}"
+        )
     v = c.views
-    if v.count < 0:
-        raise ScenarioError(f"views.count must be >= 0, got {v.count}")
+    check.integer("views.count", v.count, 0)
     _range("views.distance", v.distance, 0.05, 10.0)
     _range("views.elevation_deg", v.elevation_deg, 1.0, 90.0)
     _range("views.azimuth_deg", v.azimuth_deg, -360.0, 360.0)
-    if len(v.target) != 3 or v.target_jitter < 0:
-        raise ScenarioError("views.target must be [x, y, z] and views.target_jitter >= 0 m")
+    check.finite_list("views.target", v.target, 3, "[x, y, z] m")
+    check.non_negative("views.target_jitter", v.target_jitter, "m")
+    validate_depth_noise("depth_noise", c.depth_noise)
     lab = c.labels
-    if lab.per_object < 0:
-        raise ScenarioError(f"labels.per_object must be >= 0, got {lab.per_object}")
-    if not lab.friction > 0:
-        raise ScenarioError(f"labels.friction must be > 0, got {lab.friction}")
+    check.integer("labels.per_object", lab.per_object, 0)
+    if not (math.isfinite(lab.friction) and lab.friction > 0):
+        raise ScenarioError(f"labels.friction must be > 0 (and finite), got {lab.friction}")
     if lab.num_contact_samples < 1 or lab.num_rotations < 1:
         raise ScenarioError("labels.num_contact_samples and labels.num_rotations must be >= 1")
-    if not lab.depths or min(lab.depths) < 0:
+    if not lab.depths:
         raise ScenarioError(f"labels.depths must be non-empty lengths >= 0 m, got {lab.depths}")
-    if not lab.collision_spacing > 0:
-        raise ScenarioError(f"labels.collision_spacing must be > 0 m, got {lab.collision_spacing}")
+    for k, d in enumerate(lab.depths):
+        check.non_negative(f"labels.depths[{k}]", d, "m")
+    check.positive("labels.collision_spacing", lab.collision_spacing, "m")
     box_model_of(lab, GripperSpec())  # checks box_model and approach_clearance
     return c
 
