@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatParams
 
+from station.errors import StationError
+
 
 def make_meshcat(port: int | None = None) -> Meshcat:
     """A Meshcat server on localhost. ``port`` None picks a free one from 7000 up and keeps
@@ -15,8 +17,14 @@ def make_meshcat(port: int | None = None) -> Meshcat:
     params = MeshcatParams()
     params.host = "localhost"
     if port is not None:
-        params.port = port
-        return Meshcat(params)
+        params.port = check_meshcat_port(port)
+        try:
+            return Meshcat(params)
+        except RuntimeError as e:
+            raise StationError(
+                f"Meshcat could not listen on port {port} ({' '.join(str(e).split())}); "
+                "give a free port, or 0 for any free port"
+            ) from None
     logger = logging.getLogger("drake")
     previous = logger.level
     logger.setLevel(logging.WARNING)
@@ -24,6 +32,20 @@ def make_meshcat(port: int | None = None) -> Meshcat:
         return Meshcat(params)
     finally:
         logger.setLevel(previous)
+
+
+#: Ports Meshcat can listen on: 0 (any free port) or an unprivileged TCP port.
+MESHCAT_PORTS = (1024, 65535)
+
+
+def check_meshcat_port(port: int) -> int:
+    """``port`` if Meshcat can listen on it (0, or 1024..65535); else a StationError."""
+    lo, hi = MESHCAT_PORTS
+    if not (
+        isinstance(port, int) and not isinstance(port, bool) and (port == 0 or lo <= port <= hi)
+    ):
+        raise StationError(f"Meshcat port must be 0 (any free port) or {lo}..{hi}, got {port!r}")
+    return port
 
 
 def frame_cell(meshcat: Meshcat) -> None:

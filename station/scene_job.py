@@ -23,6 +23,7 @@ from station.images import (
     rgb_array,
     write_png,
 )
+from station.output_paths import check_output_dir, staged_dir
 from station.replay import frame_cell, make_meshcat, start_recording, write_html_replay
 from station.scenario import Scenario, dump_scenario
 from station.station_builder import Station
@@ -101,10 +102,13 @@ def run_scene(
     base_dir: Path | None = None,
 ) -> SceneResult:
     """Drop the scenario's clutter, settle it, then write camera images, the settled poses
-    (``poses.json``), the resolved scenario (``scenario.yaml``) and ``replay.html``."""
+    (``poses.json``), the resolved scenario (``scenario.yaml``) and ``replay.html``.
+
+    ``out_dir`` is checked before anything is built (:func:`check_scene_out`); the files go
+    to a temporary sibling folder that replaces ``out_dir`` as a whole once all are written,
+    so a failed run leaves ``out_dir`` as it was."""
     t0 = time.perf_counter()
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_scene_out(out_dir)
     meshcat = make_meshcat(meshcat_port) if (replay or meshcat_port is not None) else None
     bars: list[tqdm] = []  # made once the station is built, so bad input prints one line
 
@@ -138,11 +142,33 @@ def run_scene(
     if root.get_time() < scenario.simulation_duration:
         simulator.AdvanceTo(scenario.simulation_duration)
     files: list[Path] = []
-    for cam in station.cameras:
-        files += capture_camera(station, root, cam.name, out)
-    (out / "poses.json").write_text(json.dumps(report.to_json(), indent=2))
-    (out / "scenario.yaml").write_text(dump_scenario(scenario))
-    files += [out / "poses.json", out / "scenario.yaml"]
-    if meshcat is not None and replay:
-        files.append(write_html_replay(meshcat, out / "replay.html"))
+    with staged_dir(out) as work:  # replaces ``out`` only once every file is written
+        for cam in station.cameras:
+            files += capture_camera(station, root, cam.name, work)
+        (work / "poses.json").write_text(json.dumps(report.to_json(), indent=2))
+        (work / "scenario.yaml").write_text(dump_scenario(scenario))
+        files += [work / "poses.json", work / "scenario.yaml"]
+        if meshcat is not None and replay:
+            files.append(write_html_replay(meshcat, work / "replay.html"))
+        files = [out / f.relative_to(work) for f in files]
     return SceneResult(out, report, files, time.perf_counter() - t0, root.get_time())
+
+
+#: Files that mark a folder as a previous scene output, which a new run may replace.
+SCENE_MARKERS = ("poses.json", "scenario.yaml")
+
+
+def is_scene_output(path: Path) -> bool:
+    """Whether ``path`` holds a previous ``pickstation scene`` output."""
+    return all((Path(path) / name).is_file() for name in SCENE_MARKERS)
+
+
+def check_scene_out(out_dir: str | Path, flag: str = "out_dir") -> Path:
+    """Refuse a scene output folder that cannot be written or replaced (before any work):
+    valid are a new path in a writable folder, an empty folder or a previous scene output."""
+    return check_output_dir(
+        out_dir,
+        flag,
+        replaceable=is_scene_output,
+        what=f"a previous scene output (with {' and '.join(SCENE_MARKERS)})",
+    )

@@ -39,6 +39,19 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
     )
 
 
+def meshcat_port(text: str) -> int:
+    """argparse type of ``--meshcat-port``: 0 (any free port) or 1024..65535."""
+    from station.errors import StationError
+    from station.replay import check_meshcat_port
+
+    try:
+        return check_meshcat_port(int(text))
+    except (ValueError, StationError):
+        raise argparse.ArgumentTypeError(
+            f"must be 0 (any free port) or 1024..65535, got {text!r}"
+        ) from None
+
+
 def load_scenario_args(args: argparse.Namespace) -> Scenario:
     """The scenario named by ``--scenario-file``, ``--scenario-name`` and ``--scenario-text``."""
     from station.scenario import load_scenario

@@ -9,11 +9,14 @@ from pathlib import Path
 
 from station.cli.args import add_scenario_args, load_scenario_args
 from station.errors import StationError
+from station.output_paths import check_output_file
 
 TARGETS = ("station", "planning", "data", "trials")
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    if args.json is not None:
+        check_output_file(args.json, "--json")  # before the benchmark runs
     if args.target == "station":
         from station.bench.station import bench_station
 

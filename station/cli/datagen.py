@@ -17,12 +17,14 @@ EXIT_FAILED_TASKS = 1
 def _cmd_datagen(args: argparse.Namespace) -> int:
     from station.datagen import generate_dataset, load_datagen_config
     from station.errors import ScenarioError
+    from station.output_paths import check_output_dir
     from station.runner import BACKENDS, BatchError
 
     if args.backend not in BACKENDS:
         raise BatchError(f"--backend {args.backend!r} is not known; valid: {', '.join(BACKENDS)}")
     if args.workers is not None and args.workers < 1:
         raise BatchError(f"--workers must be >= 1, got {args.workers}")
+    check_output_dir(args.out, "--out")  # before any scene is simulated
     config = load_datagen_config(args.config, args.config_text)
     if args.scenes is not None:
         if args.scenes < 0:

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from station.errors import StationError
+from station.output_paths import check_output_file
 
 EXIT_BAD_INPUT = 2
 
@@ -105,6 +106,9 @@ def cmd_eval_grasps(args: argparse.Namespace) -> int:
         raise StationError(f"grasp file {str(args.grasps)!r} does not exist")
     if args.max_grasps is not None and args.max_grasps < 1:
         raise StationError(f"--max-grasps must be >= 1, got {args.max_grasps}")
+    for flag, path in (("--json", args.json), ("--png", args.png)):
+        if path is not None:
+            check_output_file(path, flag)
     grasps = GraspSet.load_npy(args.grasps, args.frame)
     X_WC = _camera_pose(args.camera_pose) if args.camera_pose is not None else None
 

@@ -29,7 +29,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except (StationError, PerceptionError) as e:
-        sys.stderr.write(f"pickstation: error: {e}\n")
+        sys.stderr.write(f"pickstation: error: {' '.join(str(e).split())}\n")
+        return EXIT_BAD_INPUT
+    except OSError as e:  # a file that could not be written or read (disk full, permissions)
+        where = f": {e.filename}" if e.filename else ""
+        sys.stderr.write(f"pickstation: error: {e.strerror or e}{where}\n")
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         sys.stderr.write("pickstation: interrupted\n")
