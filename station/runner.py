@@ -5,7 +5,10 @@ indices. Backends:
 
   ``local`` (default): a ``concurrent.futures.ProcessPoolExecutor`` (spawned workers, so
       Drake and VTK start clean in each) with ``workers`` processes (default: the CPU
-      count); ``workers=1`` runs the tasks in this process, one after the other.
+      count); ``workers=1`` runs the tasks in this process, one after the other. Each
+      worker is its own one-process pool running one task at a time, so a worker that dies
+      (killed, out of memory, a native crash) fails only the task it was running; a new
+      worker takes its place for the remaining tasks. Workers exit when this process dies.
   ``ray``: Ray tasks (one CPU each, at most ``workers`` at once) on the cluster that
       ``RAY_ADDRESS`` names (default ``workers``: its CPU count), or on a local instance
       started for the batch with ``workers`` CPUs (default: the CPU count) and shut down
@@ -32,6 +35,7 @@ import time
 import traceback
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from tqdm import tqdm
@@ -115,30 +119,66 @@ def _run_inline(fn, config, indices, bar) -> list[TaskResult]:
     return out
 
 
-def _one_blas_thread() -> None:
-    """Worker initializer: one BLAS thread per worker, so N workers use N cores, not N^2
-    threads."""
+def _init_worker(parent_pid: int) -> None:
+    """Worker initializer: one BLAS thread per worker (N workers use N cores, not N^2
+    threads), and exit when the parent process dies (see :mod:`station.worker_exit`)."""
     from threadpoolctl import threadpool_limits
 
+    from station.worker_exit import exit_with_parent
+
     threadpool_limits(limits=1)
+    exit_with_parent(parent_pid)
+
+
+def _worker_died(index: int, e: BaseException) -> TaskResult:
+    result = _failed(index, e)
+    result.error = (
+        "WorkerDied: the worker process running this task died (killed, out of memory, or "
+        "crashed in native code); a new worker took its place for the other tasks"
+    )
+    return result
+
+
+def _new_lane(ctx) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(
+        max_workers=1, mp_context=ctx, initializer=_init_worker, initargs=(os.getpid(),)
+    )
 
 
 def _run_pool(fn, config, indices, workers, bar) -> list[TaskResult]:
+    """Run the tasks on ``workers`` lanes, each a one-process pool running one task at a
+    time: a worker that dies breaks only its own lane, so exactly its task fails; the lane is
+    restarted and the other tasks go on."""
     out = []
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(
-        max_workers=workers, mp_context=ctx, initializer=_one_blas_thread
-    ) as pool:
-        futures = {pool.submit(call_task, fn, config, i): i for i in indices}
-        pending = set(futures)
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+    todo = list(reversed(indices))
+    lanes: list[ProcessPoolExecutor | None] = [None] * workers
+    running: dict[Any, tuple[int, int]] = {}  # future -> (lane, task index)
+    try:
+        while todo or running:
+            busy = {lane for lane, _ in running.values()}
+            for k in range(workers):
+                if todo and k not in busy:
+                    if lanes[k] is None:
+                        lanes[k] = _new_lane(ctx)
+                    i = todo.pop()
+                    running[lanes[k].submit(call_task, fn, config, i)] = (k, i)
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
             for f in done:
+                k, i = running.pop(f)
                 try:
                     out.append(f.result())
-                except BaseException as e:
-                    out.append(_failed(futures[f], e))
+                except BrokenProcessPool as e:
+                    out.append(_worker_died(i, e))
+                    lanes[k].shutdown(wait=True)
+                    lanes[k] = None
+                except BaseException as e:  # e.g. the task could not be pickled
+                    out.append(_failed(i, e))
                 bar.update(1)
+    finally:
+        for lane in lanes:
+            if lane is not None:
+                lane.shutdown(wait=True, cancel_futures=True)
     return out
 
 
