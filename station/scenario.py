@@ -182,6 +182,11 @@ def _pose(name: str, X: Transform | None) -> None:
     """A scenario pose must be fixed (no random distributions) and finite."""
     if X is None:
         return
+    if not X.IsDeterministic():  # GetDeterministicValue would abort the process
+        raise ScenarioError(
+            f"{name} must be a fixed pose (translation [x, y, z] m, rotation !Rpy {{deg: "
+            "[r, p, y]}), not a random distribution"
+        )
     try:
         M = X.GetDeterministicValue().GetAsMatrix4()
     except (RuntimeError, ValueError) as e:
@@ -286,6 +291,19 @@ def validate_scenario(s: Scenario) -> Scenario:
             f"(the gripper uses SAP's implicit PD), got "
             f"{s.plant_config.discrete_contact_approximation!r}"
         )
+    pc = s.plant_config
+    check.positive("plant_config.penetration_allowance", pc.penetration_allowance, "m")
+    check.positive("plant_config.stiction_tolerance", pc.stiction_tolerance, "m/s")
+    check.non_negative("plant_config.sap_near_rigid_threshold", pc.sap_near_rigid_threshold)
+    for field, valid in (
+        ("contact_model", ("point", "hydroelastic", "hydroelastic_with_fallback")),
+        ("contact_surface_representation", ("triangle", "polygon")),
+    ):
+        if getattr(pc, field) not in valid:
+            raise ScenarioError(
+                f"plant_config.{field} must be one of {', '.join(valid)}, got "
+                f"{getattr(pc, field)!r}"
+            )
     check.positive("simulation_duration", s.simulation_duration, "s")
     check.positive("visualization_fps", s.visualization_fps, "1/s")
     for field in ("initial_q", "kp", "kd", "ki"):
