@@ -54,7 +54,13 @@ def load_typed(
         raise ScenarioError(f"{source} is not valid YAML: {_yaml_problem(e)}") from None
     except RuntimeError as e:
         raise ScenarioError(f"{what}: {' '.join(str(e).split())}") from None
-    except (ValueError, TypeError, AssertionError) as e:
+    except (AttributeError, KeyError) as e:  # e.g. a key YAML reads as a bool (on, yes, no)
+        raise ScenarioError(
+            f"{source} has a key that is not a name ({type(e).__name__}: "
+            f"{' '.join(str(e).split())}); quote keys such as on, off, yes, no, which YAML "
+            "reads as booleans"
+        ) from None
+    except (ValueError, TypeError, AssertionError, OverflowError) as e:
         if isinstance(e, ScenarioError):
             raise
         raise ScenarioError(
