@@ -105,6 +105,8 @@ def staged_dir(path: str | Path) -> Iterator[Path]:
     existing folder there is removed as a whole), on error it is removed and ``path`` is
     left as it was (folders created for it are removed again)."""
     path = Path(path).absolute()
+    if path.is_symlink():  # replace the folder it points to, not the link
+        path = path.resolve()
     created = []  # missing ancestors this call creates, deepest first
     p = path.parent
     while not p.exists():

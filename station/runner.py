@@ -145,6 +145,20 @@ def _new_lane(ctx) -> ProcessPoolExecutor:
     )
 
 
+def _submit(lanes: list, k: int, ctx, fn, config, index: int):
+    """Submit task ``index`` to lane ``k``, starting the lane (again, if its worker died
+    while it was idle)."""
+    for _ in range(2):
+        if lanes[k] is None:
+            lanes[k] = _new_lane(ctx)
+        try:
+            return lanes[k].submit(call_task, fn, config, index)
+        except BrokenProcessPool:
+            lanes[k].shutdown(wait=True)
+            lanes[k] = None
+    raise BatchError(f"could not start a worker process for task {index}")
+
+
 def _run_pool(fn, config, indices, workers, bar) -> list[TaskResult]:
     """Run the tasks on ``workers`` lanes, each a one-process pool running one task at a
     time: a worker that dies breaks only its own lane, so exactly its task fails; the lane is
@@ -159,10 +173,8 @@ def _run_pool(fn, config, indices, workers, bar) -> list[TaskResult]:
             busy = {lane for lane, _ in running.values()}
             for k in range(workers):
                 if todo and k not in busy:
-                    if lanes[k] is None:
-                        lanes[k] = _new_lane(ctx)
                     i = todo.pop()
-                    running[lanes[k].submit(call_task, fn, config, i)] = (k, i)
+                    running[_submit(lanes, k, ctx, fn, config, i)] = (k, i)
             done, _ = wait(running, return_when=FIRST_COMPLETED)
             for f in done:
                 k, i = running.pop(f)
