@@ -5,7 +5,14 @@ so any grasp source can drive it. It never imports ``station`` or ``perception``
 """
 
 from planning.cartesian import CartesianResult, CartesianStatus, interpolate_poses, straight_line
-from planning.collision import ArmCollisionChecker, CollisionSetupError, voxelize
+from planning.collision import (
+    ArmCollisionChecker,
+    CollisionSetupError,
+    Contact,
+    convex_from_points,
+    describe_contacts,
+    voxelize,
+)
 from planning.errors import InvalidInputError, PlanningError
 from planning.executor import (
     CommandKind,
@@ -15,6 +22,7 @@ from planning.executor import (
     TrajectoryExecutor,
 )
 from planning.goals import GoalSet, goal_set, nearest_twin
+from planning.grasped import GraspedObject
 from planning.kinematics import (
     UR5E,
     BatchBranchSelection,
@@ -40,7 +48,14 @@ from planning.kinematics import (
     select_nearest_batch,
     solve_ik_numeric,
 )
-from planning.pick_plan import PickConfig, PickPlan, PickStatus, plan_pick, pregrasp_poses
+from planning.pick_plan import (
+    PickConfig,
+    PickPlan,
+    PickStage,
+    PickStatus,
+    plan_pick,
+    pregrasp_poses,
+)
 from planning.rrt import PlanResult, PlanStatus, RRTConfig, path_length, plan_rrt_connect, shortcut
 from planning.timing import (
     DEFAULT_ACC_LIMIT,
@@ -58,8 +73,17 @@ from planning.timing import (
     parameterize,
     torque_ratio,
 )
+from planning.trajectory_check import TrajectoryCheck, check_trajectory, dense_samples
 
 __all__ = [
+    "describe_contacts",
+    "dense_samples",
+    "convex_from_points",
+    "check_trajectory",
+    "TrajectoryCheck",
+    "PickStage",
+    "GraspedObject",
+    "Contact",
     "DEFAULT_ACC_LIMIT",
     "DEFAULT_VEL_LIMIT",
     "UR5E",

@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
+from planning.collision import describe_contacts
 from planning.errors import InvalidInputError
 from planning.kinematics.arm_model import UR5eArm, as_matrix
 
@@ -25,12 +26,22 @@ class CartesianStatus(enum.Enum):
 @dataclasses.dataclass
 class CartesianResult:
     """path: (M,6) joint waypoints along the line (empty unless SUCCESS); poses: (M,4,4)
-    tool poses they reach; failed_at: fraction of the line where it failed (1.0 if not)."""
+    tool poses they reach; failed_at: fraction of the line where it failed (1.0 if not);
+    detail: for a collision, the pairs in contact there (when the checker names them)."""
 
     status: CartesianStatus
     path: NDArray[np.float64]
     poses: NDArray[np.float64]
     failed_at: float = 1.0
+    detail: str = ""
+
+    @property
+    def message(self) -> str:
+        """The status, where on the line, and the colliding pairs if known."""
+        if self.success:
+            return self.status.value
+        text = f"{self.status.value} at {100 * self.failed_at:.0f}% of the line"
+        return f"{text}: {self.detail}" if self.detail else text
 
     @property
     def success(self) -> bool:
@@ -75,7 +86,8 @@ def straight_line(
     poses = interpolate_poses(X_a, X_b, n)
     empty = np.zeros((0, 6))
     if not checker.config_free(q0):
-        return CartesianResult(CartesianStatus.START_IN_COLLISION, empty, poses, 0.0)
+        detail = describe_contacts(checker.contacts(q0)) if hasattr(checker, "contacts") else ""
+        return CartesianResult(CartesianStatus.START_IN_COLLISION, empty, poses, 0.0, detail)
     sol = arm.ik(poses[1:], include_twins=True)
     path = [q0]
     for k in range(n - 1):
@@ -91,5 +103,9 @@ def straight_line(
     free = checker.edges_free(list(zip(P[:-1], P[1:], strict=True)))
     if not np.all(free):
         k = int(np.argmin(free))
-        return CartesianResult(CartesianStatus.IN_COLLISION, empty, poses, (k + 1) / (n - 1))
+        at, detail = (k + 1) / (n - 1), ""
+        if hasattr(checker, "first_collision_on_edge"):
+            s, contacts = checker.first_collision_on_edge(P[k], P[k + 1])
+            at, detail = (k + s) / (n - 1), describe_contacts(contacts)
+        return CartesianResult(CartesianStatus.IN_COLLISION, empty, poses, at, detail)
     return CartesianResult(CartesianStatus.SUCCESS, P, poses)

@@ -4,26 +4,70 @@ A thin, typed layer over Drake's ``SceneGraphCollisionChecker``. Planning works 
 joints; the checker's model may have more positions (the two finger joints), which are held at
 a set opening. Environment geometry comes from the model itself (table, bin: what the cell
 knows) plus two runtime groups: ``perceived`` boxes made from a point cloud, and an
-``attached`` object carried by the gripper during a transport move.
+``attached`` object carried by the gripper (``carrying``: the lift and the transport).
+
+Paddings [m]: a configuration collides when a robot body comes closer than the pair's padding
+to the environment (``padding``) or to a non-adjacent robot body (``self_padding``; the carried
+object counts as a robot body). Distances reported here (``clearance``, ``contacts``) are
+geometric signed distances, the padding not subtracted.
 """
 
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
+import dataclasses
+from collections.abc import Iterator, Sequence
 
 import numpy as np
-from pydrake.geometry import Box, Shape
+from pydrake.common import MemoryFile
+from pydrake.geometry import Box, Convex, InMemoryMesh, Shape
 from pydrake.math import RigidTransform
-from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex
 from pydrake.planning import RobotDiagram, SceneGraphCollisionChecker
+
+from planning.errors import InvalidInputError
 
 PERCEIVED = "perceived"
 ATTACHED = "attached"
 
 
-class CollisionSetupError(ValueError):
+class CollisionSetupError(InvalidInputError):
     """The checker was given inconsistent model data; the message says what is valid."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Contact:
+    """A pair closer than its padding: body names, geometric signed distance [m] (negative:
+    penetration) and the pair's padding [m]."""
+
+    body_a: str
+    body_b: str
+    distance: float
+    padding: float
+    index_a: int = -1
+    index_b: int = -1
+
+    def __str__(self) -> str:
+        return f"{self.body_a} <-> {self.body_b} ({1e3 * self.distance:.1f} mm)"
+
+
+def describe_contacts(contacts: Sequence[Contact], limit: int = 3) -> str:
+    """'a <-> b (d mm), ...' of the closest pairs, for failure messages."""
+    if not contacts:
+        return "no pair closer than its padding"
+    text = ", ".join(str(c) for c in contacts[:limit])
+    return text + (f" and {len(contacts) - limit} more" if len(contacts) > limit else "")
+
+
+def convex_from_points(points: np.ndarray, name: str = "carried") -> Convex:
+    """A Drake ``Convex`` shape: the convex hull of (N,3) points [m] (N >= 4, not coplanar)."""
+    P = np.asarray(points, dtype=float).reshape(-1, 3)
+    if len(P) < 4 or not np.all(np.isfinite(P)):
+        raise CollisionSetupError(f"a convex hull needs >= 4 finite points, got {len(P)}")
+    if np.linalg.matrix_rank(P - P.mean(axis=0), tol=1e-9) < 3:
+        raise CollisionSetupError("the points of a convex hull must not be coplanar")
+    text = "".join(f"v {x:.9g} {y:.9g} {z:.9g}\n" for x, y, z in P)
+    return Convex(InMemoryMesh(mesh_file=MemoryFile(text, ".obj", name)))
 
 
 def voxelize(
@@ -71,7 +115,13 @@ class ArmCollisionChecker:
       finger_position_indices: finger joints held at ``finger_opening`` / 2 each (may be empty).
       finger_opening: gripper opening used for checks [m].
       padding: distance robot-environment pairs must keep [m].
-      edge_step: largest joint-space step between checked states on an edge [rad].
+      self_padding: distance non-adjacent robot bodies (and the carried object and the arm)
+        must keep [m]. Bodies joined by a joint or welded together are never checked.
+      edge_step: largest joint-space step between checked states on an edge [rad, Euclidean
+        norm of the 6 arm joints].
+      carry_body: the robot body a carried object is attached to (a body welded at the TCP,
+        so that its paddings are its own; ``gripper_base`` works, sharing the housing's).
+      touch_bodies: robot bodies a carried object may touch (the fingers holding it).
     """
 
     def __init__(
@@ -82,24 +132,29 @@ class ArmCollisionChecker:
         finger_position_indices: list[int] = (),
         finger_opening: float = 0.085,
         padding: float = 0.01,
+        self_padding: float = 0.005,
         edge_step: float = 0.01,
+        carry_body: str = "gripper_base",
+        touch_bodies: Sequence[str] = (),
     ):
         if len(arm_position_indices) != 6:
             raise CollisionSetupError(
                 f"arm_position_indices needs the 6 arm joints, got {len(arm_position_indices)}"
             )
-        if padding < 0 or edge_step <= 0:
+        if not (padding >= 0 and self_padding >= 0 and edge_step > 0):
             raise CollisionSetupError(
-                f"padding must be >= 0 m and edge_step > 0 rad, got {padding}, {edge_step}"
+                "padding and self_padding must be >= 0 m and edge_step > 0 rad, got "
+                f"{padding}, {self_padding}, {edge_step}"
             )
         self._checker = SceneGraphCollisionChecker(
             model=model,
             robot_model_instances=list(robot_instances),
             edge_step_size=edge_step,
             env_collision_padding=padding,
-            self_collision_padding=0.0,
+            self_collision_padding=self_padding,
         )
         self._padding = float(padding)
+        self._self_padding = float(self_padding)
         self._plant = model.plant()
         self._arm = np.asarray(arm_position_indices, dtype=int)
         self._fingers = np.asarray(finger_position_indices, dtype=int)
@@ -109,15 +164,32 @@ class ArmCollisionChecker:
         upper = self._plant.GetPositionUpperLimits()[self._arm]
         self.lower, self.upper = lower, upper
         self.edge_step = float(edge_step)
+        self._carry_body = self._body(carry_body, "carry_body")
+        self._touch = [self._body(n, "touch_bodies") for n in touch_bodies]
+        self._carrying = False
+        self._unfilter_on_detach: list = []
+
+    def _body(self, name: str, what: str):
+        if not self._plant.HasBodyNamed(name):
+            raise CollisionSetupError(f"{what}: the model has no body named {name!r}")
+        body = self._plant.GetBodyByName(name)
+        if not self._checker.IsPartOfRobot(body):
+            raise CollisionSetupError(f"{what}: {name!r} is not a robot body")
+        return body
 
     @property
     def padding(self) -> float:
         """Current robot-environment padding [m]."""
         return self._padding
 
+    @property
+    def self_padding(self) -> float:
+        """Robot-robot padding [m]."""
+        return self._self_padding
+
     def set_padding(self, padding: float) -> None:
         """Change the robot-environment padding [m] (e.g. less for the final approach)."""
-        if padding < 0:
+        if not padding >= 0:
             raise CollisionSetupError(f"padding must be >= 0 m, got {padding}")
         self._checker.SetPaddingAllRobotEnvironmentPairs(float(padding))
         self._padding = float(padding)
@@ -125,22 +197,41 @@ class ArmCollisionChecker:
     @contextlib.contextmanager
     def padded(self, padding: float) -> Iterator[None]:
         """Check with ``padding`` [m] inside the ``with`` block, then restore the previous."""
-        previous = self._padding
+        previous = self._checker.GetPaddingMatrix().copy()
+        previous_value = self._padding
         self.set_padding(padding)
         try:
             yield
         finally:
-            self.set_padding(previous)
+            self._checker.SetPaddingMatrix(previous)
+            self._padding = previous_value
 
     @property
     def drake_checker(self) -> SceneGraphCollisionChecker:
         """The underlying Drake checker (full plant configurations)."""
         return self._checker
 
+    @property
+    def finger_opening(self) -> float:
+        """The opening [m] the fingers are held at for checks (0 without finger joints)."""
+        return float(2 * self._q_template[self._fingers[0]]) if len(self._fingers) else 0.0
+
     def set_finger_opening(self, width: float) -> None:
         """Hold the fingers at ``width`` [m] (each finger at half) for later checks."""
+        if not (np.isfinite(width) and width >= 0):
+            raise CollisionSetupError(f"finger opening must be a finite width >= 0 m, got {width}")
         if len(self._fingers):
             self._q_template[self._fingers] = 0.5 * float(width)
+
+    @contextlib.contextmanager
+    def fingers_at(self, width: float) -> Iterator[None]:
+        """Hold the fingers at ``width`` [m] inside the ``with`` block, then restore."""
+        previous = self.finger_opening
+        self.set_finger_opening(width)
+        try:
+            yield
+        finally:
+            self.set_finger_opening(previous)
 
     def full_q(self, q: np.ndarray) -> np.ndarray:
         """The plant configuration for arm joints ``q`` (6,)."""
@@ -165,7 +256,8 @@ class ArmCollisionChecker:
         return free & inside
 
     def edge_free(self, qa: np.ndarray, qb: np.ndarray) -> bool:
-        """True if the straight joint-space segment qa -> qb is free at ``edge_step``."""
+        """True if the straight joint-space segment qa -> qb is free at ``edge_step``
+        (both ends and interpolated states at most ``edge_step`` apart)."""
         return bool(self._checker.CheckEdgeCollisionFree(self.full_q(qa), self.full_q(qb)))
 
     def edges_free(self, pairs: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
@@ -173,11 +265,43 @@ class ArmCollisionChecker:
         edges = [(self.full_q(a), self.full_q(b)) for a, b in pairs]
         return np.asarray(self._checker.CheckEdgesCollisionFree(edges), dtype=bool)
 
+    def _pairs(self, q: np.ndarray, influence: float) -> list[Contact]:
+        """Every unfiltered pair within ``influence`` [m] of q (6,), geometric distances."""
+        c = self._checker.CalcRobotClearance(self.full_q(q), float(influence))
+        pad = self._checker.GetPaddingMatrix()
+        out = []
+        for a, b, d in zip(c.robot_indices(), c.other_indices(), c.distances(), strict=True):
+            p = float(pad[int(a), int(b)])
+            name_a, name_b = self._plant.get_body(a).name(), self._plant.get_body(b).name()
+            # Drake's distances have the pair's padding subtracted: add it back.
+            out.append(Contact(name_a, name_b, float(d) + p, p, int(a), int(b)))
+        return sorted(out, key=lambda k: k.distance - k.padding)
+
     def clearance(self, q: np.ndarray) -> float:
-        """Smallest signed distance [m] from the robot to anything (padding not subtracted)."""
-        c = self._checker.CalcRobotClearance(self.full_q(q), 1.0)
-        d = c.distances()
-        return float(d.min()) if len(d) else float("inf")
+        """Smallest geometric signed distance [m] from the robot (and a carried object) to
+        anything it is checked against, padding not subtracted (inf if nothing within 1 m)."""
+        pairs = self._pairs(q, 1.0 + self._checker.GetLargestPadding())
+        return min((p.distance for p in pairs), default=float("inf"))
+
+    def contacts(self, q: np.ndarray) -> list[Contact]:
+        """The pairs that make ``q`` (6,) collide: closer than their padding, most violated
+        first (empty when q is collision-free)."""
+        margin = max(self._checker.GetLargestPadding(), 0.0) + 0.01
+        return [p for p in self._pairs(q, margin) if p.distance < p.padding]
+
+    def first_collision_on_edge(
+        self, qa: np.ndarray, qb: np.ndarray
+    ) -> tuple[float, list[Contact]]:
+        """Where the edge qa -> qb first collides, as a fraction of it, and the pairs there;
+        (1.0, []) when the edge is free (states at most ``edge_step`` apart)."""
+        qa, qb = np.asarray(qa, dtype=float), np.asarray(qb, dtype=float)
+        n = max(2, int(np.ceil(np.linalg.norm(qb - qa) / self.edge_step)) + 1)
+        s = np.linspace(0.0, 1.0, n)
+        Q = qa + s[:, None] * (qb - qa)
+        bad = np.flatnonzero(~self.configs_free(Q))
+        if len(bad) == 0:
+            return 1.0, []
+        return float(s[bad[0]]), self.contacts(Q[bad[0]])
 
     # Environment from perception.
     def set_perceived_boxes(self, centres: np.ndarray, sizes: np.ndarray) -> int:
@@ -214,12 +338,73 @@ class ArmCollisionChecker:
         self._checker.RemoveAllAddedCollisionShapes(PERCEIVED)
 
     # A grasped object.
-    def attach(self, shape: Shape, X_BO: RigidTransform, body_name: str = "gripper_base") -> None:
-        """Carry ``shape`` rigidly on the gripper body (pose X_BO in that body's frame)."""
+    @property
+    def carry_body(self) -> str:
+        """Name of the body a carried object is attached to."""
+        return self._carry_body.name()
+
+    def attach(self, shape: Shape, X_CO: RigidTransform) -> None:
+        """Carry ``shape`` rigidly on ``carry_body`` (pose X_CO in that body's frame); the
+        touch bodies (fingers) may touch it. It replaces an attached shape."""
         self._checker.RemoveAllAddedCollisionShapes(ATTACHED)
-        body = self._plant.GetBodyByName(body_name)
-        if not self._checker.AddCollisionShapeToBody(ATTACHED, body, shape, X_BO):
-            raise CollisionSetupError(f"could not attach a shape to {body_name!r}")
+        if not self._checker.AddCollisionShapeToBody(ATTACHED, self._carry_body, shape, X_CO):
+            raise CollisionSetupError(f"could not attach a shape to {self.carry_body!r}")
+        for body in self._touch:
+            if not self._checker.IsCollisionFilteredBetween(self._carry_body, body):
+                self._checker.SetCollisionFilteredBetween(self._carry_body, body, True)
+                self._unfilter_on_detach.append(body)
 
     def detach(self) -> None:
+        """Remove the carried shape (and the touch filters ``attach`` added)."""
         self._checker.RemoveAllAddedCollisionShapes(ATTACHED)
+        for body in self._unfilter_on_detach:
+            self._checker.SetCollisionFilteredBetween(self._carry_body, body, False)
+        self._unfilter_on_detach = []
+
+    @contextlib.contextmanager
+    def carrying(
+        self,
+        shape: Shape,
+        X_CO: RigidTransform,
+        finger_opening: float,
+        q_grasp: np.ndarray | None = None,
+        allowance: float = 0.001,
+    ) -> Iterator[list[Contact]]:
+        """Check with ``shape`` attached (pose X_CO on ``carry_body``) and the fingers at
+        ``finger_opening`` [m] inside the ``with`` block; restore paddings, fingers and the
+        attachment afterwards.
+
+        With ``q_grasp`` (6,), pairs of the carried object that are closer than their padding
+        there (its support, a neighbour leaning on it, both at the grasp by definition) get
+        the padding ``distance at q_grasp - allowance`` [m]: moves from the grasp may keep or
+        end such a contact but not push ``allowance`` deeper into it. Yields those contacts.
+        """
+        if not allowance >= 0:
+            raise CollisionSetupError(f"allowance must be >= 0 m, got {allowance}")
+        if self._carrying:
+            raise CollisionSetupError("already carrying an object; leave that block first")
+        pads = self._checker.GetPaddingMatrix().copy()
+        opening = self.finger_opening
+        self._carrying = True
+        try:
+            self.set_finger_opening(finger_opening)
+            self.attach(shape, X_CO)
+            relaxed: list[Contact] = []
+            if q_grasp is not None:
+                carried = int(self._carry_body.index())
+                for c in self.contacts(np.asarray(q_grasp, dtype=float)):
+                    if carried not in (c.index_a, c.index_b):
+                        continue
+                    other = c.index_b if c.index_a == carried else c.index_a
+                    self._checker.SetPaddingBetween(
+                        self._carry_body.index(),
+                        BodyIndex(other),
+                        min(c.padding, c.distance - allowance),
+                    )
+                    relaxed.append(c)
+            yield relaxed
+        finally:
+            self.detach()
+            self._checker.SetPaddingMatrix(pads)
+            self.set_finger_opening(opening)
+            self._carrying = False

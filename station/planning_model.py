@@ -12,7 +12,7 @@ import dataclasses
 
 import numpy as np
 from pydrake.math import RigidTransform
-from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia
 from pydrake.planning import RobotDiagram, RobotDiagramBuilder
 
 from perception.grasps.gripper import GripperSpec
@@ -26,12 +26,18 @@ from station.scenario import Scenario
 from station.station_builder import add_cell
 
 
+CARRIED_BODY = "carried_object"
+FINGER_BODIES = ("left_finger", "right_finger")
+
+
 @dataclasses.dataclass
 class PlanningModel:
     """A RobotDiagram of the cell and the handles a planner needs.
 
     arm_position_indices: where the 6 arm joints sit in the plant's q; finger_position_indices:
-    the 2 finger joints (each at half the opening).
+    the 2 finger joints (each at half the opening). The gripper instance has a massless body
+    ``CARRIED_BODY`` welded at the TCP frame (no geometry): the checker attaches a grasped
+    object there, in TCP coordinates, with paddings of its own.
     """
 
     diagram: RobotDiagram
@@ -43,9 +49,10 @@ class PlanningModel:
     X_WB: np.ndarray
 
     def collision_checker(
-        self, padding: float = 0.01, edge_step: float = 0.01
+        self, padding: float = 0.01, edge_step: float = 0.01, self_padding: float = 0.005
     ) -> ArmCollisionChecker:
-        """A checker of the arm and gripper against the cell, fingers fully open."""
+        """A checker of the arm and gripper against the cell, fingers fully open; paddings
+        [m] to the environment and between robot bodies (see ``ArmCollisionChecker``)."""
         return ArmCollisionChecker(
             self.diagram,
             [self.arm, self.gripper],
@@ -53,7 +60,10 @@ class PlanningModel:
             self.finger_position_indices,
             finger_opening=self.gripper_spec.max_opening,
             padding=padding,
+            self_padding=self_padding,
             edge_step=edge_step,
+            carry_body=CARRIED_BODY,
+            touch_bodies=FINGER_BODIES,
         )
 
     def ur5e_arm(self) -> UR5eArm:
@@ -70,6 +80,8 @@ def make_planning_model(
     plant = builder.plant()
     parser = make_parser(plant, builder.scene_graph())
     arm, gripper, spec = add_cell(plant, parser, scenario)
+    carried = plant.AddRigidBody(CARRIED_BODY, gripper, SpatialInertia.Zero())
+    plant.WeldFrames(plant.GetFrameByName("tcp", gripper), carried.body_frame())
     for geometry, X_WO in known_objects or []:
         instance = plant.AddModelInstance(geometry.name)
         body = add_object_to_plant(plant, geometry, instance)

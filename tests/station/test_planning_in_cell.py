@@ -140,8 +140,9 @@ def test_perceived_points_block_and_exclusion_unblocks(cell):
 def test_attached_object_collides_with_the_table(cell):
     _, _, checker, arm = cell
     q = free_top_down_config(arm, checker, [0.5, 0.0, 0.08])
-    # A 20 cm tall box hanging from the gripper reaches through the table.
-    checker.attach(Box(0.04, 0.04, 0.2), RigidTransform([0, 0, 0.25]))
+    # A 20 cm tall box held at the TCP (its x: the approach, down) reaches through the table.
+    assert checker.carry_body == "carried_object"
+    checker.attach(Box(0.2, 0.04, 0.04), RigidTransform([0.1, 0, 0]))
     assert not checker.config_free(q)
     checker.detach()
     assert checker.config_free(q)
