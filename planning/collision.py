@@ -392,10 +392,14 @@ class ArmCollisionChecker:
             relaxed: list[Contact] = []
             if q_grasp is not None:
                 carried = int(self._carry_body.index())
+                closest: dict[int, Contact] = {}  # per body: its closest geometry pair
                 for c in self.contacts(np.asarray(q_grasp, dtype=float)):
                     if carried not in (c.index_a, c.index_b):
                         continue
                     other = c.index_b if c.index_a == carried else c.index_a
+                    if other not in closest or c.distance < closest[other].distance:
+                        closest[other] = c
+                for other, c in closest.items():
                     self._checker.SetPaddingBetween(
                         self._carry_body.index(),
                         BodyIndex(other),

@@ -171,12 +171,12 @@ def timed_and_checked(
 
 def _carried(checker, grasped: GraspedObject, X_WG: NDArray, q_grasp, config: PickConfig):
     """The context that checks with ``grasped`` attached at the grasp X_WG, the fingers at
-    its width; a null context without an object."""
+    its width along the closing axis (at most ``approach_opening``: they close from there)."""
     points_G = grasped.in_grasp_frame(X_WG)
     return checker.carrying(
         convex_from_points(points_G, "grasped"),
         RigidTransform(),
-        grasped.width(X_WG),
+        min(grasped.width(X_WG), config.approach_opening),
         q_grasp=q_grasp,
         allowance=config.carry_allowance,
     )
