@@ -1,8 +1,21 @@
 """``pickstation bench planning``: IK, motion planning and TOPP-RA figures on a fixed, seeded
-suite of table-top queries in the default cell with settled clutter as obstacles.
+suite of queries in the default cell with settled clutter as obstacles.
 
-Each query goes from home or a random collision-free start to a pre-grasp 10 cm above an
-object, the goal given as several tool poses (different yaws about the vertical approach).
+Query families (``Query.family``); every goal is several tool poses (yaws about a vertical,
+top-down approach), the planner may reach any of their IK branches:
+
+- ``table``: from home or a random collision-free start to a pre-grasp 10 cm above an object
+  (mostly one straight joint-space edge);
+- ``bin_to_table``: from the TCP low inside the bin (between its 12 cm walls) to a pre-grasp
+  3 cm above an object on the table;
+- ``deep_bin``: from home or a pre-grasp above an object to the TCP 5-8 cm above the bin's
+  floor;
+- ``over_clutter``: from 3 cm above one object to 3 cm above the object farthest from it,
+  the clutter in between.
+
+Both planners use one ``ArmCollisionChecker`` per scene: ours through its Python methods
+(one Drake call per edge or batch), OMPL through a motion validator that makes one Drake
+``CheckEdgeCollisionFree`` call per motion on a preallocated plant configuration.
 """
 
 from __future__ import annotations
@@ -23,6 +36,11 @@ from station.planning_model import PlanningModel, make_planning_model
 from station.scenario import Scenario, load_scenario
 
 PREGRASP_HEIGHT = 0.10  # m above the object's top
+LOW_PREGRASP_HEIGHT = 0.03  # m above the object's top, bin and over-the-clutter queries
+FAMILIES = ("table", "bin_to_table", "deep_bin", "over_clutter")
+BIN_CENTRE = np.array([0.05, -0.52])  # xy of the bin in W (models/scenarios) [m]
+BIN_FLOOR_Z = 0.01  # top of the bin's floor [m]
+BIN_FREE_HALF = 0.07  # |x|, |y| of the TCP from the bin's centre: the open gripper fits [m]
 
 
 @dataclasses.dataclass
@@ -31,6 +49,7 @@ class Query:
     X_WT: np.ndarray  # (K,4,4) candidate tool poses
     target: str
     goals: GoalSet | None = None  # the joint goals, computed once (see _goals)
+    family: str = "table"
 
 
 @dataclasses.dataclass
@@ -48,18 +67,107 @@ def _settled(scenario: Scenario) -> list:
     return [(o.geometry, report.poses[o.name]) for o in station.objects]
 
 
-def _pregrasp_poses(geometry, X_WO, yaws: np.ndarray) -> np.ndarray:
-    box = geometry.aabb()
-    corners = np.array([[x, y, z] for x in box[:, 0] for y in box[:, 1] for z in box[:, 2]])
-    pts = (X_WO.GetAsMatrix4() @ np.c_[corners, np.ones(8)].T).T[:, :3]
-    centre = pts.mean(axis=0)
-    top = pts[:, 2].max()
+def _top_down(p_W: np.ndarray, yaws: np.ndarray) -> np.ndarray:
+    """(K,4,4) TCP poses at p_W approaching straight down, closing axis at each yaw."""
     out = np.repeat(np.eye(4)[None], len(yaws), axis=0)
     for k, yaw in enumerate(yaws):
         x = np.array([0.0, 0.0, -1.0])  # approach straight down
         y = np.array([np.cos(yaw), np.sin(yaw), 0.0])  # closing axis
         out[k, :3, :3] = np.c_[x, y, np.cross(x, y)]
-        out[k, :3, 3] = [centre[0], centre[1], top + PREGRASP_HEIGHT]
+        out[k, :3, 3] = p_W
+    return out
+
+
+def _above(geometry, X_WO) -> np.ndarray:
+    """The xy centre and top z of an object's bounding box corners in W (3,)."""
+    box = geometry.aabb()
+    corners = np.array([[x, y, z] for x in box[:, 0] for y in box[:, 1] for z in box[:, 2]])
+    pts = (X_WO.GetAsMatrix4() @ np.c_[corners, np.ones(8)].T).T[:, :3]
+    centre = pts.mean(axis=0)
+    return np.array([centre[0], centre[1], pts[:, 2].max()])
+
+
+def _pregrasp_poses(geometry, X_WO, yaws: np.ndarray, height: float = PREGRASP_HEIGHT):
+    return _top_down(_above(geometry, X_WO) + [0.0, 0.0, height], yaws)
+
+
+def _free_config(arm, checker, X_WT: np.ndarray, q_ref: np.ndarray) -> np.ndarray | None:
+    """The collision-free IK branch of any pose in X_WT (K,4,4) nearest q_ref, or None."""
+    goals = goal_set(arm, X_WT, q_ref, checker)
+    if len(goals) == 0:
+        return None
+    return goals.q[int(np.argmin(np.linalg.norm(goals.q - q_ref, axis=1)))]
+
+
+def _bin_poses(rng: np.random.Generator, candidates: int) -> np.ndarray:
+    """Top-down TCP poses low in the bin: a random xy inside it, 5-8 cm above its floor."""
+    xy = BIN_CENTRE + rng.uniform(-BIN_FREE_HALF, BIN_FREE_HALF, 2)
+    z = BIN_FLOOR_Z + rng.uniform(0.05, 0.08)
+    yaws = rng.uniform(0, np.pi) + np.arange(candidates) * np.pi / candidates
+    return _top_down(np.r_[xy, z], yaws)
+
+
+def _blocked_pairs(tops: np.ndarray, corridor: float = 0.06) -> list[tuple[int, int]]:
+    """Ordered object pairs (a, b) with a third object within ``corridor`` [m] of the middle
+    of the segment between them (in xy) whose top is higher than theirs plus 1 cm: a low
+    move from above a to above b must go over it. All pairs when there is none."""
+    out, n = [], len(tops)
+    for a in range(n):
+        for b in range(n):
+            if a == b:
+                continue
+            d = tops[b, :2] - tops[a, :2]
+            t = np.clip((tops[:, :2] - tops[a, :2]) @ d / max(d @ d, 1e-12), 0.0, 1.0)
+            off = np.linalg.norm(tops[:, :2] - (tops[a, :2] + t[:, None] * d), axis=1)
+            between = (off < corridor) & (t > 0.2) & (t < 0.8)
+            between[[a, b]] = False
+            if np.any(tops[between, 2] > max(tops[a, 2], tops[b, 2]) + 0.01):
+                out.append((a, b))
+    return out or [(a, b) for a in range(n) for b in range(n) if a != b]
+
+
+def _hard_queries(
+    arm, checker, objects: list, home: np.ndarray, rng: np.random.Generator, n: int,
+    candidates: int,
+) -> list[Query]:  # fmt: skip
+    """``n`` queries of each of the bin_to_table, deep_bin and over_clutter families."""
+    out: list[Query] = []
+
+    def yaws() -> np.ndarray:
+        return rng.uniform(0, np.pi) + np.arange(candidates) * np.pi / candidates
+
+    def bin_start() -> np.ndarray:
+        while True:
+            q = _free_config(arm, checker, _bin_poses(rng, candidates), home)
+            if q is not None:
+                return q
+
+    tops = np.array([_above(g, X) for g, X in objects])
+    for i in range(n):
+        g, X_WO = objects[i % len(objects)]
+        out.append(
+            Query(bin_start(), _pregrasp_poses(g, X_WO, yaws(), LOW_PREGRASP_HEIGHT),
+                  g.name, family="bin_to_table")
+        )  # fmt: skip
+    for i in range(n):
+        q0 = home
+        if i % 2:
+            g, X_WO = objects[i % len(objects)]
+            q0 = _free_config(arm, checker, _pregrasp_poses(g, X_WO, yaws()), home)
+            q0 = home if q0 is None else q0
+        out.append(Query(q0, _bin_poses(rng, candidates), "bin", family="deep_bin"))
+    pairs = _blocked_pairs(tops)
+    made = tries = 0
+    while made < n and tries < 20 * n:
+        tries += 1
+        a, b = pairs[int(rng.integers(len(pairs)))]
+        lift = [0.0, 0.0, LOW_PREGRASP_HEIGHT]
+        q0 = _free_config(arm, checker, _top_down(tops[a] + lift, yaws()), home)
+        if q0 is None:
+            continue
+        X_goal = _top_down(tops[b] + lift, yaws())
+        out.append(Query(q0, X_goal, objects[b][0].name, family="over_clutter"))
+        made += 1
     return out
 
 
@@ -70,7 +178,9 @@ def build_suite(
     candidates: int = 4,
     log: Callable[[str], None] = print,
 ) -> list[SuiteScene]:
-    """The fixed query suite: ``n_scenes`` settled clutter scenes (seeds seed..seed+n-1)."""
+    """The fixed query suite: ``n_scenes`` settled clutter scenes (seeds seed..seed+n-1), each
+    with ``queries_per_scene`` table queries and max(2, queries_per_scene // 4) of each of
+    the other families."""
     suite = []
     for k in range(n_scenes):
         scenario = load_scenario(scenario_text=f"{{random_seed: {seed + k}}}")
@@ -93,6 +203,9 @@ def build_suite(
                         break
             yaws = rng.uniform(0, np.pi) + np.arange(candidates) * np.pi / candidates
             queries.append(Query(q0, _pregrasp_poses(geometry, X_WO, yaws), geometry.name))
+        hard_rng = np.random.default_rng([seed, k, 1])
+        n_hard = max(2, queries_per_scene // 4)
+        queries += _hard_queries(arm, checker, objects, home, hard_rng, n_hard, candidates)
         suite.append(SuiteScene(scenario, model, checker, arm, queries))
     return suite
 
@@ -136,43 +249,129 @@ def _goals(scene: SuiteScene, q: Query) -> GoalSet:
     return q.goals
 
 
+@dataclasses.dataclass
+class _Record:
+    family: str
+    success: bool
+    ms: float = float("nan")
+    length: float = float("nan")
+    direct: bool = False
+    edges: int = 0
+
+
+def _figures(records: list[_Record], queries: int) -> dict:
+    """Success rate, time median / p95 [ms], median path length [rad], share of successes
+    that are one straight edge, median edge checks, over ``records`` (feasible queries)."""
+    ok = [r for r in records if r.success]
+    med, p95 = _stats([r.ms for r in ok])
+    return {
+        "queries": queries,
+        "feasible": len(records),
+        "success_rate": len(ok) / max(len(records), 1),
+        "median_ms": med,
+        "p95_ms": p95,
+        "path_length_rad": float(np.median([r.length for r in ok])) if ok else float("nan"),
+        # Share of successes that are one straight edge (no tree, or simplified to one).
+        "direct_share": sum(r.direct for r in ok) / max(len(ok), 1),
+        "edge_checks_median": float(np.median([r.edges for r in ok])) if ok else float("nan"),
+    }
+
+
+def _by_family(records: list[_Record], counts: dict[str, int]) -> dict:
+    """Overall figures and, under ``families``, the same per query family."""
+    out = _figures(records, sum(counts.values()))
+    out["families"] = {
+        f: _figures([r for r in records if r.family == f], counts[f]) for f in counts
+    }
+    return out
+
+
+def _family_counts(suite: list[SuiteScene]) -> dict[str, int]:
+    return {f: sum(q.family == f for s in suite for q in s.queries) for f in FAMILIES}
+
+
+class _CountingSpace:
+    """The checker as the planner's ConfigurationSpace, counting edge checks."""
+
+    def __init__(self, checker: ArmCollisionChecker):
+        self.checker, self.lower, self.upper, self.edges = checker, checker.lower, checker.upper, 0
+
+    def config_free(self, q: np.ndarray) -> bool:
+        return self.checker.config_free(q)
+
+    def configs_free(self, Q: np.ndarray) -> np.ndarray:
+        return self.checker.configs_free(Q)
+
+    def edge_free(self, qa: np.ndarray, qb: np.ndarray) -> bool:
+        self.edges += 1
+        return self.checker.edge_free(qa, qb)
+
+
+def straight_edge_share(suite: list[SuiteScene]) -> dict[str, float]:
+    """Per family: share of feasible queries where the straight joint-space edge from the
+    start to at least one goal (any IK branch of any candidate) is collision-free."""
+    hits: dict[str, list[bool]] = {f: [] for f in FAMILIES}
+    for scene in suite:
+        for q in scene.queries:
+            goals = _goals(scene, q)
+            if len(goals):
+                free = scene.checker.edges_free([(q.q_start, g) for g in goals.q])
+                hits[q.family].append(bool(np.any(free)))
+    return {f: float(np.mean(h)) if h else float("nan") for f, h in hits.items()}
+
+
 def bench_plan(suite: list[SuiteScene], config: RRTConfig, seed: int = 0) -> tuple[dict, list]:
     """Our RRT-Connect over the suite. Returns the figures and the successful paths."""
-    times, lengths, paths = [], [], []
-    feasible = succeeded = direct = 0
+    records, paths = [], []
     for s, scene in enumerate(suite):
+        space = _CountingSpace(scene.checker)
         for i, q in enumerate(scene.queries):
             goals = _goals(scene, q)
             if len(goals) == 0:
                 continue
-            feasible += 1
+            space.edges = 0
             t0 = time.perf_counter()
-            r = plan_rrt_connect(
-                scene.checker, q.q_start, goals.q, config, seed=seed + 1000 * s + i
-            )
+            r = plan_rrt_connect(space, q.q_start, goals.q, config, seed=seed + 1000 * s + i)
             dt = time.perf_counter() - t0
+            rec = _Record(q.family, r.success, edges=space.edges)
             if r.success:
-                succeeded += 1
-                direct += r.iterations == 0
-                times.append(1e3 * dt)
-                lengths.append(r.length)
+                rec.ms, rec.length, rec.direct = 1e3 * dt, r.length, r.iterations == 0
                 paths.append(r.path)
-    med, p95 = _stats(times)
-    return {
-        "queries": sum(len(s.queries) for s in suite),
-        "feasible": feasible,
-        "success_rate": succeeded / max(feasible, 1),
-        "median_ms": med,
-        "p95_ms": p95,
-        "path_length_rad": float(np.median(lengths)) if lengths else float("nan"),
-        # Share of successes needing no tree: a straight edge to one of the nearest goals.
-        "direct_share": direct / max(succeeded, 1),
-    }, paths
+            records.append(rec)
+    return _by_family(records, _family_counts(suite)), paths
+
+
+def _ompl_checks(ob, cc: ArmCollisionChecker, arm_idx: np.ndarray):
+    """(state validity function, motion validator class) on ``cc``'s Drake checker."""
+    dc = cc.drake_checker
+    q_state = cc.full_q(cc.lower)
+
+    def state_free(state) -> bool:
+        q_state[arm_idx] = [state[j] for j in range(6)]
+        return dc.CheckConfigCollisionFree(q_state)
+
+    class DrakeEdges(ob.MotionValidator):
+        """One Drake edge check per motion (states inside the bounds by construction)."""
+
+        def __init__(self, si):
+            super().__init__(si)
+            self.qa, self.qb, self.edges = cc.full_q(cc.lower), cc.full_q(cc.lower), 0
+
+        def checkMotion(self, s1, s2, *args):
+            self.edges += 1
+            self.qa[arm_idx] = [s1[j] for j in range(6)]
+            self.qb[arm_idx] = [s2[j] for j in range(6)]
+            return dc.CheckEdgeCollisionFree(self.qa, self.qb)
+
+    return state_free, DrakeEdges
 
 
 def bench_ompl(suite: list[SuiteScene], time_budget: float) -> dict:
-    """OMPL's RRTConnect + path simplification with our collision checker (states and edges
-    through the same Drake checks), on the same goal sets."""
+    """OMPL's RRTConnect + its full path simplification on the same goal sets and the same
+    Drake checker: a motion validator making one ``CheckEdgeCollisionFree`` call per motion
+    (Drake interpolates and checks at the checker's edge step in C++), a state validity
+    checker one ``CheckConfigCollisionFree`` per state, both on preallocated plant
+    configurations (no Python per interpolated state)."""
     try:
         from ompl import base as ob
         from ompl import geometric as og
@@ -180,10 +379,10 @@ def bench_ompl(suite: list[SuiteScene], time_budget: float) -> dict:
     except ImportError:
         return {"ompl_available": False}
     ou.setLogLevel(ou.LOG_ERROR)
-    times, solve_times, lengths = [], [], []
-    feasible = succeeded = 0
+    records, solve_ms = [], []
     for scene in suite:
         cc = scene.checker
+        arm_idx = np.asarray(scene.model.arm_position_indices)
         space = ob.RealVectorStateSpace(6)
         bounds = ob.RealVectorBounds(6)
         for j in range(6):
@@ -194,22 +393,15 @@ def bench_ompl(suite: list[SuiteScene], time_budget: float) -> dict:
         def to_np(state) -> np.ndarray:
             return np.array([state[j] for j in range(6)])
 
-        class Motion(ob.MotionValidator):
-            def __init__(self, si, checker: ArmCollisionChecker):
-                super().__init__(si)
-                self.checker = checker
-
-            def checkMotion(self, s1, s2, *args):
-                return self.checker.edge_free(to_np(s1), to_np(s2))
+        state_free, motion_validator = _ompl_checks(ob, cc, arm_idx)
 
         for q in scene.queries:
             goals = _goals(scene, q)
             if len(goals) == 0:
                 continue
-            feasible += 1
             si = ob.SpaceInformation(space)
-            si.setStateValidityChecker(lambda s, c=cc: c.config_free(to_np(s)))
-            mv = Motion(si, cc)
+            si.setStateValidityChecker(state_free)
+            mv = motion_validator(si)
             si.setMotionValidator(mv)
             si.setup()
             ss = og.SimpleSetup(si)
@@ -227,25 +419,25 @@ def bench_ompl(suite: list[SuiteScene], time_budget: float) -> dict:
             ss.setPlanner(og.RRTConnect(si))
             t0 = time.perf_counter()
             solved = ss.solve(time_budget)
+            rec = _Record(q.family, False)
             if solved and ss.haveExactSolutionPath():
-                solve_times.append(1e3 * (time.perf_counter() - t0))
+                solve_ms.append(1e3 * (time.perf_counter() - t0))
                 ss.simplifySolution()  # OMPL's full simplification (shortcut + smooth)
                 dt = time.perf_counter() - t0
                 path = ss.getSolutionPath()
                 P = np.array([to_np(path.getState(k)) for k in range(path.getStateCount())])
-                succeeded += 1
-                times.append(1e3 * dt)
-                lengths.append(float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()))
-    med, p95 = _stats(times)
-    return {
-        "ompl_available": True,
-        "ompl_feasible": feasible,
-        "ompl_success_rate": succeeded / max(feasible, 1),
-        "ompl_median_ms": med,
-        "ompl_p95_ms": p95,
-        "ompl_solve_median_ms": float(np.median(solve_times)) if solve_times else float("nan"),
-        "ompl_path_length_rad": float(np.median(lengths)) if lengths else float("nan"),
-    }
+                rec = _Record(
+                    q.family,
+                    True,
+                    1e3 * dt,
+                    float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()),
+                    len(P) == 2,
+                )
+            rec.edges = mv.edges
+            records.append(rec)
+    out = {"ompl_available": True, **_by_family(records, _family_counts(suite))}
+    out["solve_median_ms"] = float(np.median(solve_ms)) if solve_ms else float("nan")
+    return out
 
 
 def bench_toppra(paths: list[np.ndarray], vel: float = np.pi, acc: float = 5.0) -> dict:
@@ -293,11 +485,12 @@ def bench_planning(
     log("ik: closed form vs Drake numeric ...")
     out["ik"] = bench_ik(suite)
     config = RRTConfig(time_budget=1.0)
+    out["suite"]["straight_edge_free_share"] = straight_edge_share(suite)
     log("plan: RRT-Connect + shortcutting ...")
     out["plan"], paths = bench_plan(suite, config, seed)
     if with_ompl:
         log("plan: OMPL RRTConnect + simplification ...")
-        out["plan"].update(bench_ompl(suite, config.time_budget))
+        out["plan"]["ompl"] = bench_ompl(suite, config.time_budget)
     log("toppra: the planned paths, ours vs Drake's Toppra ...")
     out["toppra"] = bench_toppra(paths)
     return out
