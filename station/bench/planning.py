@@ -6,12 +6,13 @@ top-down approach), the planner may reach any of their IK branches:
 
 - ``table``: from home or a random collision-free start to a pre-grasp 10 cm above an object
   (mostly one straight joint-space edge);
-- ``bin_to_table``: from the TCP low inside the bin (between its 12 cm walls) to a pre-grasp
+- ``bin_to_table``: from the TCP 3.5-5 cm above the bin's floor (its walls are 12 cm) to a pre-grasp
   3 cm above an object on the table;
-- ``deep_bin``: from home or a pre-grasp above an object to the TCP 5-8 cm above the bin's
-  floor;
-- ``over_clutter``: from 3 cm above one object to 3 cm above the object farthest from it,
-  the clutter in between.
+- ``deep_bin``: from 3 cm above an object to the TCP 3.5-5 cm above the bin's floor;
+- ``over_clutter``: from the TCP 5 cm above the table beside the clutter to the same on the
+  opposite side, on a line from the arm's base through the clutter's centre.
+
+bin_to_table and deep_bin are drawn until no straight joint-space edge reaches any goal.
 
 Both planners use one ``ArmCollisionChecker`` per scene: ours through its Python methods
 (one Drake call per edge or batch), OMPL through a motion validator that makes one Drake
@@ -41,6 +42,10 @@ FAMILIES = ("table", "bin_to_table", "deep_bin", "over_clutter")
 BIN_CENTRE = np.array([0.05, -0.52])  # xy of the bin in W (models/scenarios) [m]
 BIN_FLOOR_Z = 0.01  # top of the bin's floor [m]
 BIN_FREE_HALF = 0.07  # |x|, |y| of the TCP from the bin's centre: the open gripper fits [m]
+BIN_TCP_HEIGHT = (0.035, 0.05)  # TCP above the bin's floor [m] (walls: 12 cm)
+LOW_TCP_Z = 0.05  # over-the-clutter start and goal height of the TCP above the table [m]
+HARD_TRIES = 12  # draws per query of the bin_to_table, deep_bin and over_clutter families
+CLUTTER_SIDE_OFFSET = 0.08  # how far beyond the outermost object they are [m]
 
 
 @dataclasses.dataclass
@@ -100,38 +105,26 @@ def _free_config(arm, checker, X_WT: np.ndarray, q_ref: np.ndarray) -> np.ndarra
 
 
 def _bin_poses(rng: np.random.Generator, candidates: int) -> np.ndarray:
-    """Top-down TCP poses low in the bin: a random xy inside it, 5-8 cm above its floor."""
+    """Top-down TCP poses low in the bin: a random xy inside it, ``BIN_TCP_HEIGHT`` above its
+    floor."""
     xy = BIN_CENTRE + rng.uniform(-BIN_FREE_HALF, BIN_FREE_HALF, 2)
-    z = BIN_FLOOR_Z + rng.uniform(0.05, 0.08)
+    z = BIN_FLOOR_Z + rng.uniform(*BIN_TCP_HEIGHT)
     yaws = rng.uniform(0, np.pi) + np.arange(candidates) * np.pi / candidates
     return _top_down(np.r_[xy, z], yaws)
-
-
-def _blocked_pairs(tops: np.ndarray, corridor: float = 0.06) -> list[tuple[int, int]]:
-    """Ordered object pairs (a, b) with a third object within ``corridor`` [m] of the middle
-    of the segment between them (in xy) whose top is higher than theirs plus 1 cm: a low
-    move from above a to above b must go over it. All pairs when there is none."""
-    out, n = [], len(tops)
-    for a in range(n):
-        for b in range(n):
-            if a == b:
-                continue
-            d = tops[b, :2] - tops[a, :2]
-            t = np.clip((tops[:, :2] - tops[a, :2]) @ d / max(d @ d, 1e-12), 0.0, 1.0)
-            off = np.linalg.norm(tops[:, :2] - (tops[a, :2] + t[:, None] * d), axis=1)
-            between = (off < corridor) & (t > 0.2) & (t < 0.8)
-            between[[a, b]] = False
-            if np.any(tops[between, 2] > max(tops[a, 2], tops[b, 2]) + 0.01):
-                out.append((a, b))
-    return out or [(a, b) for a in range(n) for b in range(n) if a != b]
 
 
 def _hard_queries(
     arm, checker, objects: list, home: np.ndarray, rng: np.random.Generator, n: int,
     candidates: int,
 ) -> list[Query]:  # fmt: skip
-    """``n`` queries of each of the bin_to_table, deep_bin and over_clutter families."""
+    """Up to ``n`` queries of each of the bin_to_table, deep_bin and over_clutter families;
+    bin_to_table and deep_bin drawn until no straight joint-space edge from the start reaches
+    any goal (so that they need a planner; at most ``HARD_TRIES`` draws per query)."""
     out: list[Query] = []
+
+    def needs_planner(q0: np.ndarray, X: np.ndarray) -> bool:
+        goals = goal_set(arm, X, q0, checker)
+        return len(goals) > 0 and not np.any(checker.edges_free([(q0, g) for g in goals.q]))
 
     def yaws() -> np.ndarray:
         return rng.uniform(0, np.pi) + np.arange(candidates) * np.pi / candidates
@@ -145,28 +138,39 @@ def _hard_queries(
     tops = np.array([_above(g, X) for g, X in objects])
     for i in range(n):
         g, X_WO = objects[i % len(objects)]
-        out.append(
-            Query(bin_start(), _pregrasp_poses(g, X_WO, yaws(), LOW_PREGRASP_HEIGHT),
-                  g.name, family="bin_to_table")
-        )  # fmt: skip
+        for _ in range(HARD_TRIES):
+            q0, X = bin_start(), _pregrasp_poses(g, X_WO, yaws(), LOW_PREGRASP_HEIGHT)
+            if needs_planner(q0, X):
+                out.append(Query(q0, X, g.name, family="bin_to_table"))
+                break
     for i in range(n):
-        q0 = home
-        if i % 2:
+        for _ in range(HARD_TRIES):
             g, X_WO = objects[i % len(objects)]
-            q0 = _free_config(arm, checker, _pregrasp_poses(g, X_WO, yaws()), home)
+            X0 = _pregrasp_poses(g, X_WO, yaws(), LOW_PREGRASP_HEIGHT)
+            q0 = _free_config(arm, checker, X0, home)
             q0 = home if q0 is None else q0
-        out.append(Query(q0, _bin_poses(rng, candidates), "bin", family="deep_bin"))
-    pairs = _blocked_pairs(tops)
+            X = _bin_poses(rng, candidates)
+            if needs_planner(q0, X):
+                out.append(Query(q0, X, "bin", family="deep_bin"))
+                break
+    centre = tops[:, :2].mean(axis=0)
+    base_xy = arm.X_WB[:2, 3]
+    radius = float(np.linalg.norm(tops[:, :2] - centre, axis=1).max()) + CLUTTER_SIDE_OFFSET
     made = tries = 0
-    while made < n and tries < 20 * n:
+    while made < n and tries < HARD_TRIES * n:
         tries += 1
-        a, b = pairs[int(rng.integers(len(pairs)))]
-        lift = [0.0, 0.0, LOW_PREGRASP_HEIGHT]
-        q0 = _free_config(arm, checker, _top_down(tops[a] + lift, yaws()), home)
-        if q0 is None:
+        # Along the line from the arm's base through the clutter (within 0.3 rad of it):
+        # the move must cross the clutter, not go round it at the same radius.
+        phi = np.arctan2(centre[1] - base_xy[1], centre[0] - base_xy[0]) + rng.uniform(-0.3, 0.3)
+        u = np.array([np.cos(phi), np.sin(phi)])
+        z = [LOW_TCP_Z]
+        q0 = _free_config(arm, checker, _top_down(np.r_[centre + radius * u, z], yaws()), home)
+        X_goal = _top_down(np.r_[centre - radius * u, z], yaws())
+        # Not drawn until blocked: in the settled clutter a straight edge almost always
+        # clears it (no blocked one in 240 draws of one scene), so that filter leaves none.
+        if q0 is None or len(goal_set(arm, X_goal, q0, checker)) == 0:
             continue
-        X_goal = _top_down(tops[b] + lift, yaws())
-        out.append(Query(q0, X_goal, objects[b][0].name, family="over_clutter"))
+        out.append(Query(q0, X_goal, "table", family="over_clutter"))
         made += 1
     return out
 

@@ -7,14 +7,22 @@ from pydrake.geometry import Box
 from pydrake.math import RigidTransform
 
 from planning import (
+    CartesianStatus,
+    GraspedObject,
+    GripperCommand,
     NumericIKOptions,
+    PickConfig,
+    PickStage,
     PickStatus,
     PlanStatus,
     RRTConfig,
+    convex_from_points,
+    describe_contacts,
     goal_set,
     plan_pick,
     plan_rrt_connect,
     solve_ik_numeric,
+    straight_line,
     voxelize,
 )
 from station.bench.planning import build_suite
@@ -223,3 +231,150 @@ def test_torque_limited_timing_respects_the_torques():
     # A limit below gravity's hold torque cannot be met by going slower.
     weak = parameterize(path, torque_limits=np.full(6, 0.5), inverse_dynamics=tau_of)
     assert TimingNote.TORQUE_INFEASIBLE in weak.notes
+
+
+# --- The grasped object, paddings, named contacts, pick stages --------------------------
+
+BOX_SIZE = np.array([0.04, 0.04, 0.06])  # on the table at (0.5, 0), closed across y
+
+
+def _box_pick(z_tcp=0.04):
+    """The box on the table as points, and top-down grasps closing across y at its centre
+    line (TCP ``z_tcp`` above the table)."""
+    X_WO = np.eye(4)
+    X_WO[:3, 3] = [0.5, 0.0, BOX_SIZE[2] / 2]
+    grasped = GraspedObject.box(X_WO, BOX_SIZE)
+    G = np.eye(4)
+    G[:3, :3] = np.c_[[0, 0, -1.0], [0, 1.0, 0], [1.0, 0, 0]]
+    G[:3, 3] = [0.5, 0.0, z_tcp]
+    G2 = G.copy()
+    G2[:3, 1:3] *= -1  # the same grasp turned half a turn about the approach
+    return grasped, np.stack([G, G2])
+
+
+def test_a_lift_into_an_overhang_is_refused_with_the_object_only(cell):
+    scenario, _, checker, arm = cell
+    home = np.asarray(scenario.arm.initial_q)
+    grasped, G = _box_pick()
+    # A ledge 2 mm above the box's top, over its +x edge: clear of the fingers and the
+    # housing, but in the way of the box when it is lifted.
+    checker.set_perceived_boxes(np.array([[0.5375, 0.0, 0.066]]), np.array([[0.045, 0.03, 0.008]]))
+    try:
+        plain = plan_pick(arm, checker, home, G)
+        assert plain.success, plain.message
+        held = plan_pick(arm, checker, home, G, grasped=grasped)
+        assert held.status is PickStatus.LIFT_FAILED and held.stage is PickStage.LIFT
+        assert "lift with the object" in held.message
+        assert "carried_object <-> world" in held.message  # the perceived ledge is on world
+    finally:
+        checker.clear_perceived()
+    # In the open the same lift is fine: the box leaves the table it stood on.
+    held = plan_pick(arm, checker, home, G, grasped=grasped)
+    assert held.success, held.message
+    assert any("table_top" in str(c) for c in held.carried_contacts)
+
+
+def test_carrying_keeps_contacts_at_the_grasp_but_refuses_deeper(cell):
+    _, _, checker, arm = cell
+    grasped, G = _box_pick()
+    q = free_top_down_config(arm, checker, G[0][:3, 3])
+    X_low = G[0].copy()
+    X_low[2, 3] -= 0.003  # 3 mm further into the table than the grasp
+    q_low = arm.ik(X_low).solutions(0)
+    q_low = q_low[np.argmin(np.abs(q_low - q).max(axis=1))]
+    shape = convex_from_points(grasped.in_grasp_frame(G[0]))
+    with checker.carrying(shape, RigidTransform(), grasped.width(G[0])):
+        assert not checker.config_free(q), "the box stands on the table: touching it"
+    with checker.carrying(shape, RigidTransform(), grasped.width(G[0]), q_grasp=q) as kept:
+        assert [c.body_b for c in kept] == ["table_top"]
+        assert checker.config_free(q)
+        assert not checker.config_free(q_low)
+        assert "carried_object <-> table_top" in describe_contacts(checker.contacts(q_low))
+    assert checker.config_free(q), "paddings and attachment are restored"
+    assert checker.finger_opening == pytest.approx(0.085)
+
+
+def test_clearance_is_geometric_and_contacts_name_the_bodies(cell):
+    scenario, _, checker, arm = cell
+    q = free_top_down_config(arm, checker, [0.5, 0.0, 0.05])
+    d = checker.clearance(q)
+    with checker.padded(0.0):
+        assert checker.clearance(q) == pytest.approx(d, abs=1e-12)
+    with checker.padded(0.03):
+        assert checker.clearance(q) == pytest.approx(d, abs=1e-12)
+        names = {(c.body_a, c.body_b) for c in checker.contacts(q)}
+        assert ("left_finger", "table_top") in names and ("right_finger", "table_top") in names
+    assert checker.contacts(q) == []
+    # A straight approach into the table names what collides.
+    X = arm.fk(q)
+    X[2, 3] = -0.01
+    line = straight_line(arm, checker, q, X)
+    assert line.status is CartesianStatus.IN_COLLISION
+    assert "finger <-> table_top" in line.message
+
+
+def test_self_collision_padding_refuses_near_self_contact():
+    scenario = load_scenario(scenario_name="empty")
+    model = make_planning_model(scenario)
+    padded = model.collision_checker()
+    bare = model.collision_checker(self_padding=0.0)
+    assert padded.self_padding == 0.005 and bare.self_padding == 0.0
+    rng = np.random.default_rng(4)
+    Q = rng.uniform(-np.pi, np.pi, (1500, 6))
+    near = np.flatnonzero(bare.configs_free(Q) & ~padded.configs_free(Q))
+    assert len(near) > 0
+    robot = {b for b in ("upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link",
+                         "wrist_3_link", "shoulder_link", "base_link", "gripper_base",
+                         "left_finger", "right_finger", "base_link_inertia", "base")}  # fmt: skip
+    for q in Q[near[:5]]:
+        contacts = padded.contacts(q)
+        assert contacts and all(0.0 <= c.distance < 0.005 for c in contacts)
+        assert all(c.body_a in robot and c.body_b in robot for c in contacts)
+
+
+def test_approach_opening_is_the_checked_opening(cell):
+    scenario, _, checker, arm = cell
+    home = np.asarray(scenario.arm.initial_q)
+    _, G = _box_pick()
+    # Walls 3 mm outside fingers opened to 60 mm, inside fingers opened to 85 mm.
+    half_gap = 0.03 + 0.019 + 0.003
+    checker.set_perceived_boxes(
+        np.array([[0.5, half_gap + 0.01, 0.05], [0.5, -half_gap - 0.01, 0.05]]),
+        np.full((2, 3), 0.02),
+    )
+    try:
+        wide = plan_pick(arm, checker, home, G, PickConfig(approach_opening=0.085))
+        assert wide.status in (PickStatus.APPROACH_FAILED, PickStatus.NO_REACHABLE_PREGRASP)
+        narrow = plan_pick(arm, checker, home, G, PickConfig(approach_opening=0.06))
+        assert narrow.success, narrow.message
+        assert narrow.items[0] == GripperCommand(0.06, 0.0)
+        # The margin is the approach's padding: 4 mm is more than the 3 mm there is.
+        tight = plan_pick(
+            arm, checker, home, G, PickConfig(approach_opening=0.06, approach_margin=0.004)
+        )
+        assert tight.status is PickStatus.APPROACH_FAILED and "finger <-> world" in tight.message
+    finally:
+        checker.clear_perceived()
+
+
+@pytest.mark.parametrize("stage", ["transit", "approach", "lift"])
+def test_timing_failures_name_their_stage(cell, monkeypatch, stage):
+    import planning.pick_plan as pp
+
+    scenario, _, checker, arm = cell
+    home = np.asarray(scenario.arm.initial_q)
+    _, G = _box_pick()
+    calls = []
+    real = pp.timed_and_checked
+
+    def failing(path, *args):
+        calls.append(path)
+        if len(calls) == ["transit", "approach", "lift"].index(stage) + 1:
+            return None, "forced"
+        return real(path, *args)
+
+    monkeypatch.setattr(pp, "timed_and_checked", failing)
+    plan = plan_pick(arm, checker, home, G)
+    assert plan.status is PickStatus.TIMING_FAILED
+    assert plan.stage is PickStage(stage)
+    assert f"{stage} timing: forced" in plan.message
