@@ -7,6 +7,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from planning import (
+    GraspedObject,
+    GripperCommand,
     PickConfig,
     TrajectoryExecutor,
     plan_pick,
@@ -46,14 +48,17 @@ def test_pick_a_known_box_and_lift_it():
     checker = model.collision_checker()
     arm = model.ur5e_arm()
     q_home = np.asarray(scenario.arm.initial_q)
-    plan = plan_pick(
-        arm,
-        checker,
-        q_home,
-        box_grasps(X_WO, box.geometry.dimensions, station.gripper_spec.pad_length),
-        PickConfig(lift_height=0.10),
-    )
+    dims = box.geometry.dimensions
+    grasps = box_grasps(X_WO, dims, station.gripper_spec.pad_length)
+    # The lift is checked with the box held (a box on the box's own centre in O).
+    centre_O = np.mean(box.geometry.aabb(), axis=0)
+    held = GraspedObject.box(X_WO, [dims["x"], dims["y"], dims["z"]], centre_O)
+    plan = plan_pick(arm, checker, q_home, grasps, PickConfig(lift_height=0.10), grasped=held)
     assert plan.success, plan.message
+    # The side the fingers close across: the box's extent along the grasp's closing axis.
+    closing_O = X_WO[:3, :3].T @ grasps[plan.grasp_index][:3, 1]
+    grasped_side = float(np.abs(closing_O) @ [dims["x"], dims["y"], dims["z"]])
+    assert grasped_side == pytest.approx(min(dims["x"], dims["y"]), abs=1e-9)
     plan_grasp_height = arm.fk(plan.paths["approach"][-1])[2, 3]
 
     builder = DiagramBuilder()
@@ -69,9 +74,12 @@ def test_pick_a_known_box_and_lift_it():
     ex_ctx = ex.GetMyMutableContextFromRoot(root)
     ex.append(ex_ctx, plan.items)
     worst = 0.0
-    t_end = plan.duration + plan.items[2].dwell + 0.5
-    while root.get_time() < t_end:
-        sim.AdvanceTo(root.get_time() + 0.05)
+    dwell = sum(i.dwell for i in plan.items if isinstance(i, GripperCommand))
+    t_end = plan.duration + dwell + 0.5
+    dt = station.plant.time_step()  # the control rate: the arm's PD runs in the plant's step
+    n = int(np.ceil(t_end / dt))
+    for k in range(1, n + 1):
+        sim.AdvanceTo(k * dt)
         worst = max(worst, float(np.abs(ex.tracking_error(ex_ctx)[:6]).max()))
     assert ex.is_done(ex_ctx)
     assert worst < 0.02, f"joint position tracking error {worst} rad"
@@ -80,9 +88,7 @@ def test_pick_a_known_box_and_lift_it():
     assert p[2] > z0 + 0.09, "the box is off the table by about the 10 cm lift"
     sc = st.GetMyContextFromRoot(root)
     width = st.GetOutputPort("gripper.measured_width").Eval(sc)[0]
-    assert 0.0 < width < max(box.geometry.dimensions["x"], box.geometry.dimensions["y"]), (
-        "box in the gripper"
-    )
+    assert 0.0 < width < grasped_side, "box in the gripper, squeezed across the grasped side"
     pc = station.plant.GetMyContextFromRoot(root)
     tcp = station.plant.CalcRelativeTransform(
         pc, station.plant.world_frame(), station.plant.GetFrameByName("tcp")

@@ -300,7 +300,7 @@ def test_clearance_is_geometric_and_contacts_name_the_bodies(cell):
     d = checker.clearance(q)
     with checker.padded(0.0):
         assert checker.clearance(q) == pytest.approx(d, abs=1e-12)
-    with checker.padded(0.03):
+    with checker.padded(0.04):  # the fingertips are 31 mm above the table
         assert checker.clearance(q) == pytest.approx(d, abs=1e-12)
         names = {(c.body_a, c.body_b) for c in checker.contacts(q)}
         assert ("left_finger", "table_top") in names and ("right_finger", "table_top") in names
