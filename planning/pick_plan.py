@@ -71,9 +71,16 @@ class PickConfig:
     carry_allowance: with a grasped object given, how much deeper [m] than at the grasp it
     may go into what it touches there (its support, a neighbour) during the lift.
 
-    The approach check corresponds to the label filter's ``GripperBoxModel.from_spec(spec,
-    approach_clearance=pregrasp_distance)`` at width ``approach_opening`` whose boxes keep
-    ``approach_margin`` from the table and the other objects.
+    The approach check and the label filter (``perception.grasps.gripper_geometry``) agree
+    when they are given the same three numbers: ``approach_opening`` = the width of the
+    label's ``GripperBoxModel`` finger boxes (the filter uses each label's ``widths``, so
+    the station sets them to this one opening, which is also the trial's start opening),
+    ``approach_margin`` = the clearance the filter keeps from the table plane and the other
+    objects (the filter has none: its boxes may touch the plane z = 0), and
+    ``pregrasp_distance`` = the filter's ``approach_clearance`` sweep (``TrialConfig.
+    approach_distance``, 0.05 m). The planner checks Drake's gripper model (pads inside
+    fingers of the same outer size as the filter's finger boxes); the pre-grasp goals and
+    the transit keep the checker's own, larger padding.
     """
 
     pregrasp_distance: float = 0.10
