@@ -78,9 +78,9 @@ class PickConfig:
     ``approach_margin`` = the clearance the filter keeps from the table plane and the other
     objects (the filter has none: its boxes may touch the plane z = 0), and
     ``pregrasp_distance`` = the filter's ``approach_clearance`` sweep (``TrialConfig.
-    approach_distance``, 0.05 m). The planner checks Drake's gripper model (pads inside
-    fingers of the same outer size as the filter's finger boxes); the pre-grasp goals and
-    the transit keep the checker's own, larger padding.
+    approach_distance``, 0.05 m). The planner checks the gripper's Drake collision geometry,
+    not the filter's boxes; the pre-grasp goals and the transit keep the checker's own,
+    larger padding.
     """
 
     pregrasp_distance: float = 0.10
