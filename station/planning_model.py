@@ -25,7 +25,6 @@ from station.paths import make_parser
 from station.scenario import Scenario
 from station.station_builder import add_cell
 
-
 CARRIED_BODY = "carried_object"
 FINGER_BODIES = ("left_finger", "right_finger")
 
