@@ -3,13 +3,22 @@
 1. Sample contacts c1 on the surface, area-weighted.
 2. Sample a direction d uniformly (in solid angle) inside the friction cone of half-angle
    atan(mu) about c1's inward normal, and cast a ray from c1 along d; its exit point is c2.
+   Contacts lower than ``level_pairs_below`` over the support also try the level direction
+   in their cone.
 3. Keep the pair when d also lies in the friction cone at c2 (angle between d and c2's
    outward normal <= atan(mu)) and the opening |c2 - c1| + ``width_margin`` fits the
    gripper's ``max_opening``.
 4. Closing axis y = d, closing-line centre (c1 + c2) / 2; the approach x takes
    ``num_rotations`` evenly spaced angles about y (random phase per pair), one grasp per
    angle and per depth in ``depths``, with grasp point t = (c1 + c2) / 2 - depth * x (the
-   graspnetAPI convention: the jaws close along the line through t + depth * x).
+   graspnetAPI convention: the jaws close along the line through t + depth * x). With
+   ``fit_depths_to_support`` each depth the support plane z = ``plane_z`` does not allow
+   (a box would reach below it) is replaced by the deepest one that does, down to
+   ``min_depth``: the box corners' heights are affine in the depth, so that depth is exact
+   per pair and approach; depths that become equal count once. The approach angles then
+   start, instead of at a random phase, at the one pointing most nearly straight down onto
+   the support (-z projected perpendicular to the closing axis). Low objects then get
+   grasps whose fingertips stay above the support.
 5. Drop grasps whose jaws, closed from the opening, do not meet the sampled pair (something
    else is in the way), whose fingers or palm collide with the object
    (``MeshCollisionChecker``) or, optionally, reach below the support plane z = ``plane_z``
@@ -19,8 +28,9 @@
 6. Force closure in closed form (``grasp_quality.pair_required_friction``: the friction the
    contact pair needs, below ``quality.friction``), optionally dropping the others; then the
    caller's ``scene_filter`` if given (e.g. the rest of a scene); grasp
-   NMS keeps, of near-duplicates, the one needing the least friction; then the survivors
-   are scored by the Ferrari-Canny epsilon of their jaw contacts at ``quality.friction``
+   NMS keeps, of near-duplicates, the one needing the least friction (distances between
+   grasp points t, or between fingertips where the box model's depth moves them); then the
+   survivors are scored by the Ferrari-Canny epsilon of their jaw contacts at ``quality.friction``
    (``grasp_quality.evaluate_grasps``, one Qhull each, so only for grasps that passed every
    filter) and returned best epsilon first.
 
@@ -44,6 +54,7 @@ from perception.grasps.gripper_geometry import (
     GRASPNET_BOX_MODEL,
     GripperBoxModel,
     MeshCollisionChecker,
+    gripper_boxes,
     support_plane_collision,
 )
 from perception.grasps.mesh_query import MeshQuery, as_query
@@ -79,6 +90,14 @@ class AntipodalSamplerConfig:
       nms_translation: NMS distance threshold [m] for de-duplication.
       nms_rotation_rad: NMS angle threshold [rad].
       contact_tolerance: how far the closing contacts may be from the sampled pair [m].
+      fit_depths_to_support: clip each grasp's depth so its boxes clear z = plane_z (see the
+        module docstring); the boxes' ``padding`` is the clearance.
+      min_depth: the shallowest fitted depth [m]; pairs and approaches that need less are
+        dropped.
+      level_pairs_below: each first contact less than this above z = plane_z [m] also
+        gets a level closing direction (its inward normal without the z part, when that is
+        inside its friction cone): a tilted closing axis lowers one finger's outer edge by
+        about (w / 2 + finger width) sin(tilt), so low objects need level ones; 0 = none.
     """
 
     friction: float = 0.5
@@ -96,6 +115,9 @@ class AntipodalSamplerConfig:
     nms_translation: float = 0.005
     nms_rotation_rad: float = math.radians(15.0)
     contact_tolerance: float = 1e-5
+    fit_depths_to_support: bool = False
+    min_depth: float = 0.0
+    level_pairs_below: float = 0.0
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.friction) and self.friction > 0):
@@ -113,7 +135,13 @@ class AntipodalSamplerConfig:
                 f"AntipodalSamplerConfig.depths must be non-empty lengths >= 0 [m], got "
                 f"{self.depths}"
             )
-        for name in ("width_margin", "height", "contact_tolerance"):
+        for name in (
+            "width_margin",
+            "height",
+            "contact_tolerance",
+            "min_depth",
+            "level_pairs_below",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise InvalidParameterError(
@@ -164,6 +192,81 @@ def _perpendicular_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return b1, np.cross(axis, b1)
 
 
+def _add_level_directions(
+    c1: np.ndarray,
+    inward: np.ndarray,
+    d: np.ndarray,
+    cfg: AntipodalSamplerConfig,
+    cos_cone: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The contacts, normals and directions, plus for each contact less than
+    ``cfg.level_pairs_below`` above z = ``cfg.plane_z`` a level direction (its inward normal
+    with the z part removed) when that lies in its friction cone."""
+    low = np.flatnonzero(c1[:, 2] - cfg.plane_z < cfg.level_pairs_below)
+    level = inward[low].copy()
+    level[:, 2] = 0.0
+    norm = np.linalg.norm(level, axis=1)
+    ok = norm > 1e-9
+    level[ok] /= norm[ok, None]
+    ok &= np.einsum("kj,kj->k", level, inward[low]) >= cos_cone
+    low = low[ok]
+    return (
+        np.concatenate([c1, c1[low]]),
+        np.concatenate([inward, inward[low]]),
+        np.concatenate([d, level[ok]]),
+    )
+
+
+def fit_depths_to_plane(
+    rotations: np.ndarray,
+    centres: np.ndarray,
+    widths: np.ndarray,
+    height: float,
+    depths: np.ndarray,
+    model: GripperBoxModel,
+    plane_z: float,
+    min_depth: float = 0.0,
+    tolerance: float = 1e-6,
+) -> np.ndarray:
+    """(M, D) depths [m] for M grasp frames on closing lines through ``centres`` (M, 3), each
+    of ``depths`` (D,) clipped to the deepest depth whose boxes clear z = ``plane_z``; NaN
+    where no depth >= ``min_depth`` does, and for a repeat of an earlier depth of the row.
+
+    A grasp of depth s has t = centre - s * x, so every box corner's height is affine in s:
+    h_i(s) = a_i + b_i s. The boxes clear the plane for s in [max(-a_i / b_i, b_i > 0),
+    min(a_i / -b_i, b_i < 0)]; a fitted depth is ``tolerance`` inside that bound.
+    """
+    m = len(rotations)
+    heights = np.full(m, float(height))
+
+    def corner_heights(s: float) -> np.ndarray:
+        g = GraspSet(
+            rotations=rotations,
+            translations=centres - s * rotations[:, :, 0],
+            widths=widths,
+            heights=heights,
+            depths=np.full(m, s),
+            scores=np.zeros(m),
+            object_ids=np.full(m, UNKNOWN_OBJECT_ID, dtype=np.int64),
+            frame="mesh",
+        )
+        return gripper_boxes(g, model).corners()[..., 2].reshape(m, -1) - plane_z
+
+    a = corner_heights(0.0)
+    b = corner_heights(1.0) - a
+    with np.errstate(divide="ignore", invalid="ignore"):
+        upper = np.where(b < 0, a / -b, np.inf).min(axis=1)
+        lower = np.where(b > 0, -a / b, -np.inf).max(axis=1)
+        stuck = ((b == 0) & (a < 0)).any(axis=1)  # a corner below the plane at every depth
+    upper = np.where(stuck, -np.inf, upper - tolerance)
+    lower = np.maximum(lower + tolerance, min_depth)
+    D = np.minimum(depths[None, :], upper[:, None])
+    D = np.where((D >= lower[:, None]) & np.isfinite(D), D, np.nan)
+    for j in range(1, D.shape[1]):  # a depth clipped onto an earlier one is the same grasp
+        D[np.any(D[:, :j] == D[:, j : j + 1], axis=1), j] = np.nan
+    return D
+
+
 def sample_antipodal_grasps(
     mesh: trimesh.Trimesh | MeshQuery,
     gripper: GripperSpec,
@@ -209,6 +312,8 @@ def sample_antipodal_grasps(
         + (sin_a * np.sin(phi))[:, None] * b2
     )
     d /= np.linalg.norm(d, axis=1, keepdims=True)
+    if cfg.level_pairs_below > 0:
+        c1, inward, d = _add_level_directions(c1, inward, d, cfg, cos_cone)
     hits = q.first_hits(c1, d, min_distance=1e-7)
 
     # 3: antipodal at both contacts, exiting through c2, opening fits.
@@ -231,15 +336,38 @@ def sample_antipodal_grasps(
 
     # 4: grasp frames, num_rotations approaches about each axis, every depth.
     nr, nd = int(cfg.num_rotations), len(cfg.depths)
-    theta = rot_phase[:, None] + 2.0 * np.pi * np.arange(nr)[None] / nr  # (k, nr)
     e1, e2 = _perpendicular_basis(d)
+    if cfg.fit_depths_to_support:
+        # One approach per pair points as straight down onto the support as the closing
+        # axis allows (-z projected off d): the one a low pair can be grasped with.
+        rot_phase = np.mod(np.arctan2(-e2[:, 2], -e1[:, 2]), 2.0 * np.pi / nr)
+    theta = rot_phase[:, None] + 2.0 * np.pi * np.arange(nr)[None] / nr  # (k, nr)
     x = np.cos(theta)[..., None] * e1[:, None] + np.sin(theta)[..., None] * e2[:, None]
     y = np.broadcast_to(d[:, None], x.shape)
     R = np.stack([x, y, np.cross(x, y)], axis=-1).reshape(-1, 3, 3)  # (k * nr, 3, 3)
-    total = k * nr * nd
-    pair = np.repeat(np.arange(k), nr * nd)
-    rotations = np.repeat(R, nd, axis=0)
-    depths = np.tile(np.asarray(cfg.depths, dtype=np.float64), k * nr)
+    if cfg.fit_depths_to_support:
+        frame_pair = np.repeat(np.arange(k), nr)
+        D = fit_depths_to_plane(
+            R,
+            (0.5 * (c1 + c2))[frame_pair],
+            opening[frame_pair],
+            cfg.height,
+            np.asarray(cfg.depths, dtype=np.float64),
+            cfg.box_model,
+            cfg.plane_z,
+            cfg.min_depth,
+        )
+        cell = np.flatnonzero(np.isfinite(D).ravel())  # (frame, depth) cells kept
+        pair = frame_pair[cell // nd]
+        rotations = R[cell // nd]
+        depths = D.ravel()[cell]
+    else:
+        pair = np.repeat(np.arange(k), nr * nd)
+        rotations = np.repeat(R, nd, axis=0)
+        depths = np.tile(np.asarray(cfg.depths, dtype=np.float64), k * nr)
+    total = len(pair)
+    if total == 0:
+        return GraspSet.empty(frame)
     grasps = GraspSet(
         rotations=rotations,
         translations=(0.5 * (c1 + c2))[pair] - depths[:, None] * rotations[:, :, 0],
@@ -294,7 +422,11 @@ def sample_antipodal_grasps(
         required = required[keep_mask]
     if len(grasps) == 0:
         return GraspSet.empty(frame)
-    keep = nms_indices(grasps.with_scores(-required), cfg.nms_translation, cfg.nms_rotation_rad)
+    # Where the depth moves the fingers, near-duplicates are near in finger placement.
+    tips = cfg.box_model.tip_points(grasps) if cfg.box_model.depth_sets_tips else None
+    keep = nms_indices(
+        grasps.with_scores(-required), cfg.nms_translation, cfg.nms_rotation_rad, points=tips
+    )
     grasps, contacts = grasps[keep], contacts.subset(keep)
     quality = evaluate_grasps(grasps, q, qcfg, contacts=contacts)
     ok = np.ones(len(grasps), dtype=bool)

@@ -10,7 +10,18 @@ fingers, ``-depth_base`` in graspnetAPI's evaluator):
   palm           x in (x0 - pt, x0)      y in (-pw/2, pw/2)       z in (-ph/2, ph/2)
   closing region x in (x0, d')           y in (-w/2, w/2)         z in (-h/2, h/2)
 
-with the fingertips at d' = d + tip_offset (tip_offset = 0 in graspnetAPI).
+with the fingertips at d' = d + tip_offset (tip_offset = 0 in graspnetAPI), or, with
+``depth_sets_tips`` (the station's gripper, ``from_spec``), at d' = 2 d + tip_offset: the
+tips then reach ``depth`` past the closing line x = d, so ``depth`` is how deep the contacts
+sit in the pads, measured from the fingertips, and grasps on one closing line that differ
+only in depth are different finger placements (``station.trials.trial`` places the fingers
+the same way).
+
+Opening: the finger boxes sit at the grasp's width w, or at ``open_width`` when given (the
+approach with fingers opened to a fixed width), or at min(w + ``open_width_margin``,
+``max_open_width``). Margin: ``padding`` > 0 grows every finger and palm box by that much
+on every side (a clearance every collision test then demands); the closing region is not
+padded.
 
 Approach sweep: with ``approach_clearance`` a > 0 every finger and palm box reaches a
 further a back along -x (its lower x bound becomes x0 - a, resp. x0 - pt - a). A box that
@@ -24,10 +35,10 @@ stays at the grasp pose (x in (x0, d')).
 depth_base = 0.02, palm thickness fw spanning both fingers, no approach sweep);
 ``GripperBoxModel.from_spec`` models the station's gripper (``station.gripper_model``): each
 finger a box of pad + finger thickness, pad width high, ``finger_length`` long, ending at the
-tips half a pad length past the TCP (conservative: the real pad covers only the last
-``pad_length`` of the finger), and the palm is the housing, ``body_length`` x ``body_width``
-x ``body_depth`` right behind the fingers (the flange end of the housing at
-x = -tcp_offset of the TCP).
+tips ``depth`` past the closing line (conservative: the real pad covers only the last
+``pad_length`` of the finger; the pad centre, the TCP, is then ``depth - pad_length / 2``
+past the closing line), and the palm is the housing, ``body_length`` x ``body_width`` x
+``body_depth`` right behind the fingers.
 
 Collision with a point cloud is exact for the boxes: a point strictly inside a finger or
 the palm is a collision. Collision with a mesh uses sampled surface points (see
@@ -74,6 +85,12 @@ class GripperBoxModel:
       approach_clearance: every box also covers the volume it sweeps on a straight
         approach along x from this far back (the pre-grasp distance) [m]; 0 = the gripper
         at the grasp pose only.
+      depth_sets_tips: the fingertips reach ``depth`` past the closing line (x = 2 depth +
+        tip_offset in G) instead of ``tip_offset`` past it (x = depth + tip_offset).
+      open_width: the fingers' opening for every grasp [m]; None = per grasp, below.
+      open_width_margin: added to each grasp's width when ``open_width`` is None [m].
+      max_open_width: the per-grasp opening is clipped to this [m]; None = no clip.
+      padding: every finger and palm box grows by this on each side [m] (a margin).
     """
 
     finger_width: float = 0.01
@@ -85,6 +102,11 @@ class GripperBoxModel:
     palm_height: float | None = None
     tip_offset: float = 0.0
     approach_clearance: float = 0.0
+    depth_sets_tips: bool = False
+    open_width: float | None = None
+    open_width_margin: float = 0.0
+    max_open_width: float | None = None
+    padding: float = 0.0
 
     def __post_init__(self) -> None:
         if (self.depth_base is None) == (self.finger_length is None):
@@ -99,19 +121,25 @@ class GripperBoxModel:
             "palm_thickness",
             "palm_width",
             "palm_height",
+            "open_width",
+            "max_open_width",
         ):
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise InvalidParameterError(
                     f"GripperBoxModel.{name} must be a positive length [m] or None, got {v}"
                 )
-        for name in ("tip_offset", "approach_clearance"):
+        for name in ("tip_offset", "approach_clearance", "open_width_margin", "padding"):
             v = getattr(self, name)
             ok = isinstance(v, numbers.Real) and not isinstance(v, bool)
             if not (ok and math.isfinite(v) and v >= 0):
                 raise InvalidParameterError(
                     f"GripperBoxModel.{name} must be a finite length >= 0 [m], got {v!r}"
                 )
+        if not isinstance(self.depth_sets_tips, bool):
+            raise InvalidParameterError(
+                f"GripperBoxModel.depth_sets_tips must be a bool, got {self.depth_sets_tips!r}"
+            )
         if self.depth_base is not None and not (
             math.isfinite(self.depth_base) and self.depth_base >= 0
         ):
@@ -125,14 +153,26 @@ class GripperBoxModel:
         return cls()
 
     @classmethod
-    def from_spec(cls, spec: GripperSpec, approach_clearance: float = 0.0) -> GripperBoxModel:
+    def from_spec(
+        cls,
+        spec: GripperSpec,
+        approach_clearance: float = 0.0,
+        *,
+        open_width: float | None = None,
+        open_width_margin: float = 0.0,
+        padding: float = 0.0,
+    ) -> GripperBoxModel:
         """The station gripper of ``spec``: fingers of its length and pad size, the housing
-        as the palm, optionally swept over a straight approach of ``approach_clearance`` [m].
+        as the palm, optionally swept over a straight approach of ``approach_clearance`` [m],
+        opened to ``open_width`` (None: each grasp's width + ``open_width_margin``, clipped
+        to ``spec.max_opening``) and grown by ``padding`` [m].
 
-        The pad centre (the TCP) sits on the closing line, so the tips reach half a pad
-        length past it; the housing spans x in (-tcp_offset, -tcp_offset + body_length) of
-        the TCP, as ``station.gripper_model.gripper_sdf`` places it (flange at x =
-        -``spec.tcp_offset``, see ``GripperSpec.X_BT``). Pass the trial's
+        The fingertips reach ``depth`` past the closing line (``depth_sets_tips``): the pads
+        hold the contacts ``depth`` in from their tips, and the TCP (pad centre) is
+        ``depth - pad_length / 2`` past the closing line, as ``station.trials.trial`` places
+        it. The housing spans x in (-tcp_offset, -tcp_offset + body_length) of the TCP, as
+        ``station.gripper_model.gripper_sdf`` places it (flange at x = -``spec.tcp_offset``,
+        see ``GripperSpec.X_BT``). Pass the trial's
         ``TrialConfig.approach_distance`` as ``approach_clearance`` for labels whose whole
         approach from the pre-grasp pose is collision free.
         """
@@ -148,13 +188,34 @@ class GripperBoxModel:
             palm_thickness=spec.body_length,
             palm_width=spec.body_width,
             palm_height=spec.body_depth,
-            tip_offset=0.5 * spec.pad_length,
+            tip_offset=0.0,
             approach_clearance=approach_clearance,
+            depth_sets_tips=True,
+            open_width=open_width,
+            open_width_margin=open_width_margin,
+            max_open_width=spec.max_opening,
+            padding=padding,
         )
 
     def with_approach_clearance(self, approach_clearance: float) -> GripperBoxModel:
         """This model swept over a straight approach of ``approach_clearance`` [m]."""
         return dataclasses.replace(self, approach_clearance=approach_clearance)
+
+    def opening(self, widths: np.ndarray) -> np.ndarray:
+        """(N,) distance between the finger boxes' inner faces for grasps of ``widths`` [m]."""
+        widths = np.asarray(widths, dtype=np.float64)
+        if self.open_width is not None:
+            return np.full(widths.shape, float(self.open_width))
+        w = widths + self.open_width_margin if self.open_width_margin else widths
+        return w if self.max_open_width is None else np.minimum(w, self.max_open_width)
+
+    def tip_points(self, grasps: GraspSet) -> np.ndarray:
+        """(N, 3) centres of the fingertips' line in ``grasps.frame``: t + d' x, with d' the
+        tips' x in G (depth + tip_offset, plus depth again with ``depth_sets_tips``)."""
+        d = grasps.depths + self.tip_offset
+        if self.depth_sets_tips:
+            d = d + grasps.depths
+        return grasps.translations + d[:, None] * grasps.rotations[:, :, 0]
 
     def local_boxes(self, grasps: GraspSet) -> tuple[np.ndarray, np.ndarray]:
         """Box bounds in each grasp's frame G.
@@ -166,7 +227,9 @@ class GripperBoxModel:
             grasp pose (not swept).
         """
         n = len(grasps)
-        w, d = grasps.widths, grasps.depths + self.tip_offset
+        w, d = self.opening(grasps.widths), grasps.depths + self.tip_offset
+        if self.depth_sets_tips:
+            d = d + grasps.depths
         h = grasps.heights if self.height is None else np.full(n, self.height)
         x0 = -np.full(n, self.depth_base) if self.depth_base is not None else d - self.finger_length
         fw = self.finger_width
@@ -182,6 +245,9 @@ class GripperBoxModel:
         lo[:, 2] = np.stack([x0 - pt, -pw / 2, -ph / 2], axis=1)
         hi[:, 2] = np.stack([x0, pw / 2, ph / 2], axis=1)
         lo[:, :, 0] -= self.approach_clearance  # the approach sweep
+        if self.padding:
+            lo -= self.padding
+            hi += self.padding
         closing = np.stack(
             [np.stack([x0, -w / 2, -h / 2], axis=1), np.stack([d, w / 2, h / 2], axis=1)], axis=1
         )
@@ -414,3 +480,16 @@ def support_plane_collision(
         return np.zeros(0, dtype=bool)
     corners = gripper_boxes(grasps, model).corners()
     return (corners[..., 2] < plane_z).any(axis=(1, 2))
+
+
+def tcp_poses(grasps: GraspSet, spec: GripperSpec) -> np.ndarray:
+    """(N, 4, 4) poses of ``spec``'s TCP (the pad centre) in ``grasps.frame`` for each grasp,
+    where ``GripperBoxModel.from_spec`` puts the fingers: the grasp's rotation, at
+    t + (2 depth - pad_length / 2) x, so the fingertips reach ``depth`` past the closing
+    line t + depth * x."""
+    X = np.zeros((len(grasps), 4, 4))
+    X[:, :3, :3] = grasps.rotations
+    reach = 2.0 * grasps.depths - 0.5 * spec.pad_length
+    X[:, :3, 3] = grasps.translations + reach[:, None] * grasps.rotations[:, :, 0]
+    X[:, 3, 3] = 1.0
+    return X

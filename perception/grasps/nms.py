@@ -47,19 +47,26 @@ def nms_indices(
     grasps: GraspSet,
     translation_threshold: float = 0.03,
     rotation_threshold_rad: float = math.radians(30.0),
+    points: np.ndarray | None = None,
 ) -> np.ndarray:
     """Indices (into ``grasps``) of the grasps NMS keeps, best score first.
 
     Greedy: visit grasps by descending score (ties: lower index first); keep one unless a
     kept grasp lies within both thresholds of it (distance < translation_threshold and
-    symmetric rotation distance < rotation_threshold_rad).
+    symmetric rotation distance < rotation_threshold_rad). The distance is between the
+    grasp points t, or between ``points`` (N, 3) when given (e.g. the fingertips of a box
+    model whose depth moves them, ``GripperBoxModel.tip_points``, so grasps on one closing
+    line at different depths are as far apart as their fingers).
     """
     _check_thresholds(translation_threshold, rotation_threshold_rad)
     n = len(grasps)
     if n == 0:
         return np.zeros(0, dtype=np.int64)
+    pos = grasps.translations if points is None else np.asarray(points, dtype=np.float64)
+    if pos.shape != (n, 3):
+        raise InvalidParameterError(f"points must have shape ({n}, 3), got {pos.shape}")
     order = np.argsort(-grasps.scores, kind="stable")
-    t = grasps.translations[order]
+    t = pos[order]
     R = grasps.rotations[order]
     # angle < thr  <=>  max(trace, flipped trace) > 1 + 2 cos(thr)  (arccos is decreasing).
     trace_min = 1.0 + 2.0 * math.cos(rotation_threshold_rad)

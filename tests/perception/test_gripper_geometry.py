@@ -19,6 +19,7 @@ from perception.grasps.gripper_geometry import (
     check_point_cloud,
     gripper_boxes,
     support_plane_collision,
+    tcp_poses,
 )
 
 
@@ -46,9 +47,10 @@ def test_spec_model_uses_pad_and_finger_sizes():
         size[0], [spec.finger_length, spec.finger_thickness + spec.pad_thickness, spec.pad_width]
     )
     np.testing.assert_allclose(size[2], [spec.body_length, spec.body_width, spec.body_depth])
-    # The pad centre is on the closing line x = depth: the tips reach half a pad further.
-    np.testing.assert_allclose(boxes[0, 0, 1, 0], 0.02 + 0.5 * spec.pad_length)
-    np.testing.assert_allclose(boxes[0, 0, 0, 0], 0.02 + 0.5 * spec.pad_length - spec.finger_length)
+    # The closing line is x = depth; the tips reach ``depth`` further (the grasp's depth is
+    # how far the contacts sit in from the fingertips).
+    np.testing.assert_allclose(boxes[0, 0, 1, 0], 0.02 + 0.02)
+    np.testing.assert_allclose(boxes[0, 0, 0, 0], 0.02 + 0.02 - spec.finger_length)
     with pytest.raises(InvalidParameterError, match="exactly one"):
         GripperBoxModel(depth_base=0.02, finger_length=0.05)
     with pytest.raises(InvalidParameterError, match="positive"):
@@ -190,7 +192,11 @@ def test_spec_housing_matches_the_drake_model():
     """The palm is the housing box of station.gripper_model (B z in (0, body_length)),
     seen from the TCP at X_BT: x in (-tcp_offset, -tcp_offset + body_length)."""
     spec = robotiq_2f85()
-    boxes, closing = GripperBoxModel.from_spec(spec).local_boxes(one_grasp(width=0.05, depth=0.0))
+    g = one_grasp(width=0.05, depth=0.01)
+    boxes, closing = GripperBoxModel.from_spec(spec).local_boxes(g)
+    # Box bounds relative to the TCP where the trial places it (tcp_poses; g's frame is G).
+    boxes = boxes - tcp_poses(g, spec)[0, :3, 3]
+    closing = closing - tcp_poses(g, spec)[0, :3, 3]
     X_TB = np.linalg.inv(spec.X_BT())
     # Housing corners in B (SDF: size D W L, centred at z = L / 2) mapped into the TCP frame.
     D, W, L = spec.body_depth, spec.body_width, spec.body_length
@@ -231,7 +237,9 @@ def _tilted_up_grasp(height: float, angle: float) -> GraspSet:
     y = np.array([0.0, 1.0, 0.0])
     R = np.column_stack([x, y, np.cross(x, y)])
     depth = 0.02
-    return one_grasp(R=R, t=np.array([0.0, 0.0, height]) - depth * x, width=0.04, depth=depth)
+    # The TCP (pad centre) sits 2 depth - pad_length / 2 past t (tcp_poses).
+    reach = 2 * depth - 0.5 * robotiq_2f85().pad_length
+    return one_grasp(R=R, t=np.array([0.0, 0.0, height]) - reach * x, width=0.04, depth=depth)
 
 
 def test_approach_clearance_catches_a_pre_grasp_pose_in_the_table():
