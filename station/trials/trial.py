@@ -6,8 +6,11 @@ along it, closes with its force limit, lifts, then shakes. A trial succeeds when
 still held between both fingers and lifted at the end.
 
 Frames and conventions: grasps follow graspnetAPI (rotation columns x = approach, y =
-closing; the jaws close on the line through t + depth * x), so the gripper's ``tcp`` frame is
-placed at ``t + depth * x`` with the grasp's rotation. World W is z up; the support plane has
+closing; the jaws close on the line through t + depth * x, and the fingertips reach ``depth``
+past it), so the gripper's ``tcp`` frame (the pad centre) is placed at
+``t + (2 depth - pad_length / 2) x`` with the grasp's rotation
+(``perception.grasps.gripper_geometry.tcp_poses``, where the label box model puts the
+fingers). World W is z up; the support plane has
 its top at z = 0. SI units throughout.
 
 The gripper is "free floating": its ``gripper_base`` hangs from the world through six joints
@@ -109,7 +112,9 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from perception.grasps.grasp_set import GraspSet
 from perception.grasps.gripper import GripperSpec
+from perception.grasps.gripper_geometry import tcp_poses
 from station.errors import ScenarioError
+from station.grasp_clearance import grasp_clearance
 from station.gripper_model import (
     LEFT_JOINT,
     PAD_CONTACTS,
@@ -443,14 +448,15 @@ class _TrialPlan:
 
 
 def _plans(grasps: GraspSet, spec: GripperSpec, config: TrialConfig) -> list[_TrialPlan]:
+    # The TCP (pad centre) where the label and evaluation box model puts the fingers: the
+    # tips ``depth`` past the closing line; the opening from the shared clearance numbers.
+    X_WT = tcp_poses(grasps, spec)
+    widths = grasp_clearance(spec, config).opening(grasps.widths)
     out = []
     for i in range(len(grasps)):
-        R = grasps.rotations[i]
-        p = grasps.translations[i] + grasps.depths[i] * R[:, 0]
-        X = np.eye(4)
-        X[:3, :3], X[:3, 3] = R, p
-        w = spec.max_opening if config.open_to_max else grasps.widths[i] + config.open_width_margin
-        out.append(_TrialPlan(X, p - config.approach_distance * R[:, 0], spec.clamp_width(w)))
+        X, p = X_WT[i], X_WT[i, :3, 3]
+        w = float(widths[i])
+        out.append(_TrialPlan(X, p - config.approach_distance * X[:3, 0], w))
     return out
 
 
@@ -1020,6 +1026,9 @@ def run_grasp_trials(
         raise ScenarioError(f"seed must be an integer, got {seed!r}")
     X = _as_matrix(X_WO, "X_WO")
     obs = [(g, _as_matrix(Xo, f"obstacle {j} pose")) for j, (g, Xo) in enumerate(obstacles)]
+    from station.trials.closing import check_close_time  # imports this module
+
+    check_close_time(spec, c, grasps.widths)
     plans = _plans(grasps, spec, c)
     n = len(plans)
     outcomes = np.full(n, TrialOutcome.START_IN_COLLISION, dtype=np.int8)
