@@ -35,7 +35,7 @@ def labels_per_s(objects_per_category: int = 2, seed: int = 0) -> dict:
     cfg = dataclasses.replace(LabelConfig(), per_object=1 << 30)
     rng = np.random.default_rng(seed)
     meshes = [
-        make_object(c, f"{c}_{k}", rng).surface_mesh()
+        make_object(c, f"{c}_{k}", rng).collision_surface_mesh()
         for c in sorted(CATEGORIES)
         for k in range(objects_per_category)
     ]

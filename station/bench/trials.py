@@ -98,7 +98,7 @@ def label_trial_agreement(
     cpu = 0.0
     outcomes = []
     for geometry in bench_objects(seed, categories):
-        labels = sample_antipodal_grasps(geometry.surface_mesh(), spec, rng, sampler)
+        labels = sample_antipodal_grasps(geometry.collision_surface_mesh(), spec, rng, sampler)
         if len(labels) > labels_per_object:
             labels = labels[np.sort(rng.choice(len(labels), labels_per_object, replace=False))]
         world = labels.transformed(np.eye(4), "world")

@@ -2,18 +2,25 @@
 and filtered against the rest of the scene.
 
 Per object (frames: O the object, W the world, z up, table top z = 0; units m):
-  1. sample antipodal labels on the object's surface mesh in O (``perception``'s sampler;
-     the support-plane test is off there because a settled object need not rest on its
-     mesh's z = 0);
-  2. the sampler's ``scene_filter`` moves its force-closure candidates to W with the
-     settled pose X_WO and
-  3. drops those whose gripper boxes reach below the table (z = 0 of W) or collide with
-     another object's mesh (``perception.MeshCollisionChecker`` per other object, in W),
-     before the sampler's NMS and epsilon hulls;
-     the boxes (steps 1 and 3) are swept back along the approach by
+  1. sample antipodal labels on the object's mesh posed in W with the settled pose X_WO
+     (``perception``'s sampler; pass the simulated shape,
+     ``ObjectGeometry.collision_surface_mesh``), each depth fitted to the table
+     (``fit_depths_to_support``: the fingertips of a low pair stay above z = 0 by the
+     margin) and the grasps whose boxes still reach below the table dropped;
+  2. the sampler's ``scene_filter`` drops the force-closure candidates whose gripper boxes
+     reach below the table or collide with another object's mesh
+     (``perception.MeshCollisionChecker`` per other object, in W), before the sampler's NMS
+     and epsilon hulls;
+     the boxes (steps 1 and 2) are swept back along the approach by
      ``approach_clearance``, so the whole straight approach from the simulated trial's
-     pre-grasp pose is clear too;
-  4. keep at most ``per_object`` of the survivors (a uniform random subset, best first).
+     pre-grasp pose is clear too; with ``box_model: spec`` they are the station gripper's
+     at the trial's opening, grown by the shared margin (``station.grasp_clearance``);
+     graspnetAPI's boxes keep that margin from the table and the other objects only;
+  3. keep at most ``per_object`` of the survivors (a uniform random subset, best first).
+
+Depth: with the spec boxes a grasp's depth is how far the fingertips reach past the closing
+line (the trial places the fingers so), so labels on one closing line at different depths
+are different grasps.
 """
 
 import dataclasses
@@ -32,6 +39,7 @@ from perception.grasps.gripper_geometry import (
     support_plane_collision,
 )
 from station.errors import ScenarioError
+from station.grasp_clearance import LEVEL_PAIRS_BELOW, MIN_CONTACT_DEPTH, grasp_clearance
 from station.trials.trial import TrialConfig
 
 BOX_MODELS = ("spec", "graspnet")
@@ -72,7 +80,7 @@ def box_model_of(cfg: LabelConfig, spec: GripperSpec) -> GripperBoxModel:
             f"sweep), got {a!r}"
         )
     if cfg.box_model == "spec":
-        return GripperBoxModel.from_spec(spec, approach_clearance=float(a))
+        return grasp_clearance(spec, approach_distance=float(a)).box_model(spec)
     if cfg.box_model == "graspnet":
         return GRASPNET_BOX_MODEL.with_approach_clearance(float(a))
     raise ScenarioError(
@@ -133,30 +141,42 @@ def label_object(
     """Labels of one object in W (see the module docstring); ``rng`` is the only
     randomness."""
     model = box_model_of(cfg, spec)
+    # The shared margin from the table and the other objects: the spec boxes carry it as
+    # their padding; graspnetAPI's boxes get it for the scene only (the table raised by it).
+    margin = grasp_clearance(spec, approach_distance=float(cfg.approach_clearance)).margin
+    extra = max(0.0, margin - model.padding)
+    scene_model = dataclasses.replace(model, padding=model.padding + extra) if extra else model
     sampler = AntipodalSamplerConfig(
         friction=cfg.friction,
         num_contact_samples=cfg.num_contact_samples,
         num_rotations=cfg.num_rotations,
         depths=tuple(float(d) for d in cfg.depths),
         box_model=model,
-        check_support_plane=False,
+        check_support_plane=True,
+        plane_z=TABLE_Z + extra,
         collision_spacing=cfg.collision_spacing,
+        fit_depths_to_support=True,
+        min_depth=MIN_CONTACT_DEPTH,
+        level_pairs_below=LEVEL_PAIRS_BELOW,
     )
     counts = {"sampled": 0, "table": 0, "objects": 0}
 
-    def clear_of_scene(candidates_O: GraspSet) -> np.ndarray:
-        ok, table, objects = scene_collision_free(
-            candidates_O.transformed(X_WO, "world"), obstacles_W, model
-        )
-        counts["sampled"] += len(candidates_O)
+    def clear_of_scene(candidates_W: GraspSet) -> np.ndarray:
+        ok, table, objects = scene_collision_free(candidates_W, obstacles_W, scene_model)
+        counts["sampled"] += len(candidates_W)
         counts["table"] += table
         counts["objects"] += objects
         return ok
 
-    grasps_O = sample_antipodal_grasps(
-        mesh_O, spec, rng, sampler, object_id=object_id, scene_filter=clear_of_scene
+    grasps_W = sample_antipodal_grasps(
+        world_mesh(mesh_O, X_WO),
+        spec,
+        rng,
+        sampler,
+        frame="world",
+        object_id=object_id,
+        scene_filter=clear_of_scene,
     )
-    grasps_W = grasps_O.transformed(X_WO, "world")
     kept = np.arange(len(grasps_W))
     if len(kept) > cfg.per_object:
         kept = np.sort(rng.choice(kept, size=cfg.per_object, replace=False))

@@ -134,7 +134,7 @@ def generate_scene(
     root = simulator.get_mutable_context()
     pc = station.plant_context(root)
     poses = [station.plant.EvalBodyPoseInWorld(pc, o.body).GetAsMatrix4() for o in station.objects]
-    meshes = [o.geometry.surface_mesh() for o in station.objects]
+    meshes = [o.geometry.collision_surface_mesh() for o in station.objects]
     checkers = [
         MeshCollisionChecker(
             world_mesh(m, X),

@@ -149,6 +149,13 @@ class ObjectGeometry:
         parts = [p.to_trimesh() for p in self.pieces if p.collision]
         return trimesh.util.concatenate(parts)
 
+    def collision_surface_mesh(self) -> trimesh.Trimesh:
+        """The simulated shape in O: the union of the collision pieces' surfaces (one
+        triangle mesh, pieces concatenated), whatever the visual. Labels, evaluation and
+        trials use it; ``surface_mesh`` (the visual, when there is one) is for rendering."""
+        parts = [p.to_trimesh() for p in self.pieces if p.collision]
+        return trimesh.util.concatenate(parts)
+
     def bounding_radius(self) -> float:
         """Radius of a sphere about O that contains every piece [m]."""
         verts = np.vstack([p.to_trimesh().vertices for p in self.pieces])

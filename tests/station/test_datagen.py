@@ -347,8 +347,11 @@ def test_spec_box_model_is_the_station_gripper():
     # Swept over the simulated trial's approach by default, so the labels are executable.
     approach = TrialConfig().approach_distance
     assert LabelConfig().approach_clearance == approach
+    # ... and grown by the margin the trials, the evaluation and the planner share.
+    from station.grasp_clearance import APPROACH_MARGIN
+
     assert box_model_of(LabelConfig(box_model="spec"), spec) == GripperBoxModel.from_spec(
-        spec, approach_clearance=approach
+        spec, approach_clearance=approach, padding=APPROACH_MARGIN
     )
     assert (
         box_model_of(LabelConfig(box_model="graspnet", approach_clearance=0.0), spec)
