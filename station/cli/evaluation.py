@@ -5,6 +5,7 @@ pickstation eval grasps --grasps FILE.npy [--frame world|camera --camera-pose FI
                         (--scenario-file F --scenario-name N --scenario-text YAML
                          | --dataset DIR --scene I)
                         [--json OUT] [--png OUT] [--no-sim] [--per-grasp] [--max-grasps M]
+                        [--box-model spec|graspnet]
 ```
 Grasps are graspnetAPI ``GraspGroup.save_npy`` arrays (N, 17). ``--camera-pose`` is a JSON
 file with an ``X_WC`` 4x4 (the ``<camera>_camera.json`` that ``pickstation scene`` writes)
@@ -62,6 +63,14 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--no-sim", action="store_true", help="skip the simulated trials")
     p.add_argument("--per-grasp", action="store_true", help="per-grasp outcomes in the JSON")
     p.add_argument("--max-grasps", type=int, default=None, help="keep the best M after NMS")
+    p.add_argument(
+        "--box-model",
+        choices=["spec", "graspnet"],
+        default="spec",
+        help="gripper boxes of the labels and the collision metric: spec (the simulated "
+        "gripper, swept over the trial's approach; default) or graspnet (graspnetAPI's "
+        "evaluator boxes, for comparison with published numbers)",
+    )
     p.set_defaults(func=cmd_eval_grasps)
     return ev
 
@@ -88,7 +97,6 @@ def _camera_pose(path: Path) -> np.ndarray:
 
 def cmd_eval_grasps(args: argparse.Namespace) -> int:
     """Run ``eval grasps``; print the summary; write JSON and PNG when asked."""
-    from perception.evaluation.metrics import GraspEvalConfig
     from perception.grasps.grasp_set import GraspSet
     from station.evaluation import scenes as eg
 
@@ -109,7 +117,9 @@ def cmd_eval_grasps(args: argparse.Namespace) -> int:
     X_WC = _camera_pose(args.camera_pose) if args.camera_pose is not None else None
 
     if args.dataset is not None:
-        scene = eg.scene_from_dataset(eg.open_dataset(args.dataset), args.scene)
+        scene = eg.scene_from_dataset(
+            eg.open_dataset(args.dataset), args.scene, box_model=args.box_model
+        )
     else:
         from station.scenario import load_scenario
 
@@ -117,21 +127,29 @@ def cmd_eval_grasps(args: argparse.Namespace) -> int:
         base = args.scenario_file.parent if args.scenario_file else Path.cwd()
         want_view = args.png is not None or (args.frame == "camera" and X_WC is None)
         scene = eg.scene_from_scenario(
-            scenario, base_dir=base, camera=args.camera, render=want_view
+            scenario,
+            base_dir=base,
+            camera=args.camera,
+            render=want_view,
+            box_model=args.box_model,
         )
     if args.frame == "camera" and X_WC is None:
         if scene.camera is None:
             raise StationError("--frame camera needs --camera-pose FILE (the scene has no camera)")
         X_WC = scene.camera.X_WC
     world = eg.grasps_in_world(grasps, X_WC)
-    config = GraspEvalConfig(max_grasps=args.max_grasps)
+    config = scene.eval_config(max_grasps=args.max_grasps)
     report = eg.evaluate_scene_grasps(world, scene, config, run_sim=not args.no_sim)
-    print(f"{scene.source}; grasps from {args.grasps} (frame {args.frame})")
+    print(
+        f"{scene.source}; grasps from {args.grasps} (frame {args.frame}); "
+        f"{args.box_model} gripper boxes"
+    )
     print(report.summary())
     if args.json is not None:
         data = report.to_json(include_per_grasp=args.per_grasp)
         data["scene"] = scene.source
         data["grasps_file"] = str(args.grasps)
+        data["box_model"] = args.box_model
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(data, indent=2) + "\n")
         print(f"report: {args.json}")

@@ -41,8 +41,14 @@ from perception.frames import RgbdFrame
 from perception.grasps.antipodal import AntipodalSamplerConfig, sample_antipodal_grasps
 from perception.grasps.grasp_set import GraspSet
 from perception.grasps.gripper import GripperSpec, robotiq_2f85
+from perception.grasps.gripper_geometry import GripperBoxModel
 from station.camera_frames import camera_frame
 from station.errors import StationError
+from station.evaluation.box_models import (
+    DEFAULT_EVAL_BOX_MODEL,
+    eval_box_model,
+    eval_label_config,
+)
 from station.objects.geometry import ObjectGeometry
 from station.trials.protocol import (
     SimulatedTrials,
@@ -84,6 +90,8 @@ class StationEvalScene:
       source: a one-line description ("scenario clutter seed 0", "dataset DIR scene 3").
       camera: a rendered view, when the scene has a camera.
       plane_z: support plane height in W [m].
+      box_model: the gripper boxes of the labels and of the collision metric (by default
+        the station gripper's, ``station.evaluation.box_models``).
     """
 
     objects: tuple[EvalObject, ...]
@@ -93,6 +101,13 @@ class StationEvalScene:
     source: str
     camera: RgbdFrame | None = None
     plane_z: float = TABLE_Z
+    box_model: GripperBoxModel | None = None
+
+    def eval_config(self, **overrides: Any) -> GraspEvalConfig:
+        """``GraspEvalConfig(box_model=self.box_model, **overrides)`` (the spec boxes of the
+        scene's gripper when the scene has none)."""
+        model = self.box_model or eval_box_model(DEFAULT_EVAL_BOX_MODEL, self.gripper)
+        return GraspEvalConfig(**{"box_model": model, **overrides})
 
     def eval_scene(self) -> EvalScene:
         """The pure-perception view of this scene."""
@@ -118,11 +133,13 @@ def label_objects(
 ) -> GraspSet:
     """Antipodal labels of every object, sampled on its mesh posed in W.
 
-    Sampling on the posed mesh lets the sampler drop grasps through the table (its support
-    plane is z = ``plane_z`` of W); ``drop_scene_collisions`` then drops labels whose gripper
+    ``config`` None: ``eval_label_config("spec", gripper)``, the station gripper's boxes
+    swept over the trial's approach, depths fitted to the table. Sampling on the posed
+    mesh lets the sampler drop grasps through the table (its support plane is z =
+    ``plane_z`` of W); ``drop_scene_collisions`` then drops labels whose gripper
     boxes hit any object or the table by the evaluator's test (``scene_collisions``).
     """
-    base = config or AntipodalSamplerConfig()
+    base = config or eval_label_config(DEFAULT_EVAL_BOX_MODEL, gripper)
     cfg = dataclasses.replace(base, plane_z=plane_z, check_support_plane=True)
     sets = []
     for o in objects:
@@ -157,13 +174,17 @@ def scene_from_scenario(
     label_config: AntipodalSamplerConfig | None = None,
     camera: str | None = None,
     render: bool = True,
+    box_model: str = DEFAULT_EVAL_BOX_MODEL,
 ) -> StationEvalScene:
     """Build, drop and settle a scenario as ``pickstation scene`` does; label its objects.
 
     Args:
       scenario: a ``station.Scenario``.
       base_dir: where relative mesh paths in the scenario are looked up.
-      label_config: antipodal label parameters (seeded from ``scenario.random_seed``).
+      label_config: antipodal label parameters (seeded from ``scenario.random_seed``);
+        default ``eval_label_config(box_model, gripper)``.
+      box_model: ``spec`` or ``graspnet`` (``station.evaluation.box_models``): the labels'
+        and the collision metric's boxes (``label_config``'s when given).
       camera: the camera to render (default: the scenario's first), when ``render``.
       render: render the camera view (for camera-frame grasps and pictures).
     Raises:
@@ -190,11 +211,17 @@ def scene_from_scenario(
             continue  # fell off the table: not part of the scene any more
         objects.append(
             EvalObject(
-                so.name, i, so.geometry.surface_mesh(), poses[so.name].GetAsMatrix4(), so.geometry
+                so.name,
+                i,
+                so.geometry.collision_surface_mesh(),
+                poses[so.name].GetAsMatrix4(),
+                so.geometry,
             )
         )
     rng = np.random.default_rng([scenario.random_seed, 1])
-    labels = label_objects(objects, station.gripper_spec, rng, label_config)
+    spec = station.gripper_spec
+    label_config = label_config or eval_label_config(box_model, spec)
+    labels = label_objects(objects, spec, rng, label_config)
     view = None
     if render and station.cameras:
         view = camera_frame(station, root, camera)
@@ -207,6 +234,7 @@ def scene_from_scenario(
         int(scenario.random_seed),
         f"scenario seed {scenario.random_seed}, {len(objects)} objects",
         view,
+        box_model=label_config.box_model,
     )
 
 
@@ -216,6 +244,7 @@ def scene_from_objects(
     gripper: GripperSpec | None = None,
     seed: int = 0,
     label_config: AntipodalSamplerConfig | None = None,
+    box_model: str = DEFAULT_EVAL_BOX_MODEL,
 ) -> StationEvalScene:
     """A scene of objects at given poses, no simulation (e.g. one singulated object).
 
@@ -224,15 +253,23 @@ def scene_from_objects(
         table z = 0 for the support-plane checks to mean something.
       gripper: the labels' gripper (default Robotiq 2F-85).
       seed: seeds the labels.
+      label_config, box_model: as for :func:`scene_from_scenario`.
     """
     objects = []
     for i, (geometry, X) in enumerate(placed):
         M = X.GetAsMatrix4() if hasattr(X, "GetAsMatrix4") else np.asarray(X, dtype=float)
-        objects.append(EvalObject(geometry.name, i, geometry.surface_mesh(), M, geometry))
+        mesh = geometry.collision_surface_mesh()
+        objects.append(EvalObject(geometry.name, i, mesh, M, geometry))
     spec = gripper or robotiq_2f85()
+    label_config = label_config or eval_label_config(box_model, spec)
     labels = label_objects(objects, spec, np.random.default_rng([seed, 1]), label_config)
     return StationEvalScene(
-        tuple(objects), labels, spec, int(seed), f"{len(objects)} placed objects, seed {seed}"
+        tuple(objects),
+        labels,
+        spec,
+        int(seed),
+        f"{len(objects)} placed objects, seed {seed}",
+        box_model=label_config.box_model,
     )
 
 
@@ -240,10 +277,14 @@ def scene_from_objects(
 
 
 def scene_from_dataset(
-    reader: SceneDataset, index: int, gripper: GripperSpec | None = None
+    reader: SceneDataset,
+    index: int,
+    gripper: GripperSpec | None = None,
+    box_model: str = DEFAULT_EVAL_BOX_MODEL,
 ) -> StationEvalScene:
     """A dataset scene as a :class:`StationEvalScene` (no camera view, no geometries, so
-    the default trials are unavailable; inject a ``trial_fn`` that can simulate meshes)."""
+    the default trials are unavailable; inject a ``trial_fn`` that can simulate meshes);
+    ``box_model`` (``spec`` or ``graspnet``) gives the collision metric's boxes."""
     try:
         scene = reader.scene(index)
         labels = reader.labels_world(index)
@@ -258,12 +299,14 @@ def scene_from_dataset(
             f"dataset labels_world({index}) must be a GraspSet in frame 'world', got "
             f"{getattr(labels, 'frame', type(labels).__name__)!r}"
         )
+    spec = gripper or robotiq_2f85()
     return StationEvalScene(
         tuple(objects),
         labels,
-        gripper or robotiq_2f85(),
+        spec,
         int(index),
         f"dataset scene {index}, {len(objects)} objects",
+        box_model=eval_box_model(box_model, spec),
     )
 
 
@@ -325,7 +368,8 @@ def evaluate_scene_grasps(
     Args:
       grasps: grasps in frame "world".
       scene: the ground truth.
-      config: evaluation parameters.
+      config: evaluation parameters; default ``scene.eval_config()`` (the scene's box
+        model: the station gripper's unless the scene was built with ``graspnet``).
       trial_fn: the trials of the kept grasps, called once per grasped object (see
         :func:`scene_trials`); default ``SimulatedTrials()``; None or ``run_sim=False``
         skips the simulation metrics.
@@ -347,6 +391,7 @@ def evaluate_scene_grasps(
         fn = trial_fn  # type: ignore[assignment]
 
     ev = scene.eval_scene()
+    config = config or scene.eval_config()
     if fn is None:
         return evaluate_grasp_set(grasps, ev, config, sim_unavailable_reason=reason)
     unavailable: list[str] = []

@@ -37,7 +37,10 @@ def scene() -> eg.StationEvalScene:
 def test_settled_scenario_labels_score_themselves_perfectly(scene):
     # Simulation is tested below with injected and with real trials; here it would take
     # minutes (hundreds of labels).
-    r = eg.evaluate_scene_grasps(scene.labels, scene, NO_NMS, run_sim=False)
+    # Scored with the scene's own boxes (the station gripper's, the default).
+    own = scene.eval_config(apply_nms=False, ap_max_per_object=None)
+    assert own.box_model == scene.box_model and own.box_model.depth_sets_tips
+    r = eg.evaluate_scene_grasps(scene.labels, scene, own, run_sim=False)
     assert r.rule_success_at[100] == 1.0 and r.coverage_at[100] == 1.0
     assert r.ap > 0.8 and r.collision_rate == 0.0
     assert r.sim_success_at is None
@@ -117,7 +120,9 @@ def test_singulated_object_without_simulation():
     mug = make_object("mug", "mug_0", np.random.default_rng(2))
     X = np.eye(4)
     X[:3, 3] = [0.5, 0.1, 0.0]
-    s = eg.scene_from_objects([(mug, X)], seed=3)
+    # graspnetAPI's boxes: the 2F-85's fingers and housing leave this mug few labels (see
+    # test_grasp_clearance for the spec boxes on singulated objects).
+    s = eg.scene_from_objects([(mug, X)], seed=3, box_model="graspnet")
     assert len(s.objects) == 1 and len(s.labels) > 20 and np.all(s.labels.object_ids == 0)
     r = eg.evaluate_scene_grasps(s.labels, s, NO_NMS, run_sim=False)
     assert r.rule_success_at[100] == 1.0 and r.ap > 0.5
