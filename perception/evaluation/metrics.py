@@ -221,7 +221,9 @@ class GraspEvalConfig:
         belongs to the object with the surface point nearest its grasp point t) before taking
         the scene's top K; None = no cap.
       ap_frictions: the mu of AP, ascending (graspnetAPI's 0.2..1.2).
-      box_model: gripper boxes for collisions.
+      box_model: gripper boxes for collisions: graspnetAPI's by default (published
+        numbers); a real gripper's is ``GripperBoxModel.from_spec(spec, approach)``, which
+        ``station.evaluation`` passes by default (its trials' gripper and approach).
       collision_source: what the boxes are tested against.
       collision_spacing: surface sample spacing of the mesh collision test [m].
       min_collision_points: cloud points in a box that make a collision.
