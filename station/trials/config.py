@@ -330,22 +330,3 @@ def validate_trial_config(c: TrialConfig) -> TrialConfig:
             f"touch, got {ph.slot_spacing} with table_size {ph.table_size}"
         )
     return c
-
-
-def check_close_time(c: TrialConfig, spec: GripperSpec, grasp_width: float) -> None:
-    """Refuse a close phase too short for the fingers to reach the object: the width set
-    point needs (opening - grasp width) / close speed seconds, and ``open_to_max`` opens to
-    the spec's max_opening. Raises TrialConfigError giving the shortest valid close_time."""
-    p = c.protocol
-    start = (
-        spec.max_opening
-        if p.open_to_max
-        else min(spec.max_opening, grasp_width + p.open_width_margin)
-    )
-    need = max(0.0, start - grasp_width) / c.close_speed_for(spec)
-    if p.close_time < need:
-        raise TrialConfigError(
-            f"protocol.close_time {p.close_time:g} s is too short: the fingers need "
-            f"{need:.3f} s to close from {start * 1000:.1f} mm to {grasp_width * 1000:.1f} mm at "
-            f"{c.close_speed_for(spec):g} m/s; use close_time >= {need:.3f} or open_to_max false"
-        )

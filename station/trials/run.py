@@ -6,9 +6,11 @@ along it, closes with its force limit, lifts, then shakes. A trial succeeds when
 still held between both fingers and lifted at the end.
 
 Frames and conventions: grasps follow graspnetAPI (rotation columns x = approach, y =
-closing; the jaws close on the line through t + depth * x), so the gripper's ``tcp`` frame is
-placed at ``t + depth * x`` with the grasp's rotation. World W is z up; the support plane has
-its top at z = 0. SI units throughout.
+closing; the jaws close on the line through t + depth * x), and the station gripper's
+fingertips reach ``depth`` past that line, so its ``tcp`` frame (the pad centre) is placed at
+``t + (2 depth - pad_length / 2) x`` with the grasp's rotation
+(``perception.grasps.gripper_geometry.tcp_poses``, where the label box model puts the
+fingers). World W is z up; the support plane has its top at z = 0. SI units throughout.
 
 The gripper is "free floating": its ``gripper_base`` hangs from the world through six joints
 (prismatic x, y, z along W, then revolute about the TCP's x, y, z axes, all zero at the
@@ -77,9 +79,9 @@ from station.objects.geometry import (
     ObjectGeometry,
 )
 from station.poses import pose_matrix_of
+from station.trials.closing import check_close_time
 from station.trials.config import (
     TrialConfig,
-    check_close_time,
     validate_trial_config,
 )
 from station.trials.result import TrialOutcome, TrialResult
@@ -112,7 +114,7 @@ def run_grasp_trials(
     """
     c = validate_trial_config(TrialConfig() if config is None else config)
     if len(grasps):
-        check_close_time(c, spec, float(np.min(grasps.widths)))
+        check_close_time(spec, c, grasps.widths)
     if grasps.frame != "world":
         raise ScenarioError(
             f"run_grasp_trials needs grasps in frame 'world', got {grasps.frame!r}; use "

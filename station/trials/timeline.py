@@ -11,6 +11,8 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from perception.grasps.grasp_set import GraspSet
 from perception.grasps.gripper import GripperSpec
+from perception.grasps.gripper_geometry import tcp_poses
+from station.grasp_clearance import grasp_clearance
 from station.trials.config import (
     TrialConfig,
 )
@@ -32,20 +34,16 @@ class TrialPlan:
 
 
 def trial_plans(grasps: GraspSet, spec: GripperSpec, config: TrialConfig) -> list[TrialPlan]:
+    """Per grasp: the TCP (pad centre) where the label and evaluation box model puts the
+    fingers (the tips ``depth`` past the closing line, ``tcp_poses``), the pre-grasp pose
+    ``approach_distance`` back along the approach, and the opening from the shared
+    clearance numbers (``station.grasp_clearance``)."""
+    X_WT = tcp_poses(grasps, spec)
+    widths = grasp_clearance(spec, config).opening(grasps.widths)
     out = []
     for i in range(len(grasps)):
-        R = grasps.rotations[i]
-        p = grasps.translations[i] + grasps.depths[i] * R[:, 0]
-        X = np.eye(4)
-        X[:3, :3], X[:3, 3] = R, p
-        w = (
-            spec.max_opening
-            if config.protocol.open_to_max
-            else grasps.widths[i] + config.protocol.open_width_margin
-        )
-        out.append(
-            TrialPlan(X, p - config.protocol.approach_distance * R[:, 0], spec.clamp_width(w))
-        )
+        X, p = X_WT[i], X_WT[i, :3, 3]
+        out.append(TrialPlan(X, p - config.protocol.approach_distance * X[:3, 0], float(widths[i])))
     return out
 
 

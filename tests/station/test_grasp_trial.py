@@ -219,9 +219,10 @@ def test_trial_config_yaml_round_trip_and_partial_override():
 
 
 def test_open_to_max_needs_a_close_phase_long_enough_to_reach_the_object():
-    # 2F-85: 85 mm open, 0.15 m/s close speed -> 0.23 s to reach a 50 mm object.
+    # 2F-85: 85 mm open, 0.15 m/s close speed -> 0.23 s to reach a 50 mm object, then the
+    # default 0.15 s of squeeze.
     narrow = _grasps(_top_down((0.0, 0.0, 0.03)), width=0.05)
-    need = (SPEC.max_opening - 0.05) / SPEC.max_speed
+    need = (SPEC.max_opening - 0.05) / SPEC.max_speed + 0.15
     with pytest.raises(TrialConfigError, match=f"close_time >= {need:.3f}"):
         run_grasp_trials(BAR, np.eye(4), narrow, SPEC, TrialConfig.of(open_to_max=True))
     ok = TrialConfig.of(open_to_max=True, close_time=need + 0.05)
