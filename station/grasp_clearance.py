@@ -85,11 +85,15 @@ class GraspClearance:
         )
 
     def pick_parameters(self, grasp_width: float) -> dict[str, float]:
-        """``planning.PickConfig`` numbers for a grasp of ``grasp_width`` [m]: the fingers'
-        ``open_width`` on the approach and the ``approach_padding``."""
+        """``planning.PickConfig`` keyword arguments for a grasp of ``grasp_width`` [m]: the
+        fingers' ``approach_opening``, the ``approach_margin`` and the ``pregrasp_distance``
+        (the approach the labels were swept over), so the planner checks what the labels
+        and the trials assumed. The planner's target poses are the TCP poses of
+        ``perception.grasps.gripper_geometry.tcp_poses``."""
         return {
-            "open_width": float(self.opening(grasp_width)),
-            "approach_padding": float(self.margin),
+            "approach_opening": float(self.opening(grasp_width)),
+            "approach_margin": float(self.margin),
+            "pregrasp_distance": float(self.approach_distance),
         }
 
 

@@ -48,12 +48,20 @@ def test_clearance_numbers_come_from_the_spec_and_the_trial():
     assert c.margin == APPROACH_MARGIN and c.open_width is None
     assert c.max_depth == SPEC.pad_length and 0 < c.min_depth < c.max_depth
     np.testing.assert_allclose(c.opening([0.03, 0.2]), [0.03, SPEC.max_opening])
-    assert c.pick_parameters(0.05) == {"open_width": 0.05, "approach_padding": APPROACH_MARGIN}
+    assert c.pick_parameters(0.05) == {
+        "approach_opening": 0.05,
+        "approach_margin": APPROACH_MARGIN,
+        "pregrasp_distance": TrialProtocol.approach_distance,
+    }
+    from planning import PickConfig
+
+    pick = PickConfig(**c.pick_parameters(0.05))  # the planner takes them as they are
+    assert (pick.approach_opening, pick.approach_margin) == (0.05, APPROACH_MARGIN)
     wide = grasp_clearance(
         robotiq_2f140(), TrialConfig.of(open_to_max=True, approach_distance=0.08)
     )
     assert wide.open_width == 0.140 and wide.approach_distance == 0.08
-    assert wide.pick_parameters(0.05)["open_width"] == 0.140
+    assert wide.pick_parameters(0.05)["approach_opening"] == 0.140
     model = c.box_model(SPEC)
     assert model == GripperBoxModel.from_spec(SPEC, 0.05, padding=APPROACH_MARGIN)
     # Labels (spec) and evaluation use that model.
