@@ -4,8 +4,10 @@ Every procedural category and two user meshes (a convex ellipsoid and a concave 
 goes through the convex decomposition), dropped from 0.05-0.5 m flat, on an edge and on a
 corner, onto the table and into the bin: no NaN, no energy made (total energy never more
 than 1% above the start), rebound at most 15% of the drop height, at rest at most 1 mm
-inside the support. A representative subset runs by default; the full matrix is slow (and
-fails today: see ``OPEN``).
+inside the support. A representative subset runs by default (the cases that fail today are
+strict ``xfail``: see ``OPEN``); the full matrix, which fails today, carries the
+``open_physics`` mark and runs with ``python -m pytest -m open_physics`` (CI leaves it out
+until the contact settings pass it; ``pickstation bench station`` reports its figures).
 """
 
 import itertools
@@ -76,7 +78,7 @@ def test_drop_representative(geometries, name, height, orientation, target):
     _check(drop_object(geometries[name], height, orientation, target))
 
 
-@pytest.mark.slow
+@pytest.mark.open_physics
 @pytest.mark.parametrize(
     "name,height,orientation,target",
     list(itertools.product(OBJECTS, HEIGHTS, ORIENTATIONS, TARGETS)),
