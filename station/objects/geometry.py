@@ -9,6 +9,7 @@ perception's label generation and evaluation (never for the detectors themselves
 from __future__ import annotations
 
 import dataclasses
+import functools
 import io
 
 import numpy as np
@@ -69,6 +70,13 @@ class Piece:
             )
         m.apply_transform(self.X_OP)
         return m
+
+    @functools.cached_property
+    def vertices_O(self) -> np.ndarray:
+        """(V,3) read-only vertices of :meth:`to_trimesh` in O [m], built once per piece."""
+        v = np.array(self.to_trimesh().vertices, dtype=float)
+        v.setflags(write=False)
+        return v
 
     def drake_collision_shape(self):
         """The collision shape: as :meth:`drake_shape`, except that a cylinder becomes a
@@ -158,12 +166,12 @@ class ObjectGeometry:
 
     def bounding_radius(self) -> float:
         """Radius of a sphere about O that contains every piece [m]."""
-        verts = np.vstack([p.to_trimesh().vertices for p in self.pieces])
+        verts = np.vstack([p.vertices_O for p in self.pieces])
         return float(np.linalg.norm(verts, axis=1).max())
 
     def aabb(self) -> np.ndarray:
         """(2,3) axis-aligned bounds of the collision pieces in O [m]."""
-        verts = np.vstack([p.to_trimesh().vertices for p in self.pieces if p.collision])
+        verts = np.vstack([p.vertices_O for p in self.pieces if p.collision])
         return np.vstack([verts.min(axis=0), verts.max(axis=0)])
 
 

@@ -146,3 +146,21 @@ def test_bad_mesh_inputs(tmp_path, kwargs, match):
         args["path"] = tmp_path / args["path"]
     with pytest.raises(MeshImportError, match=match):
         mesh_object("x", **args)
+
+
+@pytest.mark.parametrize("category", sorted(CATEGORIES))
+def test_bounds_are_cached_and_match_the_meshes(category, monkeypatch):
+    o = make_object(category, category, np.random.default_rng(3))
+    verts = np.vstack([p.to_trimesh().vertices for p in o.pieces if p.collision])
+    every = np.vstack([p.to_trimesh().vertices for p in o.pieces])
+    expected_radius = float(np.linalg.norm(every, axis=1).max())
+    np.testing.assert_allclose(o.aabb(), [verts.min(axis=0), verts.max(axis=0)])
+    assert o.bounding_radius() == pytest.approx(expected_radius)
+    calls = []
+    original = Piece.to_trimesh
+    monkeypatch.setattr(Piece, "to_trimesh", lambda self: calls.append(1) or original(self))
+    for _ in range(5):
+        o.aabb()
+        o.bounding_radius()
+    assert calls == [], "bounds rebuilt the piece meshes"
+    assert not o.pieces[0].vertices_O.flags.writeable
