@@ -9,6 +9,8 @@ Ports (n = number of arm joints, 6 for the UR5e):
 - input ``command`` (abstract :class:`ExecutorCommand`): optional; a supervisor system can
   append / replace / cancel through it (see below).
 - output ``arm_desired_state`` (2n: q rad, then v rad/s).
+- output ``arm_desired_acceleration`` (n: rad/s^2): the plan's acceleration, the feed-forward
+  reference for an inverse-dynamics controller (the station's ``arm.desired_acceleration``).
 - output ``gripper_command`` (1: desired opening width, m).
 - output ``progress`` (2: [index of the active item in the current plan, fraction of it
   done in [0, 1]]); when the plan is finished, [number of items in the plan, 1].
@@ -38,10 +40,14 @@ valid). There are two safe ways to change the plan while a simulation runs:
    raises :class:`ExecutorError` out of ``Simulator.AdvanceTo`` with the reason.
 
 Plan new segments from where the arm will be: ``plan_end_position(context)`` for an append,
-``desired_state(context)[:n]`` for a replace (positions then stay continuous; if the arm
-was moving, the velocity jumps to the new plan's start velocity, zero for plans from
-``parameterize``, so cancel-then-replace or replace-at-rest is gentler). Item indices in
-``progress`` count from the last replace/cancel/reset.
+``desired_state(context)[:n]`` for a replace. A replace or cancel while the arm moves keeps
+positions and velocities continuous: the velocity difference dv (n,) between the old
+command and the new plan's start fades out over a blend of T = 4 max|dv_i| / a_blend seconds
+(``blend_acceleration`` a_blend, rad/s^2), added to the new plan as
+e(s) = dv s (1 - s/T)^2 (e(0) = 0, e'(0) = dv, e(T) = e'(T) = 0; acceleration at most
+a_blend at its start). During the blend the command leaves the new plan's path by at most
+4 |dv| T / 27 rad per joint (:attr:`ExecutorStatus.blend_deviation` gives the bound while it
+runs). Item indices in ``progress`` count from the last replace/cancel/reset.
 
 Never mutate a plan object in place: they are shared between context clones.
 """
@@ -70,6 +76,9 @@ from planning.timing.errors import ExecutorError
 
 #: Default tolerance for an arm segment's start to match where the arm will be, rad (inf-norm).
 DEFAULT_POSITION_TOL = 1e-4
+#: Default largest acceleration of a replace/cancel velocity blend, rad/s^2 (the default
+#: joint acceleration limit of the time parameterization).
+DEFAULT_BLEND_ACCELERATION = 5.0
 
 
 @dataclass(frozen=True)
@@ -125,6 +134,9 @@ class ExecutorStatus:
         index: index of the active item in the current plan (len(plan) when finished).
         fraction: fraction of the active item done, in [0, 1] (1 when finished).
         done: whether the plan is finished.
+        a: (n,) desired joint accelerations, rad/s^2.
+        blend_deviation: while a replace/cancel blend runs, the bound on how far (rad, any
+            joint) the command leaves the new plan's path; 0 otherwise.
     """
 
     q: NDArray[np.float64]
@@ -133,6 +145,31 @@ class ExecutorStatus:
     index: int
     fraction: float
     done: bool
+    a: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    blend_deviation: float = 0.0
+
+
+@dataclass(frozen=True)
+class _Blend:
+    """A velocity blend added to the plan from t0 for T s: e(s) = dv s (1 - s/T)^2."""
+
+    dv: NDArray[np.float64]
+    t0: float
+    T: float
+
+    def at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        s = t - self.t0
+        if not (0.0 <= s < self.T):
+            return None
+        u = s / self.T
+        e = self.dv * s * (1.0 - u) ** 2
+        de = self.dv * (1.0 - u) * (1.0 - 3.0 * u)
+        dde = self.dv * (6.0 * u - 4.0) / self.T
+        return e, de, dde
+
+    @property
+    def deviation(self) -> float:
+        return float(4.0 * np.max(np.abs(self.dv)) * self.T / 27.0)
 
 
 @dataclass(frozen=True)
@@ -146,12 +183,13 @@ class _Plan:
     hold_q: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
     hold_width: float = 0.0
     last_seq: int = -1
+    blend: _Blend | None = None
 
     def __deepcopy__(self, memo: dict) -> _Plan:
         return self  # immutable: shared between context clones
 
 
-def _evaluate(plan: _Plan, t: float) -> ExecutorStatus:
+def _evaluate_items(plan: _Plan, t: float) -> ExecutorStatus:
     cursor = plan.anchor_time
     q = plan.hold_q
     width = plan.hold_width
@@ -162,16 +200,35 @@ def _evaluate(plan: _Plan, t: float) -> ExecutorStatus:
             width = item.width
             if t < cursor + item.dwell:
                 frac = (t - cursor) / item.dwell
-                return ExecutorStatus(q.copy(), zeros, width, i, max(0.0, frac), False)
+                return ExecutorStatus(q.copy(), zeros, width, i, max(0.0, frac), False, zeros)
             cursor += item.dwell
         else:
             d = item.duration
             if t < cursor + d:
                 tau = max(0.0, t - cursor)
-                return ExecutorStatus(item.value(tau), item.velocity(tau), width, i, tau / d, False)
+                return ExecutorStatus(
+                    item.value(tau),
+                    item.velocity(tau),
+                    width,
+                    i,
+                    tau / d,
+                    False,
+                    item.acceleration(tau),
+                )
             q = item.end_position
             cursor += d
-    return ExecutorStatus(q.copy(), zeros, width, len(plan.items), 1.0, True)
+    return ExecutorStatus(q.copy(), zeros, width, len(plan.items), 1.0, True, zeros)
+
+
+def _evaluate(plan: _Plan, t: float) -> ExecutorStatus:
+    s = _evaluate_items(plan, t)
+    b = plan.blend.at(t) if plan.blend is not None else None
+    if b is None:
+        return s
+    e, de, dde = b
+    return ExecutorStatus(
+        s.q + e, s.v + de, s.width, s.index, s.fraction, s.done, s.a + dde, plan.blend.deviation
+    )
 
 
 class TrajectoryExecutor(LeafSystem):
@@ -184,6 +241,8 @@ class TrajectoryExecutor(LeafSystem):
         max_width: optional largest valid gripper width, m; wider commands are rejected.
         position_tol: largest allowed jump (rad, inf-norm) between where an arm segment starts
             and where the arm will be when it starts.
+        blend_acceleration: largest acceleration (rad/s^2, > 0) of the blend that keeps the
+            velocity continuous across a replace or cancel (see the module docstring).
         command_period: None (default) applies ``command`` port values at the start of
             every simulator step; a period (s, > 0) applies them in a periodic event instead,
             so they take effect at the next multiple of the period whatever the step size.
@@ -200,6 +259,7 @@ class TrajectoryExecutor(LeafSystem):
         max_width: float | None = None,
         position_tol: float = DEFAULT_POSITION_TOL,
         command_period: float | None = None,
+        blend_acceleration: float = DEFAULT_BLEND_ACCELERATION,
     ) -> None:
         super().__init__()
         if not (isinstance(num_joints, int) and num_joints >= 1):
@@ -208,6 +268,11 @@ class TrajectoryExecutor(LeafSystem):
             raise ExecutorError(f"position_tol must be >= 0 rad, got {position_tol}")
         if max_width is not None and not (max_width > 0.0 and math.isfinite(max_width)):
             raise ExecutorError(f"max_width must be finite and > 0 m, got {max_width}")
+        if not (blend_acceleration > 0.0 and math.isfinite(blend_acceleration)):
+            raise ExecutorError(
+                f"blend_acceleration must be finite and > 0 rad/s^2, got {blend_acceleration}"
+            )
+        self._blend_acc = float(blend_acceleration)
         self._n = num_joints
         self._tol = float(position_tol)
         self._max_width = max_width
@@ -226,6 +291,12 @@ class TrajectoryExecutor(LeafSystem):
             "arm_desired_state",
             2 * n,
             weak_callback(self._calc_desired),
+            prerequisites_of_calc=prereqs,
+        )
+        self.DeclareVectorOutputPort(
+            "arm_desired_acceleration",
+            n,
+            weak_callback(self._calc_acceleration),
             prerequisites_of_calc=prereqs,
         )
         self.DeclareVectorOutputPort(
@@ -308,17 +379,40 @@ class TrajectoryExecutor(LeafSystem):
     def _plan(self, context: Context) -> _Plan:
         return context.get_abstract_state(self._plan_index).get_value()
 
+    def _blend_into(self, status: ExecutorStatus, new: _Plan, t: float) -> _Plan:
+        """``new`` with a blend from the old command's velocity to the new plan's start."""
+        dv = status.v - _evaluate_items(new, t).v
+        peak = float(np.max(np.abs(dv)))
+        if peak == 0.0:
+            return new
+        blend = _Blend(dv, t, 4.0 * peak / self._blend_acc)
+        return _Plan(
+            new.items,
+            new.anchor_index,
+            new.anchor_time,
+            new.hold_q,
+            new.hold_width,
+            new.last_seq,
+            blend,
+        )
+
     def _new_plan(self, plan: _Plan, kind: CommandKind, items: Iterable, t: float) -> _Plan:
         status = _evaluate(plan, t)
         if kind is CommandKind.CANCEL:
-            return _Plan((), 0, t, status.q, status.width, plan.last_seq)
+            return self._blend_into(
+                status, _Plan((), 0, t, status.q, status.width, plan.last_seq), t
+            )
         if kind is CommandKind.REPLACE:
             new = self._normalize(items, status.q)
-            return _Plan(new, 0, t, status.q, status.width, plan.last_seq)
+            return self._blend_into(
+                status, _Plan(new, 0, t, status.q, status.width, plan.last_seq), t
+            )
         if status.done:
-            new = self._normalize(items, status.q)
+            # Appended items start from the plan's end; a blend still running stays on top.
+            base = _evaluate_items(plan, t)
+            new = self._normalize(items, base.q)
             return _Plan(
-                plan.items + new, len(plan.items), t, status.q, status.width, plan.last_seq
+                plan.items + new, len(plan.items), t, base.q, base.width, plan.last_seq, plan.blend
             )
         new = self._normalize(items, self._last_q(plan))
         return _Plan(
@@ -328,6 +422,7 @@ class TrajectoryExecutor(LeafSystem):
             plan.hold_q,
             plan.hold_width,
             plan.last_seq,
+            plan.blend,
         )
 
     def _set(self, context: Context, plan: _Plan) -> None:
@@ -356,9 +451,8 @@ class TrajectoryExecutor(LeafSystem):
     def replace(self, context: Context, items: Iterable | PlanItem | TimingResult) -> None:
         """Drop the rest of the plan and start ``items`` now, from the current desired state.
 
-        The first arm segment must start at ``desired_state(context)[:n]``; positions stay
-        continuous, the velocity jumps to the new plan's (zero for a plan from
-        :func:`parameterize`) if the arm was moving.
+        The first arm segment must start at ``desired_state(context)[:n]``; positions and
+        velocities stay continuous (a moving arm blends into the new plan: module docstring).
         """
         self._set(
             context,
@@ -366,7 +460,8 @@ class TrajectoryExecutor(LeafSystem):
         )
 
     def cancel(self, context: Context) -> None:
-        """Drop the plan; hold the current desired position at zero velocity, keep the width."""
+        """Drop the plan and hold the current desired position, keep the width (a moving arm
+        blends to rest: module docstring)."""
         self._set(
             context, self._new_plan(self._plan(context), CommandKind.CANCEL, (), context.get_time())
         )
@@ -411,6 +506,9 @@ class TrajectoryExecutor(LeafSystem):
         s = self.status(context)
         out.SetFromVector(np.concatenate([s.q, s.v]))
 
+    def _calc_acceleration(self, context: Context, out: BasicVector) -> None:
+        out.SetFromVector(self.status(context).a)
+
     def _calc_gripper(self, context: Context, out: BasicVector) -> None:
         out.SetFromVector([self.status(context).width])
 
@@ -438,7 +536,13 @@ class TrajectoryExecutor(LeafSystem):
             # the system, which crashed the interpreter at exit in pydrake 1.51.)
             raise ExecutorError(f"command seq {cmd.seq} rejected: {exc}") from exc
         new = _Plan(
-            new.items, new.anchor_index, new.anchor_time, new.hold_q, new.hold_width, cmd.seq
+            new.items,
+            new.anchor_index,
+            new.anchor_time,
+            new.hold_q,
+            new.hold_width,
+            cmd.seq,
+            new.blend,
         )
         state.get_mutable_abstract_state(self._plan_index).set_value(new)
         return EventStatus.Succeeded()

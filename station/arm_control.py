@@ -7,8 +7,10 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia, UnitInertia
 from pydrake.systems.controllers import InverseDynamicsController
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from perception.grasps.gripper import GripperSpec
+from planning.system_lifetime import weak_callback
 from station.paths import make_parser
 
 ARM_URL = "package://pickstation/ur5e/ur5e.urdf"
@@ -40,13 +42,41 @@ def make_controller_plant(gripper: GripperSpec | None) -> MultibodyPlant:
     return plant
 
 
+class ReferenceAcceleration(LeafSystem):
+    """The controller's feed-forward acceleration: its input ``desired_acceleration``
+    (n, rad/s^2) when connected or fixed, else zeros (output ``acceleration``, n).
+
+    Lets the station take an executor's acceleration without requiring it: with the input
+    left unconnected the controller behaves exactly as one without a reference acceleration.
+    """
+
+    __slots__ = ()
+
+    def __init__(self, n: int) -> None:
+        super().__init__()
+        self._n = n
+        self.DeclareVectorInputPort("desired_acceleration", n)
+        self.DeclareVectorOutputPort("acceleration", n, weak_callback(self._calc))
+
+    def _calc(self, context: Context, out: BasicVector) -> None:
+        port = self.get_input_port(0)
+        if port.HasValue(context):
+            a = port.Eval(context)
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"arm.desired_acceleration must be finite, got {a}")
+            out.SetFromVector(a)
+        else:
+            out.SetFromVector(np.zeros(self._n))
+
+
 def make_arm_controller(
     gripper: GripperSpec | None, kp: list[float], ki: list[float], kd: list[float]
 ) -> InverseDynamicsController:
-    """An InverseDynamicsController (ports: estimated_state, desired_state, generalized_force)."""
+    """An InverseDynamicsController with a reference acceleration (ports: estimated_state,
+    desired_state, desired_acceleration, generalized_force)."""
     plant = make_controller_plant(gripper)
     controller = InverseDynamicsController(
-        plant, np.asarray(kp), np.asarray(ki), np.asarray(kd), has_reference_acceleration=False
+        plant, np.asarray(kp), np.asarray(ki), np.asarray(kd), has_reference_acceleration=True
     )
     controller.set_name("arm_controller")
     return controller

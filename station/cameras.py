@@ -26,8 +26,16 @@ RENDERER = "pickstation_vtk"
 
 
 def camera_info(spec: CameraSpec) -> CameraInfo:
-    """Drake intrinsics of a camera spec (pixels)."""
-    return CameraInfo(spec.width, spec.height, spec.fx, spec.fy, spec.cx, spec.cy)
+    """Drake intrinsics of a camera spec (pixels).
+
+    Our intrinsics (``CameraSpec``, :func:`intrinsics_matrix`, every RgbdFrame's K) follow
+    OpenCV: pixel (u, v)'s centre is at (u, v), so the centre of a 640 px wide image is
+    x = 319.5. Drake's renderer measures the principal point from the image's corner (pixel
+    u spans [u, u + 1]), so it gets cx + 0.5, cy + 0.5. Passing cx unchanged rendered images
+    half a pixel off their K: table points back-projected from the default camera sat
+    0.39 mm above the table (0.000 mm with the shift), and object pixels 1.5 mm off their
+    surfaces at 160 x 120."""
+    return CameraInfo(spec.width, spec.height, spec.fx, spec.fy, spec.cx + 0.5, spec.cy + 0.5)
 
 
 def intrinsics_matrix(spec: CameraSpec) -> np.ndarray:

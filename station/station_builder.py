@@ -1,7 +1,10 @@
 """One factory builds the station diagram from a :class:`Scenario`.
 
 Exported ports (names are stable API):
-  inputs:  ``arm.desired_state`` (12: q [rad], v [rad/s]), ``gripper.command`` (1: opening [m])
+  inputs:  ``arm.desired_state`` (12: q [rad], v [rad/s]), ``gripper.command`` (1: opening [m]),
+           ``arm.desired_acceleration`` (6 [rad/s^2], optional: the inverse-dynamics
+           feed-forward, zero when left unconnected; wire an executor's
+           ``arm_desired_acceleration`` to it)
   outputs: ``arm.measured_state`` (12), ``gripper.measured_width`` (1) [m],
            ``gripper.measured_force`` (1) [N per finger], ``gripper.state`` (4),
            ``<camera>.rgb_image``, ``<camera>.depth_image`` (depth32F [m], noisy if the
@@ -25,7 +28,7 @@ from pydrake.multibody.tree import ModelInstanceIndex, RigidBody
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 
 from perception.grasps.gripper import GRIPPER_PRESETS, GripperSpec
-from station.arm_control import ARM_JOINTS, ARM_URL, make_arm_controller
+from station.arm_control import ARM_JOINTS, ARM_URL, ReferenceAcceleration, make_arm_controller
 from station.cameras import add_camera, add_camera_housing
 from station.depth_noise import DepthNoiseSystem
 from station.errors import ScenarioError
@@ -237,6 +240,12 @@ def make_station(
     builder.Connect(plant.get_state_output_port(arm), controller.get_input_port_estimated_state())
     builder.Connect(controller.get_output_port_control(), plant.get_actuation_input_port(arm))
     builder.ExportInput(controller.get_input_port_desired_state(), "arm.desired_state")
+    reference = builder.AddSystem(ReferenceAcceleration(len(ARM_JOINTS)))
+    reference.set_name("arm_reference_acceleration")
+    builder.Connect(
+        reference.GetOutputPort("acceleration"), controller.get_input_port_desired_acceleration()
+    )
+    builder.ExportInput(reference.GetInputPort("desired_acceleration"), "arm.desired_acceleration")
     builder.ExportOutput(plant.get_state_output_port(arm), "arm.measured_state")
 
     # Gripper: rate-limited set point into the plant's implicit PD actuators.

@@ -44,7 +44,13 @@ def test_ports_and_no_feedthrough():
     ex = TrajectoryExecutor()
     assert ex.GetInputPort("arm_measured_state").size() == 12
     assert ex.GetInputPort("command") is not None
-    sizes = {"arm_desired_state": 12, "gripper_command": 1, "progress": 2, "done": 1}
+    sizes = {
+        "arm_desired_state": 12,
+        "arm_desired_acceleration": 6,
+        "gripper_command": 1,
+        "progress": 2,
+        "done": 1,
+    }
     for name, size in sizes.items():
         assert ex.GetOutputPort(name).size() == size
     # The measured state is for monitoring only: no output depends on it (no algebraic loop).
@@ -127,24 +133,69 @@ def test_gripper_commands_happen_at_the_right_times(segs):
     assert _out(ex, ctx, "done")[0] == 1.0
 
 
-def test_cancel_holds_current_position(segs):
+def _blend_time(ex, dv):
+    return 4.0 * float(np.max(np.abs(dv))) / ex._blend_acc
+
+
+def _check_continuous_through(ex, ctx, sim, t0, t1, dt=1e-4):
+    """Sample the command on [t0, t1]: v is the derivative of q and a that of v (central
+    differences), with no jump anywhere."""
+    ts = np.arange(t0, t1, dt)
+    xs, acc = [], []
+    for t in ts:
+        sim.AdvanceTo(t)
+        xs.append(ex.desired_state(ctx))
+        acc.append(_out(ex, ctx, "arm_desired_acceleration").copy())
+    xs, acc = np.array(xs), np.array(acc)
+    q, v = xs[:, :6], xs[:, 6:]
+    np.testing.assert_allclose((q[2:] - q[:-2]) / (2 * dt), v[1:-1], atol=2e-3)
+    # Accelerations jump where segments and the blend end (piecewise-constant path
+    # acceleration): compare away from those instants.
+    smooth = np.abs(acc[2:] - acc[:-2]).max(axis=1) < 0.1
+    assert smooth.mean() > 0.95
+    np.testing.assert_allclose(((v[2:] - v[:-2]) / (2 * dt))[smooth], acc[1:-1][smooth], atol=1e-2)
+    assert np.abs(np.diff(v, axis=0)).max() < 0.05 * dt * 1e3  # no velocity jump
+    return q, v, acc
+
+
+def test_cancel_blends_to_rest_and_holds(segs):
     ex, ctx, sim = _make()
     a = segs["01"]
     ex.append(ctx, [a, segs["10"]])
     tc = 0.5 * a.duration
     sim.AdvanceTo(tc)
-    q_c = a.value(tc)
+    before = ex.desired_state(ctx)
+    assert np.abs(before[6:]).max() > 0.1, "the arm must be moving for this test"
     ex.cancel(ctx)
-    for t in [tc, tc + 0.1, tc + 5.0]:
+    after = ex.desired_state(ctx)
+    np.testing.assert_allclose(after, before, atol=1e-12)  # position and velocity continuous
+    T = _blend_time(ex, before[6:])
+    status = ex.status(ctx)
+    assert status.blend_deviation == pytest.approx(4 * np.abs(before[6:]).max() * T / 27)
+    q, _, acc = _check_continuous_through(ex, ctx, sim, tc, tc + T + 0.01)
+    assert np.abs(q - before[:6]).max() <= status.blend_deviation + 1e-9
+    assert np.abs(acc).max() <= ex._blend_acc + 1e-9
+    for t in [tc + T + 0.02, tc + 5.0]:
         sim.AdvanceTo(t)
         x = _out(ex, ctx, "arm_desired_state")
-        np.testing.assert_allclose(x[:6], q_c, atol=1e-12)
+        np.testing.assert_allclose(x[:6], before[:6], atol=1e-12)
         np.testing.assert_array_equal(x[6:], 0.0)
+        np.testing.assert_array_equal(_out(ex, ctx, "arm_desired_acceleration"), 0.0)
         assert _out(ex, ctx, "done")[0] == 1.0
+        assert ex.status(ctx).blend_deviation == 0.0
+
+
+def test_cancel_at_rest_needs_no_blend(segs):
+    ex, ctx, sim = _make()
+    ex.append(ctx, segs["01"])
+    sim.AdvanceTo(segs["01"].duration + 0.1)
+    ex.cancel(ctx)
+    assert ex.status(ctx).blend_deviation == 0.0
+    np.testing.assert_allclose(ex.desired_state(ctx)[:6], Q1, atol=1e-12)
 
 
 def test_replace_switches_plans_continuously(segs):
-    ex, ctx, sim = _make()
+    ex, ctx, sim = _make(blend_acceleration=20.0)
     a = segs["01"]
     ex.append(ctx, [a, GripperCommand(0.0)])
     tr = 0.6 * a.duration
@@ -154,10 +205,17 @@ def test_replace_switches_plans_continuously(segs):
     new = _seg(q_r, Q2)
     ex.replace(ctx, new)
     after = ex.desired_state(ctx)
-    np.testing.assert_allclose(after[:6], before[:6], atol=1e-12)  # position continuous
+    np.testing.assert_allclose(after, before, atol=1e-12)  # position and velocity continuous
+    T = _blend_time(ex, before[6:] - new.velocity(0.0))
+    assert T < 0.5 * new.duration
+    _check_continuous_through(ex, ctx, sim, tr, tr + T + 0.01)
+    # After the blend the command is the new plan.
     sim.AdvanceTo(tr + 0.5 * new.duration)
     np.testing.assert_allclose(
         _out(ex, ctx, "arm_desired_state")[:6], new.value(0.5 * new.duration), atol=1e-12
+    )
+    np.testing.assert_allclose(
+        _out(ex, ctx, "arm_desired_acceleration"), new.acceleration(0.5 * new.duration)
     )
     np.testing.assert_array_equal(_out(ex, ctx, "progress"), [0.0, 0.5])
     sim.AdvanceTo(tr + new.duration + 1.0)
@@ -167,6 +225,19 @@ def test_replace_switches_plans_continuously(segs):
     # A plan that does not start at the current desired position is refused.
     with pytest.raises(ExecutorError, match="starts .* rad away"):
         ex.replace(ctx, segs["01"])
+
+
+def test_acceleration_output_is_the_segment_acceleration(segs):
+    ex, ctx, sim = _make()
+    a = segs["01"]
+    ex.append(ctx, a)
+    for f in (0.1, 0.5, 0.9):
+        sim.AdvanceTo(f * a.duration)
+        np.testing.assert_allclose(
+            _out(ex, ctx, "arm_desired_acceleration"), a.acceleration(f * a.duration)
+        )
+    with pytest.raises(ExecutorError, match="blend_acceleration"):
+        TrajectoryExecutor(blend_acceleration=0.0)
 
 
 def test_append_checks_continuity_and_item_types(segs):
@@ -216,7 +287,7 @@ def test_command_port_applies_each_command_once(segs):
     sim.AdvanceTo(t1 + 0.1)
     sim.AdvanceTo(t1 + 0.2)
     port.FixValue(ctx, ExecutorCommand(CommandKind.CANCEL, seq=2))
-    sim.AdvanceTo(t1 + 0.3)
+    sim.AdvanceTo(t1 + 1.0)  # past the blend to rest
     held = _out(ex, ctx, "arm_desired_state")
     sim.AdvanceTo(t1 + 2.0)
     np.testing.assert_allclose(_out(ex, ctx, "arm_desired_state"), held)

@@ -176,7 +176,7 @@ def test_depth_agrees_with_the_mask(dataset):
                 p_O = (p - obj.X_WO[:3, 3]) @ obj.X_WO[:3, :3]
                 surface, _ = trimesh.sample.sample_surface(mesh, 40000, seed=7)
                 dist, _ = cKDTree(surface).query(p_O)  # ~1 mm sample spacing
-                assert np.median(dist) < 2e-3 and np.quantile(dist, 0.9) < 4e-3
+                assert np.median(dist) < 1e-3 and np.quantile(dist, 0.9) < 2e-3
 
 
 def test_resume_skips_finished_and_completes_half_written(dataset, tmp_path):

@@ -67,6 +67,9 @@ def test_pick_a_known_box_and_lift_it():
         TrajectoryExecutor(6, q_home, initial_width=station.gripper_spec.max_opening)
     )
     builder.Connect(ex.GetOutputPort("arm_desired_state"), st.GetInputPort("arm.desired_state"))
+    builder.Connect(
+        ex.GetOutputPort("arm_desired_acceleration"), st.GetInputPort("arm.desired_acceleration")
+    )
     builder.Connect(ex.GetOutputPort("gripper_command"), st.GetInputPort("gripper.command"))
     builder.Connect(st.GetOutputPort("arm.measured_state"), ex.GetInputPort("arm_measured_state"))
     sim = Simulator(builder.Build())
@@ -82,7 +85,9 @@ def test_pick_a_known_box_and_lift_it():
         sim.AdvanceTo(k * dt)
         worst = max(worst, float(np.abs(ex.tracking_error(ex_ctx)[:6]).max()))
     assert ex.is_done(ex_ctx)
-    assert worst < 0.02, f"joint position tracking error {worst} rad"
+    # With the executor's acceleration as feed-forward the worst error was 0.0060 rad
+    # (0.0123 rad without it, 2026-12-17).
+    assert worst < 0.01, f"joint position tracking error {worst} rad"
     z0 = X_WO[2, 3]
     p = object_poses(station, root)[box.name].translation()
     assert p[2] > z0 + 0.09, "the box is off the table by about the 10 cm lift"

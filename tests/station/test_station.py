@@ -36,6 +36,49 @@ def test_exported_ports(empty_station):
     ):
         assert d.HasOutputPort(name)
     assert d.GetInputPort("arm.desired_state").size() == 12
+    assert d.GetInputPort("arm.desired_acceleration").size() == 6
+
+
+def test_table_pixels_back_project_onto_the_table(empty_station):
+    """Every table pixel, back-projected with the camera's K (OpenCV pixel centres), lands on
+    z = 0 to float precision: the rendered image and its K agree to far below a pixel."""
+    station, ctx = empty_station
+    d = station.diagram
+    depth = depth_array(d.GetOutputPort("scene_camera.depth_image").Eval(ctx))
+    labels = label_array(d.GetOutputPort("scene_camera.label_image").Eval(ctx))
+    X_WC = d.GetOutputPort("scene_camera.X_WC").Eval(ctx).GetAsMatrix4()
+    cam = station.cameras[0]
+    table = int(station.plant.GetBodyByName("table_top").index())
+    v, u = np.nonzero((labels == table) & (depth > 0))
+    assert len(u) > 10000
+    z = depth[v, u]
+    p_C = np.c_[(u - cam.cx) / cam.fx * z, (v - cam.cy) / cam.fy * z, z]
+    p_W = p_C @ X_WC[:3, :3].T + X_WC[:3, 3]
+    assert np.abs(p_W[:, 2]).max() < 5e-5  # a half-pixel shift puts them 0.39 mm off
+
+
+def test_reference_acceleration_is_the_controllers_feed_forward():
+    """At the desired state, a reference acceleration a adds M(q) a to the arm torques (the
+    controller plant's mass matrix); left unconnected it adds nothing."""
+    from station.arm_control import make_controller_plant
+
+    station = make_station(load_scenario(scenario_name="empty"))
+    d = station.diagram
+    ctx = d.CreateDefaultContext()
+    station.hold_inputs(ctx)  # desired state = the initial state
+    controller = d.GetSubsystemByName("arm_controller")
+    cctx = controller.GetMyContextFromRoot(ctx)
+    tau0 = controller.get_output_port_control().Eval(cctx).copy()
+    a = np.array([0.5, -1.0, 2.0, 0.3, -0.7, 1.1])
+    d.GetInputPort("arm.desired_acceleration").FixValue(ctx, a)
+    tau1 = controller.get_output_port_control().Eval(cctx)
+    cplant = make_controller_plant(station.gripper_spec)
+    pctx = cplant.CreateDefaultContext()
+    q = station.plant.GetPositions(station.plant.GetMyContextFromRoot(ctx), station.arm)
+    cplant.SetPositions(pctx, q)
+    M = cplant.CalcMassMatrix(pctx)
+    np.testing.assert_allclose(tau1 - tau0, M @ a, rtol=1e-9, atol=1e-9)
+    assert np.abs(M @ a).max() > 0.1
 
 
 def test_table_depth_matches_the_plane(empty_station):
