@@ -12,7 +12,8 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from planning.collision import describe_contacts
 from planning.errors import InvalidInputError
-from planning.kinematics.arm_model import UR5eArm, as_matrix
+from planning.kinematics.arm_model import UR5eArm
+from planning.kinematics.inputs import pose_matrix
 
 
 class CartesianStatus(enum.Enum):
@@ -79,7 +80,7 @@ def straight_line(
     if step <= 0 or max_joint_step <= 0:
         raise InvalidInputError("step and max_joint_step must be > 0")
     X_a = arm.fk(q0)
-    X_b = as_matrix(X_WT_end)
+    X_b = pose_matrix(X_WT_end, "X_WT_end")
     dist = float(np.linalg.norm(X_b[:3, 3] - X_a[:3, 3]))
     angle = float(Rotation.from_matrix(X_a[:3, :3].T @ X_b[:3, :3]).magnitude())
     n = max(2, int(np.ceil(max(dist / step, angle / 0.05))) + 1)

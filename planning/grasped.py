@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from planning.errors import InvalidInputError
-from planning.kinematics.arm_model import as_matrix
+from planning.kinematics.inputs import pose_matrix
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,12 +44,12 @@ class GraspedObject:
             raise InvalidInputError(f"box size must be 3 positive lengths [m], got {size}")
         signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
         P_O = np.asarray(centre_O, dtype=float) + 0.5 * signs * s
-        X = as_matrix(X_WO)
+        X = pose_matrix(X_WO, "X_WO")
         return cls(P_O @ X[:3, :3].T + X[:3, 3])
 
     def in_grasp_frame(self, X_WG: ArrayLike) -> NDArray[np.float64]:
         """(N,3) the points in the grasp (TCP) frame G of the pose X_WG."""
-        X = as_matrix(X_WG)
+        X = pose_matrix(X_WG, "X_WG")
         return (self.points_W - X[:3, 3]) @ X[:3, :3]
 
     def width(self, X_WG: ArrayLike) -> float:

@@ -11,18 +11,7 @@ from planning.errors import InvalidInputError
 from planning.kinematics.dh import UR5E
 from planning.kinematics.fk import fk_base_link
 from planning.kinematics.ik import IKResult, ik_base_link
-
-
-def as_matrix(X: ArrayLike) -> NDArray[np.float64]:
-    """A pose (4x4 or (N,4,4) array, or a RigidTransform) as a float array."""
-    return np.asarray(X.GetAsMatrix4() if hasattr(X, "GetAsMatrix4") else X, dtype=float)
-
-
-def _pose(X: ArrayLike, name: str) -> NDArray[np.float64]:
-    A = as_matrix(X)
-    if A.shape != (4, 4) or not np.all(np.isfinite(A)):
-        raise InvalidInputError(f"{name} must be a finite 4x4 pose, got shape {A.shape}")
-    return A
+from planning.kinematics.inputs import pose_matrix, poses_as_given
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,8 +31,8 @@ class UR5eArm:
     _X_BW: NDArray[np.float64] = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "X_WB", _pose(self.X_WB, "X_WB"))
-        object.__setattr__(self, "X_6T", _pose(self.X_6T, "X_6T"))
+        object.__setattr__(self, "X_WB", pose_matrix(self.X_WB, "X_WB"))
+        object.__setattr__(self, "X_6T", pose_matrix(self.X_6T, "X_6T"))
         lo, hi = np.asarray(self.q_lower, float), np.asarray(self.q_upper, float)
         if lo.shape != (6,) or hi.shape != (6,) or np.any(lo >= hi):
             raise InvalidInputError("q_lower and q_upper must be 6 numbers each with lower < upper")
@@ -62,7 +51,7 @@ class UR5eArm:
 
     def ik(self, X_WT: ArrayLike, include_twins: bool = True) -> IKResult:
         """All closed-form solutions placing the tool at X_WT ((4,4) or (N,4,4)), in limits."""
-        X_BT = self._X_BW @ as_matrix(X_WT)
+        X_BT = self._X_BW @ poses_as_given(X_WT, "X_WT")
         return ik_base_link(
             X_BT, self.X_6T, q_limits=self.q_limits, include_twins=include_twins, on_invalid="flag"
         )

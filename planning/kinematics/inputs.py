@@ -114,7 +114,31 @@ def validated_poses(
     return arr, single, ok
 
 
+def pose_matrix(X: Any, name: str, ortho_tol: float = 1e-6) -> NDArray[np.float64]:
+    """One pose (4x4 array or RigidTransform) as a new (4, 4) float array, checked to be a
+    finite rigid transform; raises InvalidInputError naming ``name``. Planning's one pose
+    coercion: every function that takes a single pose goes through it."""
+    arr, single = pose_array(X, name)
+    if not single:
+        raise InvalidInputError(f"{name} must be one 4x4 transform; got shape {arr.shape}")
+    if not pose_ok(arr, ortho_tol)[0]:
+        raise InvalidInputError(
+            f"{name} {pose_problem(arr[0], ortho_tol)}; it must be a finite rigid transform"
+        )
+    return arr[0].copy()
+
+
+def poses_as_given(X: Any, name: str) -> NDArray[np.float64]:
+    """Poses as float arrays of the shape given ((4, 4) or (N, 4, 4)), finite; the rigid
+    check is left to the solvers, which flag bad poses one by one."""
+    arr, single = pose_array(X, name)
+    if not np.all(np.isfinite(arr)):
+        raise InvalidInputError(f"{name} must be finite (NaN or inf found)")
+    return arr[0] if single else arr
+
+
 def tool_matrix(tool: Any, ortho_tol: float = 1e-6) -> NDArray[np.float64] | None:
+    """The tool transform X_6T (4, 4), or None."""
     if tool is None:
         return None
     arr, single = pose_array(tool, "tool")
@@ -122,11 +146,7 @@ def tool_matrix(tool: Any, ortho_tol: float = 1e-6) -> NDArray[np.float64] | Non
         raise InvalidInputError(
             f"tool (X_6T) must be one 4x4 transform shared by all poses; got shape {arr.shape}"
         )
-    if not pose_ok(arr, ortho_tol)[0]:
-        raise InvalidInputError(
-            f"tool (X_6T) {pose_problem(arr[0], ortho_tol)}; it must be a finite rigid transform"
-        )
-    return arr[0]
+    return pose_matrix(arr[0], "tool (X_6T)", ortho_tol)
 
 
 def limits_array(q_limits: ArrayLike | None, dh: UR5eDH) -> NDArray[np.float64]:

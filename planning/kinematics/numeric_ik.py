@@ -16,6 +16,7 @@ from pydrake.solvers import Solve
 from pydrake.systems.framework import Context
 
 from planning.errors import InvalidInputError
+from planning.kinematics.inputs import pose_matrix
 
 
 class NumericIKStatus(enum.Enum):
@@ -97,7 +98,10 @@ def solve_ik_numeric(
             np.array([]),
             message=f"no frame named {frame_name!r} in the plant",
         )
-    X = X_WT if isinstance(X_WT, RigidTransform) else RigidTransform(np.asarray(X_WT, dtype=float))
+    try:
+        X = RigidTransform(pose_matrix(X_WT, "X_WT"))
+    except InvalidInputError as exc:
+        return NumericIKResult(NumericIKStatus.INVALID_INPUT, nan, np.array([]), message=str(exc))
     if plant_context is None:
         if options.min_distance is not None:
             return NumericIKResult(
