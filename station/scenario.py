@@ -149,7 +149,7 @@ class ClutterConfig:
     categories: list[str] = dataclasses.field(default_factory=list)
     region: list[float] = dataclasses.field(default_factory=lambda: [0.40, 0.66, -0.15, 0.15])
     drop_height: float = 0.05
-    settle_time: float = 4.0
+    settle_time: float = 6.0
     speed_tolerance: float = 0.005
 
 

@@ -4,10 +4,9 @@ Every procedural category and two user meshes (a convex ellipsoid and a concave 
 goes through the convex decomposition), dropped from 0.05-0.5 m flat, on an edge and on a
 corner, onto the table and into the bin: no NaN, no energy made (total energy never more
 than 1% above the start), rebound at most 15% of the drop height, at rest at most 1 mm
-inside the support. A representative subset runs by default (the cases that fail today are
-strict ``xfail``: see ``OPEN``); the full matrix, which fails today, carries the
-``open_physics`` mark and runs with ``python -m pytest -m open_physics`` (CI leaves it out
-until the contact settings pass it; ``pickstation bench station`` reports its figures).
+inside the support. A representative subset runs by default (the cases that failed with the
+rigid table and bin); the full 240-drop matrix is ``slow`` (CI runs it; ``pickstation bench
+station`` reports its figures).
 """
 
 import itertools
@@ -51,19 +50,15 @@ def test_the_user_meshes_take_both_import_paths(geometries):
     assert len(geometries["bracket"].pieces) > 1, "the concave mesh is decomposed"
 
 
-# Open: under the default contact (SAP, 2 ms) flat faces and thin walls at impact speed make
-# energy or pass into the support (README, "Physics choices"); strict, so a fix shows up.
-OPEN = pytest.mark.xfail(strict=True, reason="SAP flat/thin-wall impacts at 2 ms (open)")
-
-# The failures of the issue (flat faces and thin walls at impact speed), and one case of
-# each other kind.
+# The failures of the issue under a rigid table and bin (flat faces and thin walls at impact
+# speed: energy made, objects pushed into the support), and one case of each other kind.
 REPRESENTATIVE = [
-    pytest.param("cuboid", 0.3, "flat", "table", marks=OPEN),
+    ("cuboid", 0.3, "flat", "table"),
     ("cuboid", 0.15, "flat", "bin"),
-    pytest.param("bowl", 0.5, "flat", "table", marks=OPEN),
-    pytest.param("bowl", 0.05, "edge", "bin", marks=OPEN),
+    ("bowl", 0.5, "flat", "table"),
+    ("bowl", 0.05, "edge", "bin"),
     ("mug", 0.3, "corner", "table"),
-    pytest.param("soda_can", 0.3, "flat", "table", marks=OPEN),
+    ("soda_can", 0.3, "flat", "table"),
     ("bottle", 0.5, "edge", "bin"),
     ("cylinder", 0.15, "flat", "table"),
     ("tissue_box", 0.5, "corner", "bin"),
@@ -78,7 +73,7 @@ def test_drop_representative(geometries, name, height, orientation, target):
     _check(drop_object(geometries[name], height, orientation, target))
 
 
-@pytest.mark.open_physics
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "name,height,orientation,target",
     list(itertools.product(OBJECTS, HEIGHTS, ORIENTATIONS, TARGETS)),

@@ -39,16 +39,20 @@ def test_exported_ports(empty_station):
     assert d.GetInputPort("arm.desired_acceleration").size() == 6
 
 
-def test_table_pixels_back_project_onto_the_table(empty_station):
-    """Every table pixel, back-projected with the camera's K (OpenCV pixel centres), lands on
-    z = 0 to float precision: the rendered image and its K agree to far below a pixel."""
-    station, ctx = empty_station
+def _scene_camera(station, ctx):
+    """(depth (H,W) m, labels (H,W), X_WC (4,4), camera spec, table label) of the empty cell."""
     d = station.diagram
     depth = depth_array(d.GetOutputPort("scene_camera.depth_image").Eval(ctx))
     labels = label_array(d.GetOutputPort("scene_camera.label_image").Eval(ctx))
     X_WC = d.GetOutputPort("scene_camera.X_WC").Eval(ctx).GetAsMatrix4()
-    cam = station.cameras[0]
     table = int(station.plant.GetBodyByName("table_top").index())
+    return depth, labels, X_WC, station.cameras[0], table
+
+
+def test_table_pixels_back_project_onto_the_table(empty_station):
+    """Every table pixel, back-projected with the camera's K (OpenCV pixel centres), lands on
+    z = 0 to float precision: the rendered image and its K agree to far below a pixel."""
+    depth, labels, X_WC, cam, table = _scene_camera(*empty_station)
     v, u = np.nonzero((labels == table) & (depth > 0))
     assert len(u) > 10000
     z = depth[v, u]
@@ -83,15 +87,8 @@ def test_reference_acceleration_is_the_controllers_feed_forward():
 
 def test_table_depth_matches_the_plane(empty_station):
     """Depth at table pixels equals the ray-plane distance from the known camera pose."""
-    station, ctx = empty_station
-    d = station.diagram
-    depth = depth_array(d.GetOutputPort("scene_camera.depth_image").Eval(ctx))
-    labels = label_array(d.GetOutputPort("scene_camera.label_image").Eval(ctx))
-    X_WC = d.GetOutputPort("scene_camera.X_WC").Eval(ctx).GetAsMatrix4()
-    cam = station.cameras[0]
+    depth, labels, X_WC, cam, table_label = _scene_camera(*empty_station)
     assert depth.shape == (cam.height, cam.width)
-    table = station.plant.GetBodyByName("table_top")
-    table_label = int(table.index())
     checked = 0
     for u, v in [(320, 400), (100, 440), (540, 440), (320, 300), (200, 250), (450, 200)]:
         assert labels[v, u] == table_label, f"pixel {(u, v)} should see the table"
