@@ -54,6 +54,7 @@ Never mutate a plan object in place: they are shared between context clones.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 from collections.abc import Iterable
@@ -385,16 +386,7 @@ class TrajectoryExecutor(LeafSystem):
         peak = float(np.max(np.abs(dv)))
         if peak == 0.0:
             return new
-        blend = _Blend(dv, t, 4.0 * peak / self._blend_acc)
-        return _Plan(
-            new.items,
-            new.anchor_index,
-            new.anchor_time,
-            new.hold_q,
-            new.hold_width,
-            new.last_seq,
-            blend,
-        )
+        return dataclasses.replace(new, blend=_Blend(dv, t, 4.0 * peak / self._blend_acc))
 
     def _new_plan(self, plan: _Plan, kind: CommandKind, items: Iterable, t: float) -> _Plan:
         status = _evaluate(plan, t)
@@ -415,15 +407,7 @@ class TrajectoryExecutor(LeafSystem):
                 plan.items + new, len(plan.items), t, base.q, base.width, plan.last_seq, plan.blend
             )
         new = self._normalize(items, self._last_q(plan))
-        return _Plan(
-            plan.items + new,
-            plan.anchor_index,
-            plan.anchor_time,
-            plan.hold_q,
-            plan.hold_width,
-            plan.last_seq,
-            plan.blend,
-        )
+        return dataclasses.replace(plan, items=plan.items + new)
 
     def _set(self, context: Context, plan: _Plan) -> None:
         if not isinstance(context, Context):
@@ -535,14 +519,6 @@ class TrajectoryExecutor(LeafSystem):
             # Raised through Simulator.AdvanceTo. (EventStatus.Failed keeps a raw pointer to
             # the system, which crashed the interpreter at exit in pydrake 1.51.)
             raise ExecutorError(f"command seq {cmd.seq} rejected: {exc}") from exc
-        new = _Plan(
-            new.items,
-            new.anchor_index,
-            new.anchor_time,
-            new.hold_q,
-            new.hold_width,
-            cmd.seq,
-            new.blend,
-        )
+        new = dataclasses.replace(new, last_seq=cmd.seq)
         state.get_mutable_abstract_state(self._plan_index).set_value(new)
         return EventStatus.Succeeded()
