@@ -11,6 +11,7 @@ from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from perception.grasps.gripper import GripperSpec
 from planning.system_lifetime import weak_callback
+from station.errors import SimulationError
 from station.paths import make_parser
 
 ARM_URL = "package://pickstation/ur5e/ur5e.urdf"
@@ -63,7 +64,7 @@ class ReferenceAcceleration(LeafSystem):
         if port.HasValue(context):
             a = port.Eval(context)
             if not np.all(np.isfinite(a)):
-                raise ValueError(f"arm.desired_acceleration must be finite, got {a}")
+                raise SimulationError(f"arm.desired_acceleration must be finite, got {a}")
             out.SetFromVector(a)
         else:
             out.SetFromVector(np.zeros(self._n))

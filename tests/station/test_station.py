@@ -5,6 +5,7 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from station.clutter import object_poses, place_clutter, sample_drop_poses, settle
+from station.errors import SimulationError
 from station.images import depth_array, label_array
 from station.scenario import ClutterConfig, load_scenario
 from station.station_builder import make_station
@@ -83,6 +84,9 @@ def test_reference_acceleration_is_the_controllers_feed_forward():
     M = cplant.CalcMassMatrix(pctx)
     np.testing.assert_allclose(tau1 - tau0, M @ a, rtol=1e-9, atol=1e-9)
     assert np.abs(M @ a).max() > 0.1
+    d.GetInputPort("arm.desired_acceleration").FixValue(ctx, np.full(6, np.nan))
+    with pytest.raises(SimulationError, match="arm.desired_acceleration must be finite"):
+        controller.get_output_port_control().Eval(cctx)
 
 
 def test_table_depth_matches_the_plane(empty_station):
