@@ -91,11 +91,13 @@ class Station:
         self, root: Context, q: np.ndarray | None = None, width: float | None = None
     ) -> None:
         """Fix the station's inputs to hold the arm at ``q`` (default: initial q) and the
-        gripper at ``width`` [m] (default: initial width): an idle cell."""
+        gripper at ``width`` [m] (default: initial width): an idle cell. ``root``: a root
+        context of the station diagram or of a diagram that contains it."""
         q = np.asarray(self.scenario.arm.initial_q if q is None else q, dtype=float)
         w = initial_width(self) if width is None else float(width)
-        self.diagram.GetInputPort("arm.desired_state").FixValue(root, np.r_[q, np.zeros(6)])
-        self.diagram.GetInputPort("gripper.command").FixValue(root, [w])
+        ctx = self.diagram.GetMyMutableContextFromRoot(root)
+        self.diagram.GetInputPort("arm.desired_state").FixValue(ctx, np.r_[q, np.zeros(6)])
+        self.diagram.GetInputPort("gripper.command").FixValue(ctx, [w])
 
 
 def initial_width(station: Station) -> float:

@@ -14,6 +14,7 @@ from perception.grasps.gripper_geometry import (
     check_mesh,
     check_point_cloud,
     gripper_boxes,
+    points_collide,
     support_plane_collision,
 )
 from perception.grasps.mesh_query import MeshQuery, RayHits
@@ -69,6 +70,7 @@ __all__ = [
     "nms",
     "nms_indices",
     "pair_required_friction",
+    "points_collide",
     "robotiq_2f140",
     "robotiq_2f85",
     "sample_antipodal_grasps",

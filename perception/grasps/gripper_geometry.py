@@ -390,6 +390,39 @@ def check_point_cloud(
     return CollisionCheck(in_coll >= min_collision_points, in_coll, in_close)
 
 
+#: The coarse pass of :func:`points_collide` uses every this-th point.
+COARSE_STRIDE = 8
+
+
+def points_collide(
+    grasps: GraspSet,
+    points: np.ndarray,
+    model: GripperBoxModel = GRASPNET_BOX_MODEL,
+    min_collision_points: int = 1,
+) -> np.ndarray:
+    """(N,) bool, the same answer as ``check_point_cloud(...).collision`` (points in the
+    grasps' frame, non-finite ones skipped) without the counts, coarse to fine: every
+    ``COARSE_STRIDE``-th point first (enough of them inside settles a collision exactly),
+    then all points for the grasps still undecided."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if min_collision_points < 1:
+        raise InvalidParameterError(
+            f"min_collision_points must be >= 1, got {min_collision_points}"
+        )
+    hit = np.zeros(len(grasps), dtype=bool)
+    if len(pts) == 0 or len(grasps) == 0:
+        return hit
+    if len(pts) > COARSE_STRIDE * 64:
+        n, _ = _count_points_in_boxes(grasps, pts[::COARSE_STRIDE], model, closing=False)
+        hit = n >= min_collision_points
+    todo = np.flatnonzero(~hit)
+    if len(todo):
+        n, _ = _count_points_in_boxes(grasps[todo], pts, model, closing=False)
+        hit[todo] = n >= min_collision_points
+    return hit
+
+
 class MeshCollisionChecker:
     """Gripper-versus-mesh collision by sampled surface points plus inside tests.
 

@@ -1,7 +1,8 @@
 """``pickstation eval grasps``: score a grasp file on a scene.
 
 ```
-pickstation eval grasps --grasps FILE.npy [--frame world|camera --camera-pose FILE]
+pickstation eval grasps (--grasps FILE.npy [--frame world|camera --camera-pose FILE]
+                         | --detector NAME [--detector-config F --detector-config-text Y])
                         (--scenario-file F --scenario-name N --scenario-text YAML
                          | --dataset DIR --scene I)
                         [--json OUT] [--png OUT] [--no-sim] [--per-grasp] [--max-grasps M]
@@ -40,7 +41,17 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
             "(AP0.4, AP0.8) and the collision rate (definitions: perception/evaluation/metrics.py)."
         ),
     )
-    p.add_argument("--grasps", type=Path, required=True, help="graspnetAPI (N, 17) .npy file")
+    p.add_argument("--grasps", type=Path, default=None, help="graspnetAPI (N, 17) .npy file")
+    p.add_argument(
+        "--detector",
+        default=None,
+        help="run this registered detector on the scene's camera view instead of --grasps "
+        "(e.g. antipodal)",
+    )
+    p.add_argument("--detector-config", type=Path, default=None, help="detector config YAML")
+    p.add_argument(
+        "--detector-config-text", default=None, help="inline detector config YAML overrides"
+    )
     p.add_argument(
         "--frame",
         choices=["world", "camera"],
@@ -110,14 +121,28 @@ def cmd_eval_grasps(args: argparse.Namespace) -> int:
         raise StationError("--dataset DIR and --scene I go together")
     if args.dataset is not None and args.png is not None:
         raise StationError("--png needs a rendered camera view; dataset scenes have none yet")
-    if not args.grasps.is_file():
+    if (args.grasps is None) == (args.detector is None):
+        raise StationError("give either --grasps FILE.npy or --detector NAME (one of them)")
+    if args.grasps is not None and not args.grasps.is_file():
         raise StationError(f"grasp file {str(args.grasps)!r} does not exist")
+    if args.detector is not None:
+        from perception.detectors import detector_entry
+
+        detector_entry(args.detector)  # an unknown name: one line with the valid ones
+        if args.dataset is not None:
+            raise StationError("--detector needs a rendered camera view; dataset scenes have none")
+        if args.frame != "world" or args.camera_pose is not None:
+            raise StationError("--frame and --camera-pose describe --grasps, not --detector")
+        if args.detector_config is not None and not args.detector_config.is_file():
+            raise StationError(
+                f"--detector-config file {str(args.detector_config)!r} does not exist"
+            )
     if args.max_grasps is not None and args.max_grasps < 1:
         raise StationError(f"--max-grasps must be >= 1, got {args.max_grasps}")
     for flag, path in (("--json", args.json), ("--png", args.png)):
         if path is not None:
             check_output_file(path, flag)
-    grasps = GraspSet.load_npy(args.grasps, args.frame)
+    grasps = GraspSet.load_npy(args.grasps, args.frame) if args.grasps is not None else None
     X_WC = _camera_pose(args.camera_pose) if args.camera_pose is not None else None
 
     if args.dataset is not None:
@@ -129,7 +154,11 @@ def cmd_eval_grasps(args: argparse.Namespace) -> int:
 
         scenario = load_scenario(args.scenario_file, args.scenario_name, args.scenario_text or "{}")
         base = args.scenario_file.parent if args.scenario_file else Path.cwd()
-        want_view = args.png is not None or (args.frame == "camera" and X_WC is None)
+        want_view = (
+            args.png is not None
+            or args.detector is not None
+            or (args.frame == "camera" and X_WC is None)
+        )
         scene = eg.scene_from_scenario(
             scenario,
             base_dir=base,
@@ -137,6 +166,22 @@ def cmd_eval_grasps(args: argparse.Namespace) -> int:
             render=want_view,
             box_model=args.box_model,
         )
+    source = str(args.grasps)
+    if args.detector is not None:
+        from station.detection import scenario_detector
+
+        if scene.camera is None:
+            raise StationError("--detector needs a camera; the scenario has none")
+        detector = scenario_detector(
+            scenario,
+            args.detector,
+            config_file=args.detector_config,
+            config_text=args.detector_config_text,
+        )
+        grasps = detector.detect(scene.camera, rng=np.random.default_rng(scenario.random_seed))
+        ms = detector.last_timings.as_ms()["total"]
+        source = f"detector {args.detector} ({len(grasps)} grasps in {ms:.0f} ms)"
+        args.frame = "camera"
     if args.frame == "camera" and X_WC is None:
         if scene.camera is None:
             raise StationError("--frame camera needs --camera-pose FILE (the scene has no camera)")
@@ -145,14 +190,14 @@ def cmd_eval_grasps(args: argparse.Namespace) -> int:
     config = scene.eval_config(max_grasps=args.max_grasps)
     report = eg.evaluate_scene_grasps(world, scene, config, run_sim=not args.no_sim)
     print(
-        f"{scene.source}; grasps from {args.grasps} (frame {args.frame}); "
-        f"{args.box_model} gripper boxes"
+        f"{scene.source}; grasps from {source} (frame {args.frame}); {args.box_model} gripper boxes"
     )
     print(report.summary())
     if args.json is not None:
         data = report.to_json(include_per_grasp=args.per_grasp)
         data["scene"] = scene.source
-        data["grasps_file"] = str(args.grasps)
+        data["grasps_file"] = str(args.grasps) if args.grasps is not None else None
+        data["detector"] = args.detector
         data["box_model"] = args.box_model
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(data, indent=2) + "\n")

@@ -85,6 +85,22 @@ ROWS = [
         ["datagen", "--config", "{tmp}/dg.yaml", "--config-text", "{objects_per_scene: 5000}"],
         "cannot fit clutter.region",
     ),
+    # detectors: names, configs, outputs (refused before the scene is simulated)
+    (["detect", "--detector", "nope"], "detector 'nope' is not registered; valid: antipodal"),
+    (["detect", "--config", "{tmp}/missing.yaml"], "does not exist"),
+    (["detect", "--config-text", "{num_seeds: -1}"], "num_seeds must be an integer >= 1"),
+    (["detect", "--config-text", "{num_seeds: [}"], "is not valid YAML"),
+    (["detect", "--config-text", "{bogus_key: 1}"], "bogus_key"),
+    (["detect", "--config-text", "{cloud: {workspace: [1, 0, 0, 1, 0, 1]}}"], "each max > min"),
+    (["detect", "--out", "{tmp}/afile"], "is an existing file, not a folder"),
+    (["detect", "--out", "{tmp}/notes"], "not a previous detect output"),
+    (["detect", "--scenario-text", "{cameras: []}"], "the scenario has no cameras"),
+    (["eval", "grasps"], "give either --grasps FILE.npy or --detector NAME"),
+    (["eval", "grasps", "--detector", "nope"], "detector 'nope' is not registered"),
+    (
+        ["eval", "grasps", "--detector", "antipodal", "--grasps", "{tmp}/afile"],
+        "give either --grasps FILE.npy or --detector NAME",
+    ),
 ]
 
 
@@ -132,6 +148,8 @@ def _args(row_args: list[str], tmp: Path) -> list[str]:
         args += ["--out", str(tmp / "prev")]  # an existing output that must stay unchanged
     if args[0] == "scene":
         args += ["--quiet", "--no-replay"]
+    if args[0] == "detect" and "--out" not in args:
+        args += ["--out", str(tmp / "detect_new")]  # never the default folder in the cwd
     if args[0] == "datagen" and "--out" not in args:
         args += ["--out", str(tmp / "dataset")]
     return args
