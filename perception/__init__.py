@@ -1,5 +1,7 @@
-"""Sensor data to grasps: RGBD frames, grasp types, gripper geometry, detectors, evaluation."""
+"""Sensor data to grasps: RGBD frames and clouds, grasp types, gripper geometry, detectors (the
+``Detector`` protocol, the registry, ``antipodal``), the Drake ``PerceptionSystem``, evaluation."""
 
+from perception.cloud import CloudConfig, PreparedCloud, prepare_cloud
 from perception.dataset import FORMAT_VERSION as SCENE_DATASET_FORMAT_VERSION
 from perception.dataset import (
     DatasetFormatError,
@@ -13,6 +15,18 @@ from perception.dataset import (
     ViewRecord,
     check_scene,
     depth_to_points,
+)
+from perception.detectors import (
+    AntipodalDetector,
+    AntipodalDetectorConfig,
+    Detector,
+    PostprocessConfig,
+    StageTimings,
+    detector_names,
+    load_detector_config,
+    make_detector,
+    postprocess,
+    register_detector,
 )
 from perception.errors import (
     FrameMismatchError,
@@ -86,8 +100,23 @@ from perception.grasps import (
     support_plane_collision,
     symmetric_rotation_distance,
 )
+from perception.system import PerceptionSystem
 
 __all__ = [
+    "AntipodalDetector",
+    "AntipodalDetectorConfig",
+    "CloudConfig",
+    "Detector",
+    "PerceptionSystem",
+    "PostprocessConfig",
+    "PreparedCloud",
+    "StageTimings",
+    "detector_names",
+    "load_detector_config",
+    "make_detector",
+    "postprocess",
+    "prepare_cloud",
+    "register_detector",
     "InvalidFrameError",
     "LabelsRecord",
     "RgbdFrame",

@@ -13,7 +13,17 @@ PERCEPTION_DIR = pathlib.Path(perception.__file__).parent
 def test_public_names_are_exported():
     for name in perception.__all__:
         assert hasattr(perception, name), name
-    for name in ("GraspSet", "nms", "evaluate_grasps", "sample_antipodal_grasps", "GripperSpec"):
+    for name in (
+        "GraspSet",
+        "nms",
+        "evaluate_grasps",
+        "sample_antipodal_grasps",
+        "GripperSpec",
+        "Detector",
+        "make_detector",
+        "PerceptionSystem",
+        "prepare_cloud",
+    ):
         assert name in perception.__all__
 
 
