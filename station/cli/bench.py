@@ -11,7 +11,7 @@ from station.cli.args import add_scenario_args, load_scenario_args
 from station.errors import StationError
 from station.output_paths import check_output_file
 
-TARGETS = ("station", "planning", "data", "trials")
+TARGETS = ("station", "planning", "data", "trials", "detect")
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -31,15 +31,25 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from station.bench.trials import benchmark_trials
 
         result = benchmark_trials(9 if args.quick else 90, log=lambda m: print(m, file=sys.stderr))
+    elif args.target == "detect":
+        from perception.detectors import detector_entry
+        from station.bench.detect import bench_detect
+
+        for name in args.detector or []:
+            detector_entry(name)  # an unknown name: one line with the valid ones
+        result = bench_detect(
+            load_scenario_args(args),
+            args.detector,
+            quick=args.quick,
+            log=lambda m: print(m, file=sys.stderr),
+        )
     elif args.target == "planning":
         from station.bench.planning import bench_planning
 
         scenes, per_scene = (1, 10) if args.quick else (5, 40)
         result = bench_planning(scenes, per_scene, log=lambda m: print(m, file=sys.stderr))
     else:  # argparse restricts the choices
-        raise StationError(
-            f"unknown benchmark {args.target!r}; valid: station, planning, data, trials"
-        )
+        raise StationError(f"unknown benchmark {args.target!r}; valid: {', '.join(TARGETS)}")
     text = json.dumps(result, indent=2)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -59,5 +69,11 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     add_scenario_args(bench)
     bench.add_argument("--json", type=Path, default=None, help="also write the JSON here")
     bench.add_argument("--quick", action="store_true", help="short runs (smoke test)")
+    bench.add_argument(
+        "--detector",
+        action="append",
+        default=None,
+        help="detect: a registered detector to measure (repeatable; default: all)",
+    )
     bench.set_defaults(func=_cmd_bench)
     return bench

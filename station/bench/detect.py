@@ -1,0 +1,141 @@
+"""``pickstation bench detect``: speed and quality of grasp detectors on held-out scenes.
+
+Per detector (each on the same scenes in one run):
+
+* speed: ``median_ms`` of ``detect`` on the first clutter scene's 640x480 frame (one warm-up,
+  then ``TIMING_RUNS`` runs), ``stages_median_ms`` per stage, ``grasps_per_frame``;
+* quality on each held-out set (``station.evaluation.held_out``: ``clutter`` and
+  ``singulated``), the mean over its scenes of ``success_at_10`` and ``success_at_50``
+  (simulated trials of the top 10% / 50% after NMS), ``fc_ap`` (graspnetAPI force-closure AP
+  against the scene's labels), ``collision_rate`` (kept grasps whose gripper boxes meet an
+  object mesh or the table) and ``grasps``; the same keys with ``_noise_1cm`` and
+  ``_noise_2cm`` for the frame's depth with zero-mean Gaussian noise of that standard
+  deviation added to every valid pixel (on top of the camera's own noise model).
+
+Keys at the top: ``device``, ``torch_threads``, ``frame`` [width, height], ``sets`` (the scene
+names per set). ``quick``: one scene per set, no noise variants, no trials (a smoke test).
+"""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from perception.detectors import Detector, detector_names
+from perception.frames import RgbdFrame
+from station.detection import scenario_detector
+from station.errors import StationError
+from station.evaluation.held_out import held_out_scenes
+from station.evaluation.scenes import StationEvalScene, evaluate_scene_grasps, scene_from_scenario
+from station.scenario import Scenario
+
+TIMING_RUNS = 5
+NOISE_LEVELS = ((0.0, ""), (0.01, "_noise_1cm"), (0.02, "_noise_2cm"))
+QUALITY_KEYS = ("success_at_10", "success_at_50", "fc_ap", "collision_rate", "grasps")
+
+
+def noisy(frame: RgbdFrame, sigma: float, rng: np.random.Generator) -> RgbdFrame:
+    """``frame`` with N(0, sigma^2) [m] added to every valid depth pixel (invalid stay 0)."""
+    if sigma <= 0:
+        return frame
+    d = frame.depth.astype(np.float64)
+    ok = frame.valid_depth()
+    d[ok] += rng.normal(0.0, sigma, size=int(ok.sum()))
+    d[ok] = np.maximum(d[ok], 0.0)
+    return frame.replace(depth=d.astype(np.float32))
+
+
+def _quality(
+    detector: Detector, scene: StationEvalScene, frame: RgbdFrame, seed: int, run_sim: bool
+) -> dict[str, float | None]:
+    grasps_C = detector.detect(frame, rng=np.random.default_rng(seed))
+    world = grasps_C.transformed(frame.X_WC, "world")
+    report = evaluate_scene_grasps(world, scene, run_sim=run_sim).to_json()
+    sim = report.get("sim_success_at") or {}
+    return {
+        "success_at_10": sim.get("10"),
+        "success_at_50": sim.get("50"),
+        "fc_ap": report.get("ap"),
+        "collision_rate": report.get("collision_rate"),
+        "grasps": float(report.get("num_kept", 0)),
+    }
+
+
+def _mean(rows: list[dict], key: str) -> float | None:
+    values = [r[key] for r in rows if r.get(key) is not None]
+    return float(np.mean(values)) if values else None
+
+
+def _timing(detector: Detector, frame: RgbdFrame) -> dict:
+    detector.detect(frame, rng=np.random.default_rng(0))  # warm-up (imports, caches)
+    totals, stages, counts = [], {}, []
+    for i in range(TIMING_RUNS):
+        t0 = time.perf_counter()
+        g = detector.detect(frame, rng=np.random.default_rng(i))
+        totals.append(1e3 * (time.perf_counter() - t0))
+        counts.append(len(g))
+        for name, s in detector.last_timings.stages:
+            stages.setdefault(name, []).append(1e3 * s)
+    return {
+        "median_ms": statistics.median(totals),
+        "stages_median_ms": {k: statistics.median(v) for k, v in stages.items()},
+        "grasps_per_frame": statistics.median(counts),
+    }
+
+
+def bench_detect(
+    base: Scenario,
+    names: Sequence[str] | None = None,
+    *,
+    quick: bool = False,
+    log: Callable[[str], None] = lambda m: None,
+) -> dict:
+    """The benchmark (module docstring) for detectors ``names`` (default: all registered)."""
+    import torch
+
+    names = list(names) if names else detector_names()
+    detectors = {n: scenario_detector(base, n) for n in names}  # bad names fail here
+    levels = NOISE_LEVELS[:1] if quick else NOISE_LEVELS
+    out: dict = {
+        "device": "cpu",
+        "torch_threads": torch.get_num_threads(),
+        "sets": {},
+        "detectors": {n: {} for n in names},
+    }
+    rows: dict[str, dict[str, list[dict]]] = {n: {} for n in names}
+    with tempfile.TemporaryDirectory() as tmp:
+        scenes = held_out_scenes(base, Path(tmp), quick=quick)
+        timed = False
+        for k, held in enumerate(scenes):
+            t0 = time.perf_counter()
+            scene = scene_from_scenario(held.scenario, base_dir=Path(tmp))
+            if scene.camera is None:
+                raise StationError("bench detect needs a scenario with a camera")
+            out["sets"].setdefault(held.kind, []).append(held.name)
+            out["frame"] = [scene.camera.width, scene.camera.height]
+            log(f"[{k + 1}/{len(scenes)}] {held.kind}: {held.name} ({len(scene.labels)} labels)")
+            for name, det in detectors.items():
+                if not timed:
+                    out["detectors"][name].update(_timing(det, scene.camera))
+                for sigma, suffix in levels:
+                    frame = noisy(scene.camera, sigma, np.random.default_rng([k, int(1e4 * sigma)]))
+                    q = _quality(det, scene, frame, held.scenario.random_seed, not quick)
+                    rows[name].setdefault(held.kind, []).append(
+                        {f"{key}{suffix}": v for key, v in q.items()}
+                    )
+                log(f"    {name}: {rows[name][held.kind][-len(levels)]}")
+            timed = True
+            log(f"    ({time.perf_counter() - t0:.0f} s)")
+    for name in names:
+        for kind, rs in rows[name].items():
+            summary = {"scenes": len(out["sets"][kind])}
+            for _, suffix in levels:
+                for key in QUALITY_KEYS:
+                    summary[f"{key}{suffix}"] = _mean(rs, f"{key}{suffix}")
+            out["detectors"][name][kind] = summary
+    return out

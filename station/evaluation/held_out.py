@@ -1,0 +1,65 @@
+"""The held-out scenes detectors are judged on, one definition for every benchmark and card.
+
+Learned detectors train on engine scenes (``pickstation datagen``) with seeds below
+``HELD_OUT_SEED_START`` and objects of ``TRAINING_CATEGORIES`` only. Judged here, never
+trained on:
+
+* clutter: the default clutter scenario (every library category) at seeds
+  ``CLUTTER_SEEDS``, from ``HELD_OUT_SEED_START`` up;
+* singulated: one object on the table, of each of ``HELD_OUT_CATEGORIES`` (categories no
+  training scene holds) at ``SINGULATED_SEEDS``, and of each of ``HELD_OUT_USER_MESHES``
+  (concave meshes written for this project, ``station.objects.sample_meshes``, decomposed
+  like any user mesh).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from pathlib import Path
+
+from station.objects.library import CATEGORIES
+from station.objects.sample_meshes import write_samples
+from station.scenario import MeshObject, ProceduralObject, Scenario
+
+HELD_OUT_SEED_START = 1000
+HELD_OUT_CATEGORIES = ("mug", "toy_car")
+TRAINING_CATEGORIES = tuple(c for c in CATEGORIES if c not in HELD_OUT_CATEGORIES)
+HELD_OUT_USER_MESHES = ("torus", "blob", "l_bracket")
+CLUTTER_SEEDS = tuple(range(HELD_OUT_SEED_START, HELD_OUT_SEED_START + 5))
+SINGULATED_SEEDS = (HELD_OUT_SEED_START, HELD_OUT_SEED_START + 1)
+USER_MESH_DENSITY = 700.0  # kg/m^3
+
+
+@dataclasses.dataclass(frozen=True)
+class HeldOutScene:
+    """One held-out scene: its set (``clutter`` or ``singulated``), a name, the scenario."""
+
+    kind: str
+    name: str
+    scenario: Scenario
+
+
+def held_out_scenes(base: Scenario, mesh_dir: Path, *, quick: bool = False) -> list[HeldOutScene]:
+    """The held-out scenes on ``base``'s cell (its cameras, gripper and physics); user
+    meshes are written into ``mesh_dir``. ``quick``: one scene of each set."""
+    out: list[HeldOutScene] = []
+    for seed in CLUTTER_SEEDS[: 1 if quick else None]:
+        s = copy.deepcopy(base)
+        s.random_seed = seed
+        out.append(HeldOutScene("clutter", f"clutter seed {seed}", s))
+    singles: list[tuple[str, object]] = []
+    for cat in HELD_OUT_CATEGORIES:
+        for seed in SINGULATED_SEEDS:
+            singles.append((f"{cat} seed {seed}", (ProceduralObject(category=cat), seed)))
+    paths = write_samples(mesh_dir, list(HELD_OUT_USER_MESHES))
+    for name in HELD_OUT_USER_MESHES:
+        obj = MeshObject(file=str(paths[name]), density=USER_MESH_DENSITY)
+        singles.append((f"user mesh {name}", (obj, SINGULATED_SEEDS[0])))
+    for label, (obj, seed) in singles[: 1 if quick else None]:
+        s = copy.deepcopy(base)
+        s.random_seed = seed
+        s.objects = [obj]
+        s.clutter.random_objects = 0
+        out.append(HeldOutScene("singulated", label, s))
+    return out
