@@ -27,7 +27,7 @@ def camera_frame(
     """The current frame of camera ``camera`` (default: the scenario's first camera).
 
     Args:
-      root: a context of the whole station diagram.
+      root: a root context of the station diagram or of a diagram that contains it.
       ideal_depth: the noise-free depth (data generation) instead of the sensor's.
       labels: include the renderer's raw label image (data generation and evaluation only).
     Depth is metres, 0 = invalid.
@@ -40,6 +40,7 @@ def camera_frame(
         raise StationError(f"camera {name!r} is not in the scenario; valid: {', '.join(names)}")
     spec = station.cameras[names.index(name)]
     d = station.diagram
+    root = d.GetMyContextFromRoot(root)  # the station's own context, or inside a bigger one
     depth_port = f"{name}.depth_image_ideal" if ideal_depth else f"{name}.depth_image"
     return RgbdFrame(
         rgb=rgb_array(d.GetOutputPort(f"{name}.rgb_image").Eval(root)),

@@ -189,6 +189,8 @@ class AntipodalDetector:
                 f"gripper must be a GripperSpec, got {type(self.gripper).__name__}"
             )
         self.box_model = box_model
+        import open3d  # noqa: F401 - loaded here (about 1.5 s), not inside the first detection
+
         self._timings = StageTimings()
         self.last_counts: PostprocessCounts | None = None
         self.last_cloud: PreparedCloud | None = None
