@@ -21,7 +21,9 @@ from perception.grasps import GraspSet
 
 @pytest.fixture(scope="module")
 def frame():
-    f = render([box_on_table(0.0, 0.0, 0.04, 0.05, 0.06), box_on_table(0.07, 0.03, 0.03, 0.03, 0.1)])
+    f = render(
+        [box_on_table(0.0, 0.0, 0.04, 0.05, 0.06), box_on_table(0.07, 0.03, 0.03, 0.03, 0.1)]
+    )
     d = f.depth.copy()
     d[::7, ::5] = 0.0  # some invalid pixels
     return f.replace(depth=d)
@@ -122,8 +124,12 @@ def test_normalising_grasps_inverts_exactly():
         X[i, :3, :3] = q * np.sign(np.linalg.det(q))
     X[:, :3, 3] = rng.normal(size=(n, 3)) * 0.1 + [0, 0, 0.6]
     g = GraspSet.from_matrices(
-        X, rng.uniform(0, 0.08, n), frame="camera", depths=rng.uniform(0.005, 0.03, n),
-        heights=0.022, scores=rng.random(n),
+        X,
+        rng.uniform(0, 0.08, n),
+        frame="camera",
+        depths=rng.uniform(0.005, 0.03, n),
+        heights=0.022,
+        scores=rng.random(n),
     )
     centre = np.array([0.01, -0.02, 0.58])
     norm = normalize_grasps(g, centre, 0.17)
