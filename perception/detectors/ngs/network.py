@@ -24,7 +24,8 @@ Input: (N, 6, S, S) normalised patches (RGB in [0, 1], then XYZ* = (P - p_i) / w
       anchor, over ``OFFSET_SCALE`` (of w_ref), in [-1, 1] after tanh.
 
 Outputs are a :class:`NGSOutput` of raw tensors; decoding to grasps is
-``perception.detectors.ngs.decode``.
+``perception.detectors.ngs.targets.decode``. The (gamma, beta) anchors are buffers of the
+module (``gamma_anchors``, ``beta_anchors``), saved with the weights.
 """
 
 from __future__ import annotations
@@ -36,7 +37,12 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from perception.detectors.ngs.rotations import GAMMA_BETA_ANCHORS, THETA_BINS, THETA_STEP
+from perception.detectors.ngs.rotations import (
+    GAMMA_BETA_ANCHORS,
+    THETA_BINS,
+    THETA_STEP,
+    initial_anchors,
+)
 from perception.errors import InvalidParameterError
 
 ANCHORS = GAMMA_BETA_ANCHORS * GAMMA_BETA_ANCHORS
@@ -205,6 +211,9 @@ class NGSNet(nn.Module):
         )
         self.anchor_cls = _head(f, h, ANCHORS, p)
         self.offset_reg = _head(f, h, 3 * ANCHORS, p)
+        # The (gamma, beta) anchors [rad] travel with the weights (Anchor Shifting moves them).
+        self.register_buffer("gamma_anchors", torch.from_numpy(initial_anchors()))
+        self.register_buffer("beta_anchors", torch.from_numpy(initial_anchors()))
         self._init_weights()
 
     def _init_weights(self) -> None:

@@ -37,11 +37,10 @@ CHANNELS = 6
 def xyz_map(depth: np.ndarray, K: np.ndarray) -> np.ndarray:
     """(H, W, 3) float32 points in C [m] of every pixel (0 or non-finite depth: zeros)."""
     h, w = depth.shape
-    z = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float64)
-    rows, cols = np.mgrid[0:h, 0:w]
-    x = (cols - K[0, 2]) * z / K[0, 0]
-    y = (rows - K[1, 2]) * z / K[1, 1]
-    return np.stack([x, y, z], axis=-1).astype(np.float32)
+    z = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float32)
+    cols = ((np.arange(w, dtype=np.float32) - np.float32(K[0, 2])) / np.float32(K[0, 0]))[None]
+    rows = ((np.arange(h, dtype=np.float32) - np.float32(K[1, 2])) / np.float32(K[1, 1]))[:, None]
+    return np.stack([cols * z, rows * z, z], axis=-1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -122,17 +121,24 @@ def extract_patches(
         )
     pts = xyz if xyz is not None else xyz_map(frame.depth, K)
     h, wid = frame.height, frame.width
+    # One gather from a per-pixel table: R, G, B in [0, 1], X, Y, Z, valid.
+    ok = (np.isfinite(frame.depth) & (frame.depth > 0)).astype(np.float32)
+    table = np.concatenate(
+        [frame.rgb.astype(np.float32) * np.float32(1 / 255), pts.astype(np.float32), ok[..., None]],
+        axis=-1,
+    ).reshape(h * wid, 7)
     u = (np.arange(size) + 0.5) / size - 0.5  # (S,) in units of the side
     ri = np.rint(pixels[:, :1] + u[None] * sides[:, None]).astype(np.int64)[:, :, None]
     ci = np.rint(pixels[:, 1:] + u[None] * sides[:, None]).astype(np.int64)[:, None, :]
     inside = (ri >= 0) & (ri < h) & (ci >= 0) & (ci < wid)  # (N, S, S)
-    rs, cs = np.clip(ri, 0, h - 1), np.clip(ci, 0, wid - 1)
-    p = pts[rs, cs].astype(np.float64)  # (N, S, S, 3)
-    valid = inside & (frame.depth[rs, cs] > 0) & np.isfinite(frame.depth[rs, cs])
-    rgb = frame.rgb[rs, cs].astype(np.float32) / 255.0
-    norm = ((p - c[:, None, None, :]) / w[:, None, None, None]).astype(np.float32)
-    out = np.concatenate([rgb, norm], axis=-1) * valid[..., None]
-    data = torch.from_numpy(np.ascontiguousarray(out.transpose(0, 3, 1, 2), dtype=np.float32))
+    flat = np.clip(ri, 0, h - 1) * wid + np.clip(ci, 0, wid - 1)
+    s_ = np.take(table, flat, axis=0)  # (N, S, S, 7)
+    valid = inside & (s_[..., 6] > 0)
+    out = s_[..., :6]
+    out[..., 3:] -= c[:, None, None, :].astype(np.float32)
+    out[..., 3:] /= w[:, None, None, None].astype(np.float32)
+    out *= valid[..., None]
+    data = torch.from_numpy(np.ascontiguousarray(out.transpose(0, 3, 1, 2)))
     return Patches(data, torch.from_numpy(valid), c, pixels, w, sides)
 
 
