@@ -1,8 +1,8 @@
 """Detectors by name: each registered with its typed config, loadable from YAML like the
 scenarios (a file, then inline text applied on top; unknown keys are errors).
 
-``antipodal`` is registered here; learned detectors (``ngs``, ``gpnet``) register when their
-packages land. A user's own detector registers the same way::
+``antipodal`` and ``ngs`` are registered here (``ngs`` loads torch and its checkpoint only
+when built). A user's own detector registers the same way::
 
     register_detector("mine", MyConfig, lambda config, gripper, box_model: Mine(config))
 """
@@ -15,6 +15,7 @@ from typing import Any
 from perception.config_io import load_typed, rebuilt
 from perception.detectors.antipodal import AntipodalDetector, AntipodalDetectorConfig
 from perception.detectors.base import Detector
+from perception.detectors.ngs.config import NGSDetectorConfig
 from perception.errors import InvalidParameterError
 from perception.grasps.gripper import GripperSpec
 from perception.grasps.gripper_geometry import GripperBoxModel
@@ -104,4 +105,18 @@ register_detector(
     AntipodalDetectorConfig,
     lambda config, gripper, box_model: AntipodalDetector(config, gripper, box_model),
     "analytic antipodal hands on the observed cloud (no learning)",
+)
+
+
+def _make_ngs(config, gripper, box_model):
+    from perception.detectors.ngs.detector import NGSDetector
+
+    return NGSDetector(config, gripper, box_model)
+
+
+register_detector(
+    "ngs",
+    NGSDetectorConfig,
+    _make_ngs,
+    "region-aware Normalized Grasp Space network (RNGNet) on depth-adaptive patches",
 )

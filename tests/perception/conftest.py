@@ -20,3 +20,20 @@ def cylinder_mesh() -> trimesh.Trimesh:
     m = trimesh.creation.cylinder(radius=0.025, height=0.10, sections=32)
     m.apply_translation([0.0, 0.0, 0.05])
     return m
+
+
+@pytest.fixture(scope="session")
+def tiny_ngs_checkpoint(tmp_path_factory):
+    """A small NGSNet with random weights saved as a checkpoint (for the detector's mechanics,
+    not its quality)."""
+    import torch
+
+    from perception.detectors.checkpoints import jsonable, save_checkpoint
+    from perception.detectors.ngs.network import NGSNet, NGSNetConfig
+
+    torch.manual_seed(0)
+    cfg = NGSNetConfig(stem=8, widths=[8, 16, 16, 32], head=32)
+    net = NGSNet(cfg)
+    path = tmp_path_factory.mktemp("ngs") / "tiny.safetensors"
+    card = {"detector": "ngs", "architecture": {"network": "NGSNet", **jsonable(cfg)}}
+    return save_checkpoint(path, net.state_dict(), card)

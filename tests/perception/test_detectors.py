@@ -75,14 +75,17 @@ def _frames(one_box: RgbdFrame) -> dict[str, RgbdFrame]:
 
 @pytest.mark.parametrize("name", detector_names())
 @pytest.mark.parametrize("case", ["empty", "all NaN", "one object", "30% invalid"])
-def test_every_detector_returns_a_well_formed_set(one_box, name, case):
-    det = make_detector(name)
+def test_every_detector_returns_a_well_formed_set(one_box, name, case, tiny_ngs_checkpoint):
+    config = None
+    if name == "ngs":  # random weights: the mechanics, not the quality
+        config = load_detector_config("ngs", text=f"{{checkpoint: '{tiny_ngs_checkpoint}'}}")
+    det = make_detector(name, config)
     assert isinstance(det, Detector)
     g = det.detect(_frames(one_box)[case], rng=np.random.default_rng(0))
     _well_formed(g, det.gripper.max_opening)
     if case in ("empty", "all NaN"):
         assert len(g) == 0
-    else:
+    elif name == "antipodal":
         assert len(g) > 0
     t = det.last_timings.as_ms()
     assert t["total"] >= 0 and set(t) > {"total"}

@@ -1,0 +1,179 @@
+"""``ngs``: the region-aware Normalized Grasp Space detector (RNGNet) on one RGBD frame.
+
+Per detection (camera frame C, metres):
+
+1. the frame's cloud (``perception.cloud``, for the centres and the collision check);
+2. patch centres: the caller's ``centers``; else ``num_centers`` points by farthest-point
+   sampling of the foreground (the table removed: the paper's no-heatmap alternative),
+   inside ``mask`` when given;
+3. depth-adaptive patches with w_ref = ``w_ref_factor`` x the gripper's opening
+   (``perception.detectors.ngs.patches``): a gripper of another size changes w_ref, and the
+   same checkpoint serves it (the scale invariance of the Normalized Grasp Space);
+4. the network on all patches at once, decoded to ``per_patch`` grasps per patch
+   (``targets.decode``), those below ``min_score`` dropped;
+5. the shared post-processing (width clip, collision and occlusion checks, NMS, top k).
+
+The weights come from a checkpoint (``checkpoint``; empty: the shipped
+``models/checkpoints/ngs.safetensors``); without one the detector cannot be built and says so
+(``antipodal`` needs none).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from perception.cloud import prepare_cloud
+from perception.detectors.base import (
+    StageTimer,
+    StageTimings,
+    check_frame,
+    check_mask,
+    empty_grasps,
+    resolve_centers,
+)
+from perception.detectors.checkpoints import load_checkpoint, load_weights
+from perception.detectors.ngs.config import NGSDetectorConfig, shipped_checkpoint
+from perception.detectors.ngs.network import NGSNet, NGSNetConfig
+from perception.detectors.ngs.patches import extract_patches
+from perception.detectors.ngs.targets import decode
+from perception.detectors.postprocess import PostprocessCounts, postprocess
+from perception.errors import InvalidParameterError
+from perception.frames import RgbdFrame
+from perception.grasps.grasp_set import GraspSet
+from perception.grasps.gripper import GripperSpec, robotiq_2f85
+from perception.grasps.gripper_geometry import GripperBoxModel
+
+
+def farthest_points(points: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
+    """Indices of ``k`` points by farthest-point sampling (the first at random)."""
+    n = len(points)
+    if n == 0:
+        return np.zeros(0, np.int64)
+    k = min(k, n)
+    idx = np.empty(k, np.int64)
+    idx[0] = rng.integers(n)
+    d = np.linalg.norm(points - points[idx[0]], axis=1)
+    for i in range(1, k):
+        idx[i] = int(np.argmax(d))
+        d = np.minimum(d, np.linalg.norm(points - points[idx[i]], axis=1))
+    return idx
+
+
+class NGSDetector:
+    """The ``ngs`` detector (module docstring)."""
+
+    name = "ngs"
+
+    def __init__(
+        self,
+        config: NGSDetectorConfig | None = None,
+        gripper: GripperSpec | None = None,
+        box_model: GripperBoxModel | None = None,
+    ) -> None:
+        self.config = config or NGSDetectorConfig()
+        self.gripper = gripper or robotiq_2f85()
+        self.box_model = box_model
+        path = Path(self.config.checkpoint) if self.config.checkpoint else shipped_checkpoint()
+        if not path.is_file():
+            raise InvalidParameterError(
+                f"no ngs checkpoint at {str(path)!r}: train one (pickstation train ngs ...) and "
+                "give it as checkpoint, or use the antipodal detector"
+            )
+        tensors, card = load_checkpoint(path, "ngs")
+        arch = dict(card.get("architecture", {}))
+        if arch.pop("network", None) != "NGSNet":
+            raise InvalidParameterError(f"checkpoint {str(path)!r} is not an NGSNet")
+        try:
+            net_cfg = NGSNetConfig(**arch)
+        except TypeError as e:
+            raise InvalidParameterError(
+                f"checkpoint {str(path)!r}: bad architecture ({e})"
+            ) from None
+        self.net = NGSNet(net_cfg).eval()
+        load_weights(self.net, tensors, repr(str(path)))
+        self.card = card
+        self.checkpoint = path
+        import open3d  # noqa: F401 - loaded here (about 1.5 s), not inside the first detection
+
+        self._timings = StageTimings()
+        self.last_counts: PostprocessCounts | None = None
+
+    @property
+    def w_ref(self) -> float:
+        """The receptive field of this gripper [m]."""
+        return self.config.w_ref_factor * self.gripper.max_opening
+
+    @property
+    def last_timings(self) -> StageTimings:
+        """Stage timings of the latest detection."""
+        return self._timings
+
+    def detect(
+        self,
+        frame: RgbdFrame,
+        *,
+        centers: np.ndarray | None = None,
+        mask: np.ndarray | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> GraspSet:
+        """Grasps in the camera frame, best first (see ``perception.detectors.base``)."""
+        frame = check_frame(frame)
+        mask = check_mask(frame, mask)
+        centers_C = resolve_centers(frame, centers)
+        rng = rng if rng is not None else np.random.default_rng(0)
+        cfg = self.config
+        timer = StageTimer()
+        with timer.stage("cloud"):
+            cloud = prepare_cloud(frame, cfg.cloud, rng=rng)
+        with timer.stage("centers"):
+            if centers_C is None:
+                pts = cloud.points
+                if mask is not None and len(pts):
+                    from perception.cloud import project_points
+
+                    px = project_points(pts, frame.K)
+                    r, c = px[:, 0], px[:, 1]
+                    inside = (r >= 0) & (r < frame.height) & (c >= 0) & (c < frame.width)
+                    keep = np.zeros(len(pts), bool)
+                    keep[inside] = mask[r[inside], c[inside]]
+                    pts = pts[keep]
+                centers_C = pts[farthest_points(pts, cfg.num_centers, rng)]
+            centers_C = centers_C[centers_C[:, 2] > 0]
+        if len(centers_C) == 0:
+            self._timings = timer.timings()
+            self.last_counts = None
+            return empty_grasps()
+        with timer.stage("patches"):
+            patches = extract_patches(frame, centers_C, self.w_ref, self.net.config.patch_size)
+        with timer.stage("network"):
+            if cfg.threads:
+                torch.set_num_threads(cfg.threads)
+            with torch.inference_mode():
+                out = self.net(patches.data)
+        with timer.stage("decode"):
+            grasps = decode(
+                out,
+                patches.centers,
+                patches.w_ref,
+                self.net.gamma_anchors.numpy(),
+                self.net.beta_anchors.numpy(),
+                per_patch=cfg.per_patch,
+                height=self.gripper.pad_width,
+            )
+            grasps = grasps[grasps.scores >= cfg.min_score]
+        with timer.stage("postprocess"):
+            grasps, counts = postprocess(
+                grasps,
+                cloud.obstacles,
+                self.gripper,
+                cfg.postprocess,
+                self.box_model,
+                plane=cloud.plane,
+                frame=frame,
+            )
+        self.last_counts = counts
+        self._timings = timer.timings()
+        return grasps
