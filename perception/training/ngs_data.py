@@ -21,8 +21,6 @@ One item is one view: its patches and targets. Every draw comes from
 differs between epochs).
 """
 
-from __future__ import annotations
-
 import dataclasses
 import math
 
@@ -56,6 +54,7 @@ class NGSDataConfig:
       center_depth_jitter: +- range of the centre's move along its ray [m].
       max_depth_noise: largest sigma of the added depth noise [m].
       val_share: share of the scenes (the last ones) kept for validation.
+      scenes: use the dataset's first this many scenes (0 = all); they must all exist.
     """
 
     patch_size: int = 64
@@ -67,8 +66,13 @@ class NGSDataConfig:
     center_depth_jitter: float = 0.01
     max_depth_noise: float = 0.003
     val_share: float = 0.1
+    scenes: int = 0
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.scenes, int) and self.scenes >= 0):
+            raise InvalidParameterError(
+                f"NGSDataConfig.scenes must be an integer >= 0, got {self.scenes!r}"
+            )
         for name in ("patch_size", "patches_per_view", "mask_dilation_px"):
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
@@ -139,6 +143,19 @@ class NGSViewDataset(torch.utils.data.Dataset):
         self.gripper = gripper or robotiq_2f85()
         self.data = SceneDataset(root)
         n = len(self.data)
+        if self.config.scenes:
+            if n < self.config.scenes:
+                raise InvalidParameterError(
+                    f"{root} holds {n} finished scenes, fewer than data.scenes = "
+                    f"{self.config.scenes}; run datagen to finish it"
+                )
+            indices = [self.data.scene(i).index for i in range(self.config.scenes)]
+            if indices != list(range(self.config.scenes)):
+                raise InvalidParameterError(
+                    f"{root}'s first {self.config.scenes} finished scenes are not scenes 0 to "
+                    f"{self.config.scenes - 1}; run datagen to finish it"
+                )
+            n = self.config.scenes
         n_val = int(round(self.config.val_share * n)) if split != "all" else 0
         scenes = range(n - n_val) if split == "train" else range(n - n_val, n)
         if split == "all":

@@ -16,8 +16,6 @@ and at the end ``ngs.safetensors`` + ``ngs.json`` (the checkpoint and its card).
 the same ``out_dir`` resumes after the last finished epoch; another config there is refused.
 """
 
-from __future__ import annotations
-
 import dataclasses
 import json
 import math
@@ -246,6 +244,7 @@ def train_ngs(
     }
     for epoch in range(start_epoch, config.epochs):
         t0 = time.perf_counter()
+        torch.manual_seed(config.seed * 1000 + epoch + 1)  # dropout: the same on a resume
         g_np = model.gamma_anchors.cpu().numpy()
         b_np = model.beta_anchors.cpu().numpy()
         train.set_epoch(epoch, g_np, b_np)

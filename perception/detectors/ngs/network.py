@@ -28,8 +28,6 @@ Outputs are a :class:`NGSOutput` of raw tensors; decoding to grasps is
 module (``gamma_anchors``, ``beta_anchors``), saved with the weights.
 """
 
-from __future__ import annotations
-
 import dataclasses
 import math
 

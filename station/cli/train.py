@@ -1,0 +1,81 @@
+"""``pickstation train ngs``: train the NGS detector's network on engine scenes.
+
+```
+pickstation train ngs --data DIR --out DIR [--config FILE] [--config-text YAML] [--quiet]
+```
+``--data`` is a ``pickstation datagen`` output; ``--out`` receives the checkpoint
+(``ngs.safetensors`` + ``ngs.json``), ``metrics.json``, ``loss.png`` and the resume state. A
+rerun with the same ``--out`` and config resumes after the last finished epoch.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+from pathlib import Path
+
+
+def _git_commit() -> str | None:
+    try:
+        proc = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            cwd=Path(__file__).resolve().parent,
+            timeout=10,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return proc.stdout.strip() or None if proc.returncode == 0 else None
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from perception.config_io import load_typed, rebuilt
+    from perception.errors import InvalidParameterError
+    from perception.training.ngs_train import NGSTrainConfig, train_ngs
+    from station.output_paths import check_output_dir
+
+    if not (args.data / "dataset.json").is_file():
+        raise InvalidParameterError(
+            f"--data {str(args.data)!r} is not a datagen output (no dataset.json)"
+        )
+    check_output_dir(
+        args.out,
+        "--out",
+        replaceable=lambda p: (Path(p) / "last.json").is_file(),
+        what="a previous training output (with last.json), which is resumed",
+    )
+    config = NGSTrainConfig()
+    if args.config is not None:
+        config = load_typed(
+            NGSTrainConfig, "ngs training config", filename=args.config, defaults=config
+        )
+    if args.config_text:
+        config = load_typed(
+            NGSTrainConfig, "ngs training config", data=args.config_text, defaults=config
+        )
+    config = rebuilt(config)
+    path = train_ngs(config, args.data, args.out, progress=not args.quiet, git_commit=_git_commit())
+    print(
+        f"checkpoint: {path} (card {path.with_suffix('.json').name}); metrics: "
+        f"{args.out / 'metrics.json'}; curve: {args.out / 'loss.png'}"
+    )
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``pickstation train`` to the sub-command parsers."""
+    p = sub.add_parser("train", help="train a learned detector on engine scenes")
+    targets = p.add_subparsers(dest="train_target", required=True)
+    ngs = targets.add_parser(
+        "ngs",
+        help="the region-aware Normalized Grasp Space network (RNGNet)",
+        description="Train the ngs network on a datagen output; resumable; CPU by default.",
+    )
+    ngs.add_argument("--data", type=Path, required=True, help="a pickstation datagen output")
+    ngs.add_argument("--out", type=Path, required=True, help="checkpoint and metrics folder")
+    ngs.add_argument("--config", type=Path, default=None, help="training config YAML")
+    ngs.add_argument("--config-text", default=None, help="inline YAML overrides")
+    ngs.add_argument("--quiet", action="store_true", help="no progress bars")
+    ngs.set_defaults(func=_cmd_train)
+    return p
