@@ -161,7 +161,7 @@ class Scenario:
     simulation_duration: float = 2.0
     plant_config: MultibodyPlantConfig = dataclasses.field(
         default_factory=lambda: MultibodyPlantConfig(
-            time_step=0.002,
+            time_step=0.003,
             contact_model="hydroelastic_with_fallback",
             discrete_contact_approximation="sap",
         )

@@ -242,7 +242,8 @@ class TrialConfig:
     def reference(cls, **overrides: Any) -> "TrialConfig":
         """The high-fidelity trial the defaults are checked against (see the evidence notes
         in ``station.trials.run``): the station's contact (compliant hydroelastic pads and
-        objects on a rigid box table) at the station's 2 ms step, the longer close (0.25 s)
+        objects on a rigid box table) at a 2 ms step (the station's until 2026-12-17; it
+        steps at 3 ms now), the longer close (0.25 s)
         and lift (0.3 s), four trials a plant; about 8x slower. Then ``overrides``."""
         return cls.of(
             **{

@@ -23,7 +23,7 @@ up to the pad's rubber (5 MPa, 22 x 37.5 mm, 7 mm thick: 5.9e5 N/m), with the pa
 friction; the object is compliant hydroelastic (10 MPa, as in the station) on a rigid
 half-space table; fingers, housing and objects are stiff (1e7 N/m) against the pad points.
 ``TrialConfig.reference()`` is the slower high-fidelity trial: the station's compliant
-hydroelastic pads at the station's 2 ms step.
+hydroelastic pads at a 2 ms step (the station's step when it was chosen; 3 ms now).
 
 Speed: one plant (object, gripper, table) is built per object and reused for every grasp
 (the mount's frames are context parameters and the set points a ``TrajectorySource``
