@@ -259,3 +259,14 @@ def project_points(points_C: np.ndarray, K: np.ndarray) -> np.ndarray:
         row = K[1, 1] * q[:, 1] / q[:, 2] + K[1, 2]
         out[front] = np.stack([np.rint(row), np.rint(col)], axis=1).astype(np.int64)
     return out
+
+
+def in_mask(points_C: np.ndarray, K: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """(N,) bool: each point in C projects into the image onto a ``mask`` pixel."""
+    px = project_points(points_C, K)
+    h, w = mask.shape
+    r, c = px[:, 0], px[:, 1]
+    inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+    out = np.zeros(len(px), dtype=bool)
+    out[inside] = mask[r[inside], c[inside]]
+    return out

@@ -16,6 +16,18 @@ if TYPE_CHECKING:
     from station.station_builder import Station
 
 
+def camera_spec(station: Station, camera: str | None = None):
+    """The ``CameraSpec`` of camera ``camera`` (default: the scenario's first); a
+    StationError naming the valid cameras otherwise."""
+    names = [c.name for c in station.cameras]
+    if not names:
+        raise StationError("the scenario has no cameras; add one under 'cameras'")
+    name = names[0] if camera is None else camera
+    if name not in names:
+        raise StationError(f"camera {name!r} is not in the scenario; valid: {', '.join(names)}")
+    return station.cameras[names.index(name)]
+
+
 def camera_frame(
     station: Station,
     root: Context,
@@ -32,13 +44,8 @@ def camera_frame(
       labels: include the renderer's raw label image (data generation and evaluation only).
     Depth is metres, 0 = invalid.
     """
-    names = [c.name for c in station.cameras]
-    if not names:
-        raise StationError("the scenario has no cameras; add one under 'cameras'")
-    name = names[0] if camera is None else camera
-    if name not in names:
-        raise StationError(f"camera {name!r} is not in the scenario; valid: {', '.join(names)}")
-    spec = station.cameras[names.index(name)]
+    spec = camera_spec(station, camera)
+    name = spec.name
     d = station.diagram
     root = d.GetMyContextFromRoot(root)  # the station's own context, or inside a bigger one
     depth_port = f"{name}.depth_image_ideal" if ideal_depth else f"{name}.depth_image"

@@ -25,7 +25,7 @@ from perception.frames import RgbdFrame
 from perception.grasps.grasp_set import GraspSet
 from perception.grasps.gripper import GripperSpec
 from perception.system import PerceptionSystem
-from station.camera_frames import camera_frame
+from station.camera_frames import camera_frame, camera_spec
 from station.cameras import intrinsics_matrix
 from station.clutter import SettleReport, drop_and_settle
 from station.errors import StationError
@@ -106,13 +106,8 @@ def add_perception(
     """Add a :class:`PerceptionSystem` for ``detector`` on camera ``camera`` (default: the
     first) of ``station`` (added to ``builder`` as ``station.diagram``) and connect its image
     and pose inputs to the station's camera ports."""
-    names = [c.name for c in station.cameras]
-    if not names:
-        raise StationError("the scenario has no cameras; add one under 'cameras'")
-    name = names[0] if camera is None else camera
-    if name not in names:
-        raise StationError(f"camera {name!r} is not in the scenario; valid: {', '.join(names)}")
-    spec = station.cameras[names.index(name)]
+    spec = camera_spec(station, camera)
+    name = spec.name
     system = builder.AddSystem(
         PerceptionSystem(detector, intrinsics_matrix(spec), camera=name, period=period, seed=seed)
     )

@@ -40,15 +40,13 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
-from perception.cloud import CloudConfig, PreparedCloud, prepare_cloud, project_points
+from perception.cloud import CloudConfig, PreparedCloud, in_mask, prepare_cloud
 from perception.detectors.base import (
     CAMERA_FRAME,
     StageTimer,
     StageTimings,
-    check_frame,
-    check_mask,
+    check_inputs,
     empty_grasps,
-    resolve_centers,
 )
 from perception.detectors.postprocess import PostprocessConfig, PostprocessCounts, postprocess
 from perception.errors import InvalidParameterError
@@ -209,17 +207,15 @@ class AntipodalDetector:
         rng: np.random.Generator | None = None,
     ) -> GraspSet:
         """Grasps in the camera frame, best first (see ``perception.detectors.base``)."""
-        frame = check_frame(frame)
-        mask = check_mask(frame, mask)
-        centers_C = resolve_centers(frame, centers)
-        rng = rng if rng is not None else np.random.default_rng(0)
+        inputs = check_inputs(frame, centers, mask, rng)
+        frame, rng = inputs.frame, inputs.rng
         timer = StageTimer()
         cfg = self.config
         with timer.stage("cloud"):
             cloud = prepare_cloud(frame, cfg.cloud, rng=rng)
         self.last_cloud = cloud
         with timer.stage("seeds"):
-            seeds = self._seeds(cloud, frame, centers_C, mask, rng)
+            seeds = self._seeds(cloud, frame, inputs.centers_C, inputs.mask, rng)
         with timer.stage("hands"):
             proposals = self._hands(cloud, seeds)
         with timer.stage("postprocess"):
@@ -247,12 +243,7 @@ class AntipodalDetector:
         """Indices of the seed points in ``cloud.points``."""
         ok = cloud.clusters >= 0
         if mask is not None and len(cloud):
-            px = project_points(cloud.points, frame.K)
-            r, c = px[:, 0], px[:, 1]
-            inside = (r >= 0) & (r < frame.height) & (c >= 0) & (c < frame.width)
-            in_mask = np.zeros(len(px), dtype=bool)
-            in_mask[inside] = mask[r[inside], c[inside]]
-            ok &= in_mask
+            ok &= in_mask(cloud.points, frame.K, mask)
         if centers_C is not None:
             near = np.zeros(len(cloud), dtype=bool)
             if len(centers_C) and len(cloud):

@@ -184,6 +184,33 @@ def resolve_centers(frame: RgbdFrame, centers: np.ndarray | None) -> np.ndarray 
     return np.asarray(out, dtype=np.float64).reshape(-1, 3)
 
 
+@dataclasses.dataclass(frozen=True)
+class DetectInputs:
+    """A detection's checked inputs: the frame, the mask (or None), the centres as points in
+    C (or None) and the generator."""
+
+    frame: RgbdFrame
+    mask: np.ndarray | None
+    centers_C: np.ndarray | None
+    rng: np.random.Generator
+
+
+def check_inputs(
+    frame: object,
+    centers: np.ndarray | None,
+    mask: np.ndarray | None,
+    rng: np.random.Generator | None,
+) -> DetectInputs:
+    """Every detector's input checks (module docstring); ``rng`` None: a seed-0 generator."""
+    f = check_frame(frame)
+    return DetectInputs(
+        f,
+        check_mask(f, mask),
+        resolve_centers(f, centers),
+        rng if rng is not None else np.random.default_rng(0),
+    )
+
+
 def empty_grasps() -> GraspSet:
     """No grasps, in the camera frame."""
     return GraspSet.empty(CAMERA_FRAME)

@@ -25,14 +25,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from perception.cloud import prepare_cloud
+from perception.cloud import in_mask, prepare_cloud
 from perception.detectors.base import (
     StageTimer,
     StageTimings,
-    check_frame,
-    check_mask,
+    check_inputs,
     empty_grasps,
-    resolve_centers,
 )
 from perception.detectors.checkpoints import load_checkpoint, load_weights
 from perception.detectors.ngs.config import NGSDetectorConfig, shipped_checkpoint
@@ -120,10 +118,8 @@ class NGSDetector:
         rng: np.random.Generator | None = None,
     ) -> GraspSet:
         """Grasps in the camera frame, best first (see ``perception.detectors.base``)."""
-        frame = check_frame(frame)
-        mask = check_mask(frame, mask)
-        centers_C = resolve_centers(frame, centers)
-        rng = rng if rng is not None else np.random.default_rng(0)
+        inputs = check_inputs(frame, centers, mask, rng)
+        frame, mask, centers_C, rng = inputs.frame, inputs.mask, inputs.centers_C, inputs.rng
         cfg = self.config
         timer = StageTimer()
         with timer.stage("cloud"):
@@ -132,14 +128,7 @@ class NGSDetector:
             if centers_C is None:
                 pts = cloud.points
                 if mask is not None and len(pts):
-                    from perception.cloud import project_points
-
-                    px = project_points(pts, frame.K)
-                    r, c = px[:, 0], px[:, 1]
-                    inside = (r >= 0) & (r < frame.height) & (c >= 0) & (c < frame.width)
-                    keep = np.zeros(len(pts), bool)
-                    keep[inside] = mask[r[inside], c[inside]]
-                    pts = pts[keep]
+                    pts = pts[in_mask(pts, frame.K, mask)]
                 centers_C = pts[farthest_points(pts, cfg.num_centers, rng)]
             centers_C = centers_C[centers_C[:, 2] > 0]
         if len(centers_C) == 0:
