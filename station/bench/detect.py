@@ -13,7 +13,9 @@ Per detector (each on the same scenes in one run):
   deviation added to every valid pixel (on top of the camera's own noise model).
 
 Keys at the top: ``device``, ``torch_threads``, ``frame`` [width, height], ``sets`` (the scene
-names per set). ``quick``: one scene per set, no noise variants, no trials (a smoke test).
+names per set), ``unavailable`` (registered detectors that could not be built, e.g. ``ngs``
+without a checkpoint, with the reason; only when no ``--detector`` is named). ``quick``: one
+scene per set, no noise variants, no trials (a smoke test).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from perception.detectors import Detector, detector_names
+from perception.errors import PerceptionError
 from perception.frames import RgbdFrame
 from station.detection import scenario_detector
 from station.errors import StationError
@@ -98,14 +101,24 @@ def bench_detect(
     """The benchmark (module docstring) for detectors ``names`` (default: all registered)."""
     import torch
 
-    names = list(names) if names else detector_names()
-    detectors = {n: scenario_detector(base, n) for n in names}  # bad names fail here
+    detectors: dict[str, Detector] = {}
+    unavailable: dict[str, str] = {}
+    if names:
+        detectors = {n: scenario_detector(base, n) for n in names}  # asked for: must build
+    else:
+        for n in detector_names():  # all registered: report those that cannot be built
+            try:
+                detectors[n] = scenario_detector(base, n)
+            except PerceptionError as e:
+                unavailable[n] = str(e)
+    names = list(detectors)
     levels = NOISE_LEVELS[:1] if quick else NOISE_LEVELS
     out: dict = {
         "device": "cpu",
         "torch_threads": torch.get_num_threads(),
         "sets": {},
         "detectors": {n: {} for n in names},
+        "unavailable": unavailable,
     }
     rows: dict[str, dict[str, list[dict]]] = {n: {} for n in names}
     with tempfile.TemporaryDirectory() as tmp:

@@ -101,6 +101,42 @@ ROWS = [
         ["eval", "grasps", "--detector", "antipodal", "--grasps", "{tmp}/afile"],
         "give either --grasps FILE.npy or --detector NAME",
     ),
+    # training
+    (["train", "ngs", "--data", "{tmp}/notes", "--out", "{tmp}/t"], "is not a datagen output"),
+    (
+        ["train", "ngs", "--data", "{tmp}/fakeds", "--out", "{tmp}/afile"],
+        "is an existing file, not a folder",
+    ),
+    (
+        [
+            "train",
+            "ngs",
+            "--data",
+            "{tmp}/fakeds",
+            "--out",
+            "{tmp}/t",
+            "--config-text",
+            "{epochs: 0}",
+        ],
+        "epochs must be an integer >= 1",
+    ),
+    (
+        [
+            "train",
+            "ngs",
+            "--data",
+            "{tmp}/fakeds",
+            "--out",
+            "{tmp}/t",
+            "--config-text",
+            "{net: {widths: [8, 16]}}",
+        ],
+        "widths must be four channel counts",
+    ),
+    (
+        ["train", "ngs", "--data", "{tmp}/fakeds", "--out", "{tmp}/notes"],
+        "not a previous training output",
+    ),
 ]
 
 
@@ -116,13 +152,16 @@ def _snapshot(root: Path) -> dict[str, tuple]:
 @pytest.fixture
 def workdir(tmp_path):
     """A folder with a file, a read-only folder, a non-scene folder, a datagen config, a
-    10 cm box mesh, and a previous scene output that bad runs must leave as it was."""
+    stand-in dataset folder, a 10 cm box mesh, and a previous scene output that bad runs must
+    leave as it was."""
     import trimesh
 
     (tmp_path / "afile").write_text("keep me\n")
     (tmp_path / "notes").mkdir()
     (tmp_path / "notes" / "todo.txt").write_text("not a scene\n")
     (tmp_path / "dg.yaml").write_text(DATAGEN)
+    (tmp_path / "fakeds").mkdir()
+    (tmp_path / "fakeds" / "dataset.json").write_text("{}\n")
     trimesh.creation.box(extents=[0.1, 0.1, 0.1]).export(tmp_path / "box.obj")
     prev = tmp_path / "prev"
     prev.mkdir()

@@ -103,3 +103,16 @@ def test_eval_grasps_with_a_detector(tmp_path, capsys):
     assert "grasps from detector antipodal" in out
     report = json.loads(js.read_text())
     assert report["detector"] == "antipodal" and report["grasps_file"] is None
+
+
+def test_bench_detect_quick_reports_speed_quality_and_what_is_unavailable(tmp_path):
+    out = tmp_path / "b.json"
+    assert main(["bench", "detect", "--quick", "--json", str(out)]) == 0
+    r = json.loads(out.read_text())
+    a = r["detectors"]["antipodal"]
+    assert a["median_ms"] > 0 and set(a["stages_median_ms"]) >= {"cloud", "postprocess"}
+    assert set(r["sets"]) == {"clutter", "singulated"}
+    for kind in ("clutter", "singulated"):
+        assert a[kind]["scenes"] == 1 and 0.0 <= a[kind]["collision_rate"] <= 1.0
+    if "ngs" not in r["detectors"]:  # no checkpoint shipped yet: said, not crashed
+        assert "no ngs checkpoint" in r["unavailable"]["ngs"]
