@@ -94,6 +94,9 @@ class NGSDetector:
         load_weights(self.net, tensors, repr(str(path)))
         self.card = card
         self.checkpoint = path
+        with torch.inference_mode():  # oneDNN builds its kernels here, not in the first frame
+            s = net_cfg.patch_size
+            self.net(torch.zeros(self.config.num_centers, 6, s, s))
         import open3d  # noqa: F401 - loaded here (about 1.5 s), not inside the first detection
 
         self._timings = StageTimings()
