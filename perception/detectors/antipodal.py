@@ -357,7 +357,7 @@ class AntipodalDetector:
         drop too; what it keeps that check still tests against the whole cloud."""
         model = self.box_model or self.config.postprocess.box_model(self.gripper)
         pad = model.padding
-        half_w = 0.5 * np.minimum(model.opening(width), np.inf)[..., None]
+        half_w = 0.5 * model.opening(width)[..., None]
         fw = model.finger_width
         h = (model.height if model.height is not None else self.gripper.pad_width) / 2 + pad
         length = model.finger_length if model.finger_length is not None else 2 * tips.max()

@@ -94,6 +94,8 @@ class NGSDetector:
         load_weights(self.net, tensors, repr(str(path)))
         self.card = card
         self.checkpoint = path
+        if self.config.threads:  # once, here: torch's thread count is process-wide
+            torch.set_num_threads(self.config.threads)
         with torch.inference_mode():  # oneDNN builds its kernels here, not in the first frame
             s = net_cfg.patch_size
             self.net(torch.zeros(self.config.num_centers, 6, s, s))
@@ -141,8 +143,6 @@ class NGSDetector:
         with timer.stage("patches"):
             patches = extract_patches(frame, centers_C, self.w_ref, self.net.config.patch_size)
         with timer.stage("network"):
-            if cfg.threads:
-                torch.set_num_threads(cfg.threads)
             with torch.inference_mode():
                 out = self.net(patches.data)
         with timer.stage("decode"):
