@@ -12,7 +12,9 @@ Steps (each optional where it says so; all in the camera frame C [m], SI units):
    within ``plane_max_tilt_deg`` of the world's up axis and it holds at least
    ``plane_min_share`` of the points. Points within ``plane_distance`` of it or behind it are
    not foreground. The collision cloud keeps them (fingers must not hit the table).
-5. Normals (open3d, hybrid radius/k-nearest search) oriented towards the camera.
+5. Normals (open3d, hybrid radius/k-nearest search) oriented towards the camera; with
+   ``normals`` off each point gets the unit vector towards the camera instead (for a
+   detector that does not use them; it saves most of the preparation's time).
 6. Clusters of the foreground (open3d DBSCAN, ``cluster_eps``, ``cluster_min_points``);
    label -1 is noise.
 
@@ -58,6 +60,7 @@ class CloudConfig:
       plane_iterations: RANSAC iterations.
       plane_max_tilt_deg: the plane's normal must be within this of W's +z [deg].
       plane_min_share: the plane must hold at least this share of the points.
+      normals: estimate normals (else: unit vectors towards the camera).
       normal_radius: neighbourhood radius of the normal estimate [m].
       normal_neighbours: at most this many neighbours per normal.
       cluster: label the foreground's clusters.
@@ -75,6 +78,7 @@ class CloudConfig:
     plane_iterations: int = 200
     plane_max_tilt_deg: float = 20.0
     plane_min_share: float = 0.05
+    normals: bool = True
     normal_radius: float = 0.015
     normal_neighbours: int = 30
     cluster: bool = True
@@ -113,7 +117,7 @@ class CloudConfig:
                 "CloudConfig.workspace must be [x_min, x_max, y_min, y_max, z_min, z_max] in "
                 f"the world frame with each max > min [m], got {self.workspace!r}",
             )
-        for name in ("remove_plane", "cluster"):
+        for name in ("remove_plane", "cluster", "normals"):
             _check(
                 isinstance(getattr(self, name), bool),
                 f"CloudConfig.{name} must be true or false, got {getattr(self, name)!r}",
@@ -229,13 +233,19 @@ def prepare_cloud(
     empty3 = np.zeros((0, 3))
     if len(fg) == 0:
         return PreparedCloud(empty3, empty3, np.zeros(0, np.int64), scene, fg, plane, X_WC)
-    pc = _o3d_cloud(fg)
-    pc.estimate_normals(
-        o3d.geometry.KDTreeSearchParamHybrid(radius=cfg.normal_radius, max_nn=cfg.normal_neighbours)
-    )
-    pc.orient_normals_towards_camera_location(np.zeros(3))
-    normals = np.asarray(pc.normals, dtype=np.float64)
-    bad = ~np.isfinite(normals).all(axis=1) | (np.linalg.norm(normals, axis=1) < 0.5)
+    pc = _o3d_cloud(fg) if (cfg.normals or cfg.cluster) else None
+    if cfg.normals:
+        pc.estimate_normals(
+            o3d.geometry.KDTreeSearchParamHybrid(
+                radius=cfg.normal_radius, max_nn=cfg.normal_neighbours
+            )
+        )
+        pc.orient_normals_towards_camera_location(np.zeros(3))
+        normals = np.asarray(pc.normals, dtype=np.float64)
+        bad = ~np.isfinite(normals).all(axis=1) | (np.linalg.norm(normals, axis=1) < 0.5)
+    else:
+        normals = np.empty_like(fg)
+        bad = np.ones(len(fg), dtype=bool)
     normals[bad] = -fg[bad] / np.linalg.norm(fg[bad], axis=1, keepdims=True)  # face the camera
     if cfg.cluster and len(fg) >= cfg.cluster_min_points:
         labels = np.asarray(

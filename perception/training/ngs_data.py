@@ -6,7 +6,10 @@ appendix B describes:
    exceeds ``DILATION_LEVEL``: about ``mask_dilation_px`` pixels around each object) so the
    centres also cover the ground right beside objects, where grasps start;
 2. ``patches_per_view`` centre pixels are drawn uniformly on the dilated mask where depth is
-   valid (``background_share`` of them anywhere valid instead: patches without grasps);
+   valid (``background_share`` of them anywhere valid instead: patches without grasps;
+   ``label_share`` of them at the pixels of label grasp points the camera sees, moved by up
+   to ``label_jitter_px``: the patches a grasp heatmap proposes at test time, where the
+   labels are; uniform draws alone give a label to about one patch in five);
 3. domain randomisation of the centre depth: the centre moves along its camera ray by a
    uniform +- ``center_depth_jitter`` [m];
 4. patch-scale randomisation: w_ref = 2 x the gripper's opening x s with s log-uniform in
@@ -51,6 +54,8 @@ class NGSDataConfig:
       scale_range: [min, max] of the w_ref scale s (log-uniform).
       mask_dilation_px: how far around objects centres may lie [px].
       background_share: share of centres drawn anywhere with valid depth.
+      label_share: share of centres drawn at visible label grasp points' pixels.
+      label_jitter_px: those pixels move by up to this in each direction [px].
       center_depth_jitter: +- range of the centre's move along its ray [m].
       max_depth_noise: largest sigma of the added depth noise [m].
       val_share: share of the scenes (the last ones) kept for validation.
@@ -63,6 +68,8 @@ class NGSDataConfig:
     scale_range: list[float] = dataclasses.field(default_factory=lambda: [0.5, 2.0])
     mask_dilation_px: int = 12
     background_share: float = 0.1
+    label_share: float = 0.0
+    label_jitter_px: int = 4
     center_depth_jitter: float = 0.01
     max_depth_noise: float = 0.003
     val_share: float = 0.1
@@ -73,11 +80,12 @@ class NGSDataConfig:
             raise InvalidParameterError(
                 f"NGSDataConfig.scenes must be an integer >= 0, got {self.scenes!r}"
             )
-        for name in ("patch_size", "patches_per_view", "mask_dilation_px"):
+        for name in ("patch_size", "patches_per_view", "mask_dilation_px", "label_jitter_px"):
             v = getattr(self, name)
-            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+            lo = 0 if name == "label_jitter_px" else 1
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= lo):
                 raise InvalidParameterError(
-                    f"NGSDataConfig.{name} must be an integer >= 1, got {v!r}"
+                    f"NGSDataConfig.{name} must be an integer >= {lo}, got {v!r}"
                 )
         r = self.scale_range
         if not (len(r) == 2 and 0 < r[0] <= r[1] and all(math.isfinite(x) for x in r)):
@@ -88,10 +96,15 @@ class NGSDataConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise InvalidParameterError(f"NGSDataConfig.{name} must be positive, got {v!r}")
-        for name in ("background_share", "val_share"):
+        for name in ("background_share", "label_share", "val_share"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and 0 <= v < 1):
                 raise InvalidParameterError(f"NGSDataConfig.{name} must be in [0, 1), got {v!r}")
+        if self.background_share + self.label_share >= 1:
+            raise InvalidParameterError(
+                "NGSDataConfig.background_share + label_share must be below 1, got "
+                f"{self.background_share} + {self.label_share}"
+            )
         for name in ("center_depth_jitter", "max_depth_noise"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -115,6 +128,30 @@ class PatchBatch:
     targets: PatchTargets
     gammas: np.ndarray
     betas: np.ndarray
+
+
+def visible_label_pixels(
+    labels_C, depth: np.ndarray, K: np.ndarray, *, max_depth_behind: float = 0.06
+) -> np.ndarray:
+    """(M, 2) int (row, column) pixels of the label grasp points (camera frame) the camera
+    could see: approach away from the camera (a positive z component), inside the image, at
+    a valid depth no more than ``max_depth_behind`` [m] in front of the point (a grasp point
+    lies inside its object; deeper behind another object it is hidden)."""
+    t = np.asarray(labels_C.translations, float).reshape(-1, 3)
+    if len(t) == 0:
+        return np.zeros((0, 2), np.int64)
+    R = np.asarray(labels_C.rotations, float).reshape(-1, 3, 3)
+    keep = (R[:, 2, 0] > 0) & (t[:, 2] > 1e-6)
+    t = t[keep]
+    zs = np.where(t[:, 2] > 1e-6, t[:, 2], 1.0)
+    col = np.rint(K[0, 0] * t[:, 0] / zs + K[0, 2]).astype(np.int64)
+    row = np.rint(K[1, 1] * t[:, 1] / zs + K[1, 2]).astype(np.int64)
+    h, w = depth.shape
+    inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
+    row, col, z = row[inside], col[inside], t[inside, 2]
+    d = depth[row, col]
+    seen = np.isfinite(d) & (d > 0) & (d <= z + 1e-3) & (d >= z - max_depth_behind)
+    return np.stack([row[seen], col[seen]], axis=1)
 
 
 def dilated_mask(labels: np.ndarray, radius_px: int) -> np.ndarray:
@@ -194,14 +231,26 @@ class NGSViewDataset(torch.utils.data.Dataset):
         frame = frame.replace(depth=depth.astype(np.float32))
         near = dilated_mask(frame.labels, cfg.mask_dilation_px) & ok
         n = cfg.patches_per_view
-        n_bg = int(rng.binomial(n, cfg.background_share))
+        n_bg, n_lab, _ = rng.multinomial(
+            n, [cfg.background_share, cfg.label_share, 1 - cfg.background_share - cfg.label_share]
+        )
         pix_obj = np.argwhere(near)
         pix_all = np.argwhere(ok)
         if len(pix_all) == 0:
             raise InvalidParameterError(f"scene {i} view {v} has no valid depth")
         pick = [pix_all[rng.integers(len(pix_all), size=n_bg)]]
+        if n_lab:
+            pix_lab = visible_label_pixels(labels, frame.depth, frame.K)
+            if len(pix_lab):
+                j = cfg.label_jitter_px
+                lab = pix_lab[rng.integers(len(pix_lab), size=n_lab)]
+                lab = lab + rng.integers(-j, j + 1, size=lab.shape)
+                h, w = ok.shape
+                lab = np.clip(lab, 0, [h - 1, w - 1])
+                lab = lab[ok[lab[:, 0], lab[:, 1]]]
+                pick.append(lab)
         src = pix_obj if len(pix_obj) else pix_all
-        pick.append(src[rng.integers(len(src), size=n - n_bg)])
+        pick.append(src[rng.integers(len(src), size=n - sum(len(x) for x in pick))])
         px = np.concatenate(pick)
         K = frame.K
         z = frame.depth[px[:, 0], px[:, 1]].astype(np.float64)

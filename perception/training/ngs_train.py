@@ -34,6 +34,7 @@ from perception.detectors.ngs.targets import ngs_loss
 from perception.errors import InvalidParameterError
 from perception.grasps.gripper import GRIPPER_PRESETS
 from perception.training.ngs_data import NGSDataConfig, NGSViewDataset, collate
+from perception.training.optim_state import load_optimizer_state, optimizer_tensors, resolve_device
 from perception.training.plots import line_plot
 
 DETECTOR = "ngs"
@@ -105,35 +106,6 @@ class NGSTrainConfig:
             raise InvalidParameterError(
                 f"NGSTrainConfig.device must be cpu, cuda or auto, got {self.device!r}"
             )
-
-
-def resolve_device(name: str) -> torch.device:
-    """``cpu``, ``cuda`` (an error without one) or ``auto``."""
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if name == "cuda" and not torch.cuda.is_available():
-        raise InvalidParameterError("device cuda was asked for but torch sees no CUDA device")
-    return torch.device(name)
-
-
-def _optimizer_tensors(
-    opt: torch.optim.Optimizer, model: torch.nn.Module
-) -> dict[str, torch.Tensor]:
-    names = {id(p): n for n, p in model.named_parameters()}
-    out = {}
-    for group in opt.param_groups:
-        for p in group["params"]:
-            st = opt.state.get(p, {})
-            for k, v in st.items():
-                out[f"{names[id(p)]}::{k}"] = torch.as_tensor(v).clone()
-    return out
-
-
-def _load_optimizer(opt: torch.optim.Optimizer, model: torch.nn.Module, t: dict) -> None:
-    params = dict(model.named_parameters())
-    for key, v in t.items():
-        name, field = key.split("::")
-        opt.state[params[name]][field] = v.clone()
 
 
 def _validate(model: NGSNet, data: NGSViewDataset, device: torch.device, bs: int) -> dict:
@@ -217,7 +189,7 @@ def train_ngs(
             )
         model.load_state_dict(tensors)
         opt_t, _ = load_checkpoint(out / "last_optimizer.safetensors", DETECTOR)
-        _load_optimizer(opt, model, opt_t)
+        load_optimizer_state(opt, model, opt_t)
         start_epoch, step = card["resume"]["epoch"] + 1, card["resume"]["step"]
         history = card["resume"]["history"]
         log(f"resuming {out} after epoch {start_epoch} of {config.epochs}")
@@ -315,7 +287,7 @@ def train_ngs(
         state = model.state_dict()
         save_checkpoint(
             out / "last_optimizer.safetensors",
-            _optimizer_tensors(opt, model),
+            optimizer_tensors(opt, model),
             {"detector": DETECTOR},
         )
         save_checkpoint(

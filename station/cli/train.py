@@ -1,11 +1,14 @@
-"""``pickstation train ngs``: train the NGS detector's network on engine scenes.
+"""``pickstation train ngs|ghm``: train the NGS detector's network, or its grasp heatmap
+model, on engine scenes.
 
 ```
 pickstation train ngs --data DIR --out DIR [--config FILE] [--config-text YAML] [--quiet]
+pickstation train ghm --data DIR --out DIR [--config FILE] [--config-text YAML] [--quiet]
 ```
 ``--data`` is a ``pickstation datagen`` output; ``--out`` receives the checkpoint
-(``ngs.safetensors`` + ``ngs.json``), ``metrics.json``, ``loss.png`` and the resume state. A
-rerun with the same ``--out`` and config resumes after the last finished epoch.
+(``ngs.safetensors`` + ``ngs.json``, or ``ghm.*``), ``metrics.json``, ``loss.png`` and the
+resume state. A rerun with the same ``--out`` and config resumes after the last finished
+epoch.
 """
 
 from __future__ import annotations
@@ -32,8 +35,14 @@ def _git_commit() -> str | None:
 def _cmd_train(args: argparse.Namespace) -> int:
     from perception.config_io import load_typed, rebuilt
     from perception.errors import InvalidParameterError
+    from perception.training.ghm_train import GHMTrainConfig, train_ghm
     from perception.training.ngs_train import NGSTrainConfig, train_ngs
     from station.output_paths import check_output_dir
+
+    kind, train = {
+        "ngs": (NGSTrainConfig, train_ngs),
+        "ghm": (GHMTrainConfig, train_ghm),
+    }[args.train_target]
 
     if not (args.data / "dataset.json").is_file():
         raise InvalidParameterError(
@@ -45,17 +54,14 @@ def _cmd_train(args: argparse.Namespace) -> int:
         replaceable=lambda p: (Path(p) / "last.json").is_file(),
         what="a previous training output (with last.json), which is resumed",
     )
-    config = NGSTrainConfig()
+    what = f"{args.train_target} training config"
+    config = kind()
     if args.config is not None:
-        config = load_typed(
-            NGSTrainConfig, "ngs training config", filename=args.config, defaults=config
-        )
+        config = load_typed(kind, what, filename=args.config, defaults=config)
     if args.config_text:
-        config = load_typed(
-            NGSTrainConfig, "ngs training config", data=args.config_text, defaults=config
-        )
+        config = load_typed(kind, what, data=args.config_text, defaults=config)
     config = rebuilt(config)
-    path = train_ngs(config, args.data, args.out, progress=not args.quiet, git_commit=_git_commit())
+    path = train(config, args.data, args.out, progress=not args.quiet, git_commit=_git_commit())
     print(
         f"checkpoint: {path} (card {path.with_suffix('.json').name}); metrics: "
         f"{args.out / 'metrics.json'}; curve: {args.out / 'loss.png'}"
@@ -78,4 +84,15 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     ngs.add_argument("--config-text", default=None, help="inline YAML overrides")
     ngs.add_argument("--quiet", action="store_true", help="no progress bars")
     ngs.set_defaults(func=_cmd_train)
+    ghm = targets.add_parser(
+        "ghm",
+        help="the ngs detector's grasp heatmap model (patch centres)",
+        description="Train the grasp heatmap model on a datagen output; resumable; CPU by default.",
+    )
+    ghm.add_argument("--data", type=Path, required=True, help="a pickstation datagen output")
+    ghm.add_argument("--out", type=Path, required=True, help="checkpoint and metrics folder")
+    ghm.add_argument("--config", type=Path, default=None, help="training config YAML")
+    ghm.add_argument("--config-text", default=None, help="inline YAML overrides")
+    ghm.add_argument("--quiet", action="store_true", help="no progress bars")
+    ghm.set_defaults(func=_cmd_train)
     return p

@@ -37,3 +37,21 @@ def tiny_ngs_checkpoint(tmp_path_factory):
     path = tmp_path_factory.mktemp("ngs") / "tiny.safetensors"
     card = {"detector": "ngs", "architecture": {"network": "NGSNet", **jsonable(cfg)}}
     return save_checkpoint(path, net.state_dict(), card)
+
+
+@pytest.fixture(scope="session")
+def tiny_ghm_checkpoint(tmp_path_factory):
+    """A small grasp heatmap model with random weights and a neutral output bias (so its
+    heatmap has peaks), saved as a checkpoint."""
+    import torch
+
+    from perception.detectors.checkpoints import jsonable, save_checkpoint
+    from perception.detectors.ngs.heatmap import GHMNet, GHMNetConfig
+
+    torch.manual_seed(0)
+    cfg = GHMNetConfig(widths=[4, 8], downsample=4)
+    net = GHMNet(cfg)
+    torch.nn.init.constant_(net.head.bias, 0.0)
+    path = tmp_path_factory.mktemp("ghm") / "tiny.safetensors"
+    card = {"detector": "ghm", "architecture": {"network": "GHMNet", **jsonable(cfg)}}
+    return save_checkpoint(path, net.state_dict(), card)

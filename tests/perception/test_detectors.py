@@ -75,10 +75,16 @@ def _frames(one_box: RgbdFrame) -> dict[str, RgbdFrame]:
 
 @pytest.mark.parametrize("name", detector_names())
 @pytest.mark.parametrize("case", ["empty", "all NaN", "one object", "30% invalid"])
-def test_every_detector_returns_a_well_formed_set(one_box, name, case, tiny_ngs_checkpoint):
+def test_every_detector_returns_a_well_formed_set(
+    one_box, name, case, tiny_ngs_checkpoint, tiny_ghm_checkpoint
+):
     config = None
     if name == "ngs":  # random weights: the mechanics, not the quality
-        config = load_detector_config("ngs", text=f"{{checkpoint: '{tiny_ngs_checkpoint}'}}")
+        config = load_detector_config(
+            "ngs",
+            text=f"{{checkpoint: '{tiny_ngs_checkpoint}', "
+            f"heatmap_checkpoint: '{tiny_ghm_checkpoint}'}}",
+        )
     det = make_detector(name, config)
     assert isinstance(det, Detector)
     g = det.detect(_frames(one_box)[case], rng=np.random.default_rng(0))

@@ -21,8 +21,11 @@ def frame():
     return render([box_on_table(0.0, 0.0, 0.04, 0.05, 0.06)])
 
 
-def _ngs(path, **kw):
-    text = "{" + ", ".join([f"checkpoint: '{path}'"] + [f"{k}: {v}" for k, v in kw.items()]) + "}"
+def _ngs(path, ghm=None, **kw):
+    """The ngs config with checkpoint ``path``; heatmap centres from ``ghm``, else fps."""
+    head = [f"checkpoint: '{path}'"]
+    head.append(f"heatmap_checkpoint: '{ghm}'" if ghm else "centers: fps")
+    text = "{" + ", ".join(head + [f"{k}: {v}" for k, v in kw.items()]) + "}"
     return load_detector_config("ngs", text=text)
 
 
@@ -78,3 +81,33 @@ def test_wrong_shapes_and_wrong_detector_are_refused(tmp_path, tiny_ngs_checkpoi
     other = save_checkpoint(tmp_path / "other.safetensors", tensors, {**card, "detector": "gpnet"})
     with pytest.raises(InvalidParameterError, match="is for detector 'gpnet', not 'ngs'"):
         load_checkpoint(other, "ngs")
+
+
+def test_heatmap_centres_are_the_back_projected_peaks(
+    frame, tiny_ngs_checkpoint, tiny_ghm_checkpoint
+):
+    det = make_detector("ngs", _ngs(tiny_ngs_checkpoint, tiny_ghm_checkpoint, min_score=0.0))
+    ds = det.heatmap.downsample
+    rows, cols = np.nonzero(frame.labels == 0)
+    r, c = int(np.median(rows)), int(np.median(cols))
+    prob = np.zeros((frame.height // ds, frame.width // ds), np.float32)
+    prob[r // ds, c // ds] = 0.9  # one peak on the box
+    det.heatmap.predict = lambda f: prob
+    det.detect(frame, rng=np.random.default_rng(0))
+    assert "heatmap" in dict(det.last_timings.stages)
+    assert det.last_counts.proposed == det.config.per_patch  # one centre
+    centres = det._heatmap_centers(frame)
+    pr, pc = (r // ds) * ds + ds // 2, (c // ds) * ds + ds // 2
+    z = frame.depth[pr, pc]
+    K = frame.K
+    expect = [(pc - K[0, 2]) * z / K[0, 0], (pr - K[1, 2]) * z / K[1, 1], z]
+    np.testing.assert_allclose(centres, [expect], atol=1e-9)
+    prob[:] = 0.0  # no peak above min_prob: no centres, no grasps, no error
+    assert len(det.detect(frame, rng=np.random.default_rng(0))) == 0
+
+
+def test_a_missing_heatmap_checkpoint_says_what_to_do(tmp_path, tiny_ngs_checkpoint):
+    with pytest.raises(InvalidParameterError, match="pickstation train ghm .* or set centers: fps"):
+        make_detector("ngs", _ngs(tiny_ngs_checkpoint, tmp_path / "none.safetensors"))
+    with pytest.raises(InvalidParameterError, match="centers must be one of heatmap, fps"):
+        load_detector_config("ngs", text="{centers: grid}")

@@ -137,6 +137,24 @@ ROWS = [
         ["train", "ngs", "--data", "{tmp}/fakeds", "--out", "{tmp}/notes"],
         "not a previous training output",
     ),
+    (["train", "ghm", "--data", "{tmp}/notes", "--out", "{tmp}/t"], "is not a datagen output"),
+    (
+        [
+            "train",
+            "ghm",
+            "--data",
+            "{tmp}/fakeds",
+            "--out",
+            "{tmp}/t",
+            "--config-text",
+            "{net: {downsample: 3}}",
+        ],
+        "downsample must be 1, 2, 4 or 8",
+    ),
+    (
+        ["detect", "--detector", "ngs", "--config-text", "{centers: grid}"],
+        "centers must be one of heatmap, fps",
+    ),
 ]
 
 

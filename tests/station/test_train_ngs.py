@@ -1,6 +1,7 @@
-"""Training the ngs network end to end on a tiny engine dataset: a run stopped after an epoch
-and resumed gives the same weights as one uninterrupted run (CPU determinism), a changed
-config is refused, the outputs are written, and the trained checkpoint drives the detector."""
+"""Training the ngs network and its grasp heatmap model end to end on a tiny engine dataset:
+a run stopped after an epoch and resumed gives the same weights as one uninterrupted run (CPU
+determinism), a changed config is refused, the outputs are written, and the trained
+checkpoints drive the detector."""
 
 import json
 
@@ -10,8 +11,10 @@ import torch
 
 from perception.detectors import load_detector_config, make_detector
 from perception.detectors.checkpoints import load_checkpoint
+from perception.detectors.ngs.heatmap import GHMNetConfig
 from perception.detectors.ngs.network import NGSNetConfig
 from perception.errors import InvalidParameterError
+from perception.training.ghm_train import GHMTrainConfig, train_ghm
 from perception.training.ngs_data import NGSDataConfig, NGSViewDataset
 from perception.training.ngs_train import NGSTrainConfig, train_ngs
 from station.datagen import generate_dataset, load_datagen_config
@@ -104,9 +107,61 @@ def test_an_interrupted_run_resumes_to_the_same_weights(data, tmp_path, monkeypa
     assert all(torch.equal(a[k], b[k]) for k in a)
 
 
-def test_the_trained_checkpoint_drives_the_detector(data, tmp_path):
+def _ghm_config(epochs):
+    return GHMTrainConfig(
+        net=GHMNetConfig(widths=[4, 8], downsample=4), epochs=epochs, batch_size=1, val_share=0.5
+    )
+
+
+def test_a_ghm_run_resumes_to_the_same_weights_and_writes_its_outputs(data, tmp_path, monkeypatch):
+    whole = train_ghm(_ghm_config(2), data, tmp_path / "a", progress=False, log=lambda m: None)
+    for name in ("ghm.json", "metrics.json", "loss.png", "last_optimizer.safetensors"):
+        assert (tmp_path / "a" / name).is_file()
+    history = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    assert [h["epoch"] for h in history] == [1, 2]
+    assert all(0 <= h["peak_precision"] <= 1 and np.isfinite(h["val_loss"]) for h in history)
+    import perception.training.ghm_train as gt
+
+    calls = {"n": 0}
+    real = gt.save_checkpoint
+
+    def stop_after_first_epoch(path, tensors, card):
+        out = real(path, tensors, card)
+        if path.name == "last.safetensors":
+            calls["n"] += 1
+            if calls["n"] == 1:
+                raise KeyboardInterrupt
+        return out
+
+    monkeypatch.setattr(gt, "save_checkpoint", stop_after_first_epoch)
+    with pytest.raises(KeyboardInterrupt):
+        train_ghm(_ghm_config(2), data, tmp_path / "b", progress=False, log=lambda m: None)
+    monkeypatch.setattr(gt, "save_checkpoint", real)
+    resumed = train_ghm(_ghm_config(2), data, tmp_path / "b", progress=False, log=lambda m: None)
+    a, _ = load_checkpoint(whole, "ghm")
+    b, _ = load_checkpoint(resumed, "ghm")
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    with pytest.raises(InvalidParameterError, match="another config"):
+        train_ghm(_ghm_config(3), data, tmp_path / "b", progress=False, log=lambda m: None)
+
+
+def test_label_centres_give_more_patches_a_label(data):
+    def share(label_share):
+        cfg = NGSDataConfig(patches_per_view=64, label_share=label_share)
+        ds = NGSViewDataset(str(data), cfg, split="all")
+        return np.mean([float(ds[k].targets.has_label.float().mean()) for k in range(len(ds))])
+
+    lab, uniform = share(0.6), share(0.0)
+    assert lab > 3 * uniform and lab > uniform + 0.05
+    with pytest.raises(InvalidParameterError, match="background_share \\+ label_share"):
+        NGSDataConfig(background_share=0.5, label_share=0.5)
+
+
+def test_the_trained_checkpoints_drive_the_detector(data, tmp_path):
     path = train_ngs(_config(1), data, tmp_path / "t", progress=False, log=lambda m: None)
-    det = make_detector("ngs", load_detector_config("ngs", text=f"{{checkpoint: '{path}'}}"))
+    ghm = train_ghm(_ghm_config(1), data, tmp_path / "h", progress=False, log=lambda m: None)
+    text = f"{{checkpoint: '{path}', heatmap_checkpoint: '{ghm}', heatmap_min_prob: 0.0}}"
+    det = make_detector("ngs", load_detector_config("ngs", text=text))
     from perception.dataset import SceneDataset
 
     frame = SceneDataset(data).frame(0, 0)

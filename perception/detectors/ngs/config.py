@@ -10,13 +10,16 @@ from perception.detectors.postprocess import PostprocessConfig
 from perception.errors import InvalidParameterError
 
 SHIPPED_CHECKPOINT = "checkpoints/ngs.safetensors"  # inside the pickstation_models package
+SHIPPED_HEATMAP = "checkpoints/ghm.safetensors"
+CENTER_MODES = ("heatmap", "fps")
 
 
-def shipped_checkpoint() -> Path:
-    """Where the shipped ngs checkpoint lives (it may not exist)."""
+def shipped_checkpoint(name: str = SHIPPED_CHECKPOINT) -> Path:
+    """Where a shipped checkpoint lives (it may not exist): the ngs network's by default,
+    the grasp heatmap model's with ``SHIPPED_HEATMAP``."""
     from importlib.resources import files
 
-    return Path(str(files("pickstation_models"))) / SHIPPED_CHECKPOINT
+    return Path(str(files("pickstation_models"))) / name
 
 
 @dataclasses.dataclass
@@ -25,7 +28,14 @@ class NGSDetectorConfig:
 
     Attributes:
       checkpoint: weights (.safetensors with its .json card); empty = the shipped one.
-      num_centers: patch centres per frame (farthest-point sampling).
+      centers: where patch centres come from without caller centres or a mask: ``heatmap``
+        (the grasp heatmap model's peaks) or ``fps`` (farthest-point sampling of the
+        table-free cloud, the paper's no-heatmap alternative).
+      heatmap_checkpoint: the grasp heatmap model (.safetensors with its card); empty = the
+        shipped one.
+      heatmap_min_prob: heatmap peaks below this are not centres.
+      heatmap_min_distance_px: heatmap peaks are at least this far apart [px].
+      num_centers: patch centres per frame (at most).
       per_patch: grasps decoded per patch.
       min_score: grasps below this score are dropped before post-processing.
       w_ref_factor: w_ref = this x the gripper's opening (the paper: 2).
@@ -35,13 +45,17 @@ class NGSDetectorConfig:
     """
 
     checkpoint: str = ""
+    centers: str = "heatmap"
+    heatmap_checkpoint: str = ""
+    heatmap_min_prob: float = 0.05
+    heatmap_min_distance_px: float = 12.0
     num_centers: int = 48
     per_patch: int = 3
     min_score: float = 0.02
     w_ref_factor: float = 2.0
     threads: int = 0
     cloud: CloudConfig = dataclasses.field(
-        default_factory=lambda: CloudConfig(voxel_size=0.005, cluster=False)
+        default_factory=lambda: CloudConfig(voxel_size=0.005, cluster=False, normals=False)
     )
     postprocess: PostprocessConfig = dataclasses.field(default_factory=PostprocessConfig)
 
@@ -56,7 +70,21 @@ class NGSDetectorConfig:
             raise InvalidParameterError(
                 f"NGSDetectorConfig.threads must be an integer >= 0, got {self.threads!r}"
             )
-        for name, lo in (("min_score", 0.0), ("w_ref_factor", 1e-9)):
+        if self.centers not in CENTER_MODES:
+            raise InvalidParameterError(
+                f"NGSDetectorConfig.centers must be one of {', '.join(CENTER_MODES)}, got "
+                f"{self.centers!r}"
+            )
+        v = self.heatmap_min_prob
+        if not (isinstance(v, (int, float)) and 0 <= v <= 1):
+            raise InvalidParameterError(
+                f"NGSDetectorConfig.heatmap_min_prob must be in [0, 1], got {v!r}"
+            )
+        for name, lo in (
+            ("min_score", 0.0),
+            ("w_ref_factor", 1e-9),
+            ("heatmap_min_distance_px", 0.0),
+        ):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= lo):
                 raise InvalidParameterError(f"NGSDetectorConfig.{name} must be >= {lo}, got {v!r}")

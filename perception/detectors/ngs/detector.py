@@ -3,9 +3,12 @@
 Per detection (camera frame C, metres):
 
 1. the frame's cloud (``perception.cloud``, for the centres and the collision check);
-2. patch centres: the caller's ``centers``; else ``num_centers`` points by farthest-point
-   sampling of the foreground (the table removed: the paper's no-heatmap alternative),
-   inside ``mask`` when given;
+2. patch centres: the caller's ``centers``; else, given ``mask``, ``num_centers`` points
+   spread uniformly over the cloud's foreground inside it (farthest-point sampling); else
+   the grasp heatmap model's best ``num_centers`` peaks (``centers: heatmap``, the
+   default; ``perception.detectors.ngs.heatmap``), back-projected through the depth and
+   kept inside the cloud's workspace, or farthest-point samples of the table-free
+   foreground (``centers: fps``, the paper's no-heatmap alternative);
 3. depth-adaptive patches with w_ref = ``w_ref_factor`` x the gripper's opening
    (``perception.detectors.ngs.patches``): a gripper of another size changes w_ref, and the
    same checkpoint serves it (the scale invariance of the Normalized Grasp Space);
@@ -13,9 +16,9 @@ Per detection (camera frame C, metres):
    (``targets.decode``), those below ``min_score`` dropped;
 5. the shared post-processing (width clip, collision and occlusion checks, NMS, top k).
 
-The weights come from a checkpoint (``checkpoint``; empty: the shipped
-``models/checkpoints/ngs.safetensors``); without one the detector cannot be built and says so
-(``antipodal`` needs none).
+The weights come from checkpoints (``checkpoint`` and ``heatmap_checkpoint``; empty: the
+shipped ``models/checkpoints/ngs.safetensors`` and ``ghm.safetensors``); without them the
+detector cannot be built and says so (``antipodal`` needs none).
 """
 
 from __future__ import annotations
@@ -33,7 +36,12 @@ from perception.detectors.base import (
     empty_grasps,
 )
 from perception.detectors.checkpoints import load_checkpoint, load_weights
-from perception.detectors.ngs.config import NGSDetectorConfig, shipped_checkpoint
+from perception.detectors.ngs.config import (
+    SHIPPED_HEATMAP,
+    NGSDetectorConfig,
+    shipped_checkpoint,
+)
+from perception.detectors.ngs.heatmap import GraspHeatmap, heatmap_peaks
 from perception.detectors.ngs.network import NGSNet, NGSNetConfig
 from perception.detectors.ngs.patches import extract_patches
 from perception.detectors.ngs.targets import decode
@@ -94,15 +102,59 @@ class NGSDetector:
         load_weights(self.net, tensors, repr(str(path)))
         self.card = card
         self.checkpoint = path
+        self.heatmap: GraspHeatmap | None = None
+        if self.config.centers == "heatmap":
+            hp = (
+                Path(self.config.heatmap_checkpoint)
+                if self.config.heatmap_checkpoint
+                else shipped_checkpoint(SHIPPED_HEATMAP)
+            )
+            if not hp.is_file():
+                raise InvalidParameterError(
+                    f"no grasp heatmap checkpoint at {str(hp)!r}: train one (pickstation train "
+                    "ghm ...) and give it as heatmap_checkpoint, or set centers: fps"
+                )
+            self.heatmap = GraspHeatmap.load(str(hp))
         if self.config.threads:  # once, here: torch's thread count is process-wide
             torch.set_num_threads(self.config.threads)
         with torch.inference_mode():  # oneDNN builds its kernels here, not in the first frame
             s = net_cfg.patch_size
             self.net(torch.zeros(self.config.num_centers, 6, s, s))
+            if self.heatmap is not None:
+                d = self.heatmap.downsample
+                self.heatmap.net(torch.zeros(1, 5, 480 // d, 640 // d))
         import open3d  # noqa: F401 - loaded here (about 1.5 s), not inside the first detection
 
         self._timings = StageTimings()
         self.last_counts: PostprocessCounts | None = None
+
+    def _heatmap_centers(self, frame: RgbdFrame) -> np.ndarray:
+        """(M, 3) camera-frame points at the heatmap's best peaks with valid depth, inside
+        the cloud's depth range and workspace."""
+        cfg = self.config
+        prob = self.heatmap.predict(frame)
+        px, _ = heatmap_peaks(
+            prob,
+            self.heatmap.downsample,
+            4 * cfg.num_centers,
+            min_prob=cfg.heatmap_min_prob,
+            min_distance_px=cfg.heatmap_min_distance_px,
+        )
+        h, w = frame.depth.shape
+        px = np.clip(px, 0, [h - 1, w - 1])
+        z = frame.depth[px[:, 0], px[:, 1]].astype(np.float64)
+        ok = np.isfinite(z) & (z >= cfg.cloud.min_depth) & (z <= cfg.cloud.max_depth)
+        px, z = px[ok], z[ok]
+        K = frame.K
+        p = np.stack(
+            [(px[:, 1] - K[0, 2]) * z / K[0, 0], (px[:, 0] - K[1, 2]) * z / K[1, 1], z], axis=1
+        )
+        if cfg.cloud.workspace is not None and len(p):
+            box = np.asarray(cfg.cloud.workspace, float)
+            X = np.asarray(frame.X_WC, float)
+            p_W = p @ X[:3, :3].T + X[:3, 3]
+            p = p[np.all((p_W >= box[0::2]) & (p_W <= box[1::2]), axis=1)]
+        return p[: cfg.num_centers]
 
     @property
     def w_ref(self) -> float:
@@ -129,6 +181,9 @@ class NGSDetector:
         timer = StageTimer()
         with timer.stage("cloud"):
             cloud = prepare_cloud(frame, cfg.cloud, rng=rng)
+        if centers_C is None and mask is None and self.heatmap is not None:
+            with timer.stage("heatmap"):
+                centers_C = self._heatmap_centers(frame)
         with timer.stage("centers"):
             if centers_C is None:
                 pts = cloud.points
