@@ -4,7 +4,7 @@
 # Every field is documented in perception/training/ngs_train.py (NGSTrainConfig),
 # perception/training/ngs_data.py (NGSDataConfig) and perception/detectors/ngs/network.py.
 net: {widths: [24, 48, 96, 192], stem: 24}
-data: {patches_per_view: 64, scenes: 0}
+data: {patches_per_view: 64, scenes: 0, label_share: 0.5, center_depth_offset: 0.012}
 epochs: 6
 views_per_batch: 4
 lr: 0.002

@@ -10,8 +10,11 @@ appendix B describes:
    ``label_share`` of them at the pixels of label grasp points the camera sees, moved by up
    to ``label_jitter_px``: the patches a grasp heatmap proposes at test time, where the
    labels are; uniform draws alone give a label to about one patch in five);
-3. domain randomisation of the centre depth: the centre moves along its camera ray by a
-   uniform +- ``center_depth_jitter`` [m];
+3. the centre moves along its camera ray ``center_depth_offset`` [m] behind the surface
+   (grasp points lie inside objects: the label grasp points the camera sees lie a median 12
+   mm behind the surface at their pixel in our data; the detector moves its centres the
+   same way), then, as domain randomisation of the centre depth, by a uniform +-
+   ``center_depth_jitter`` [m];
 4. patch-scale randomisation: w_ref = 2 x the gripper's opening x s with s log-uniform in
    [``scale_range[0]``, ``scale_range[1]``] (the paper's [w_ref / 2, 2 w_ref]);
 5. depth-noise augmentation: N(0, sigma^2) with sigma uniform in [0, ``max_depth_noise``]
@@ -56,7 +59,8 @@ class NGSDataConfig:
       background_share: share of centres drawn anywhere with valid depth.
       label_share: share of centres drawn at visible label grasp points' pixels.
       label_jitter_px: those pixels move by up to this in each direction [px].
-      center_depth_jitter: +- range of the centre's move along its ray [m].
+      center_depth_offset: the centre's move behind the surface along its ray [m].
+      center_depth_jitter: +- range of the centre's random move along its ray [m].
       max_depth_noise: largest sigma of the added depth noise [m].
       val_share: share of the scenes (the last ones) kept for validation.
       scenes: use the dataset's first this many scenes (0 = all); they must all exist.
@@ -70,6 +74,7 @@ class NGSDataConfig:
     background_share: float = 0.1
     label_share: float = 0.0
     label_jitter_px: int = 4
+    center_depth_offset: float = 0.0
     center_depth_jitter: float = 0.01
     max_depth_noise: float = 0.003
     val_share: float = 0.1
@@ -105,7 +110,7 @@ class NGSDataConfig:
                 "NGSDataConfig.background_share + label_share must be below 1, got "
                 f"{self.background_share} + {self.label_share}"
             )
-        for name in ("center_depth_jitter", "max_depth_noise"):
+        for name in ("center_depth_offset", "center_depth_jitter", "max_depth_noise"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise InvalidParameterError(
@@ -258,7 +263,7 @@ class NGSViewDataset(torch.utils.data.Dataset):
             [(px[:, 1] - K[0, 2]) * z / K[0, 0], (px[:, 0] - K[1, 2]) * z / K[1, 1], z], axis=1
         )
         jitter = rng.uniform(-cfg.center_depth_jitter, cfg.center_depth_jitter, n)
-        centres *= ((z + jitter) / z)[:, None]  # along the ray
+        centres *= ((z + cfg.center_depth_offset + jitter) / z)[:, None]  # along the ray
         lo, hi = np.log(cfg.scale_range[0]), np.log(cfg.scale_range[1])
         w_ref = cfg.w_ref_factor * self.gripper.max_opening * np.exp(rng.uniform(lo, hi, n))
         patches = extract_patches(

@@ -4,13 +4,19 @@ Per detector (each on the same scenes in one run):
 
 * speed: ``median_ms`` of ``detect`` on the first clutter scene's 640x480 frame (one warm-up,
   then ``TIMING_RUNS`` runs), ``stages_median_ms`` per stage, ``grasps_per_frame``;
-* quality on each held-out set (``station.evaluation.held_out``: ``clutter`` and
-  ``singulated``), the mean over its scenes of ``success_at_10`` and ``success_at_50``
+* quality on each held-out set (``station.evaluation.held_out``: ``clutter``,
+  ``clutter_2f140`` (the same detector built for the 2F-140: a learned one is not retrained)
+  and ``singulated``), the mean over its scenes of ``success_at_10`` and ``success_at_50``
   (simulated trials of the top 10% / 50% after NMS), ``fc_ap`` (graspnetAPI force-closure AP
   against the scene's labels), ``collision_rate`` (kept grasps whose gripper boxes meet an
   object mesh or the table) and ``grasps``; the same keys with ``_noise_1cm`` and
   ``_noise_2cm`` for the frame's depth with zero-mean Gaussian noise of that standard
   deviation added to every valid pixel (on top of the camera's own noise model).
+
+Per detector also ``reproduce``: the analytic figures (``fc_ap``, ``collision_rate``,
+``grasps``) of its detection on the first clutter scene without added noise, which
+:func:`reproduce` recomputes in seconds (no trials): a checkpoint's card carries them
+(:func:`write_card`) and a test checks that the shipped weights still give them.
 
 Keys at the top: ``device``, ``torch_threads``, ``frame`` [width, height], ``sets`` (the scene
 names per set), ``unavailable`` (registered detectors that could not be built, e.g. ``ngs``
@@ -69,6 +75,49 @@ def _quality(
     }
 
 
+REPRODUCE_KEYS = ("fc_ap", "collision_rate", "grasps")
+
+
+def reproduce(base: Scenario, detector: Detector, mesh_dir: Path) -> dict:
+    """The ``reproduce`` block (module docstring) of ``detector`` on ``base``'s cell."""
+    held = held_out_scenes(base, mesh_dir, quick=True)[0]
+    scene = scene_from_scenario(held.scenario, base_dir=mesh_dir)
+    q = _quality(detector, scene, scene.camera, held.scenario.random_seed, False)
+    return {"scene": held.name, **{k: q[k] for k in REPRODUCE_KEYS}}
+
+
+def write_card(card_path: str | Path, result: dict) -> dict:
+    """Put a ``bench_detect`` result into a checkpoint's card (JSON beside its weights):
+    ``held_out`` (every detector of the run, for comparison) and ``reproduce`` (the card's
+    own detector's). Returns the new card."""
+    import json
+
+    p = Path(card_path)
+    card = json.loads(p.read_text())
+    name = card.get("detector")
+    if name not in result.get("detectors", {}):
+        raise StationError(
+            f"card {str(p)!r} is for detector {name!r}, which this run did not measure "
+            f"(measured: {', '.join(result.get('detectors', {})) or 'none'})"
+        )
+    runs = {
+        k: {kk: vv for kk, vv in v.items() if kk != "reproduce"}
+        for k, v in result["detectors"].items()
+    }
+    card["held_out"] = {
+        "device": result.get("device"),
+        "torch_threads": result.get("torch_threads"),
+        "frame": result.get("frame"),
+        "sets": result.get("sets"),
+        "detectors": runs,
+    }
+    card["reproduce"] = result["detectors"][name]["reproduce"]
+    tmp = p.with_name(f".{p.name}.tmp")
+    tmp.write_text(json.dumps(card, indent=2) + "\n")
+    tmp.replace(p)
+    return card
+
+
 def _mean(rows: list[dict], key: str) -> float | None:
     values = [r[key] for r in rows if r.get(key) is not None]
     return float(np.mean(values)) if values else None
@@ -121,6 +170,7 @@ def bench_detect(
         "unavailable": unavailable,
     }
     rows: dict[str, dict[str, list[dict]]] = {n: {} for n in names}
+    others: dict[tuple[str, str], Detector] = {}  # detectors for another gripper
     with tempfile.TemporaryDirectory() as tmp:
         scenes = held_out_scenes(base, Path(tmp), quick=quick)
         timed = False
@@ -132,12 +182,23 @@ def bench_detect(
             out["sets"].setdefault(held.kind, []).append(held.name)
             out["frame"] = [scene.camera.width, scene.camera.height]
             log(f"[{k + 1}/{len(scenes)}] {held.kind}: {held.name} ({len(scene.labels)} labels)")
-            for name, det in detectors.items():
+            for name in names:
+                det = detectors[name]
+                if held.scenario.gripper.preset != base.gripper.preset:
+                    key = (name, held.scenario.gripper.preset)
+                    if key not in others:
+                        others[key] = scenario_detector(held.scenario, name)
+                    det = others[key]
                 if not timed:
                     out["detectors"][name].update(_timing(det, scene.camera))
                 for sigma, suffix in levels:
                     frame = noisy(scene.camera, sigma, np.random.default_rng([k, int(1e4 * sigma)]))
                     q = _quality(det, scene, frame, held.scenario.random_seed, not quick)
+                    if k == 0 and sigma == 0.0:
+                        out["detectors"][name]["reproduce"] = {
+                            "scene": held.name,
+                            **{key: q[key] for key in REPRODUCE_KEYS},
+                        }
                     rows[name].setdefault(held.kind, []).append(
                         {f"{key}{suffix}": v for key, v in q.items()}
                     )

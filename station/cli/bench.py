@@ -37,12 +37,19 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
         for name in args.detector or []:
             detector_entry(name)  # an unknown name: one line with the valid ones
+        if args.card is not None and not args.card.is_file():
+            raise StationError(f"--card {str(args.card)!r} is not a checkpoint card (JSON file)")
         result = bench_detect(
             load_scenario_args(args),
             args.detector,
             quick=args.quick,
             log=lambda m: print(m, file=sys.stderr),
         )
+        if args.card is not None:
+            from station.bench.detect import write_card
+
+            write_card(args.card, result)
+            print(f"card: held-out figures written into {args.card}", file=sys.stderr)
     elif args.target == "planning":
         from station.bench.planning import bench_planning
 
@@ -74,6 +81,12 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         action="append",
         default=None,
         help="detect: a registered detector to measure (repeatable; default: all)",
+    )
+    bench.add_argument(
+        "--card",
+        type=Path,
+        default=None,
+        help="detect: write the held-out figures into this checkpoint card (its .json)",
     )
     bench.set_defaults(func=_cmd_bench)
     return bench

@@ -6,6 +6,9 @@ trained on:
 
 * clutter: the default clutter scenario (every library category) at seeds
   ``CLUTTER_SEEDS``, from ``HELD_OUT_SEED_START`` up;
+* clutter_2f140: the first ``SCALE_SEEDS`` of those clutter scenes with the Robotiq 2F-140
+  (``SCALE_GRIPPER``) on the arm, its trials and labels with it: a detector trained for the
+  2F-85 must serve it (the ngs detector through its w_ref, without retraining);
 * singulated: one object on the table, of each of ``HELD_OUT_CATEGORIES`` (categories no
   training scene holds) at ``SINGULATED_SEEDS``, and of each of ``HELD_OUT_USER_MESHES``
   (concave meshes written for this project, ``station.objects.sample_meshes``, decomposed
@@ -28,6 +31,8 @@ TRAINING_CATEGORIES = tuple(c for c in CATEGORIES if c not in HELD_OUT_CATEGORIE
 HELD_OUT_USER_MESHES = ("torus", "blob", "l_bracket")
 CLUTTER_SEEDS = tuple(range(HELD_OUT_SEED_START, HELD_OUT_SEED_START + 5))
 SINGULATED_SEEDS = (HELD_OUT_SEED_START, HELD_OUT_SEED_START + 1)
+SCALE_GRIPPER = "robotiq_2f140"
+SCALE_SEEDS = CLUTTER_SEEDS[:3]
 USER_MESH_DENSITY = 700.0  # kg/m^3
 
 
@@ -41,13 +46,19 @@ class HeldOutScene:
 
 
 def held_out_scenes(base: Scenario, mesh_dir: Path, *, quick: bool = False) -> list[HeldOutScene]:
-    """The held-out scenes on ``base``'s cell (its cameras, gripper and physics); user
-    meshes are written into ``mesh_dir``. ``quick``: one scene of each set."""
+    """The held-out scenes on ``base``'s cell (its cameras, gripper and physics; the
+    ``clutter_2f140`` set swaps the gripper); user meshes are written into ``mesh_dir``.
+    ``quick``: one scene of each set."""
     out: list[HeldOutScene] = []
     for seed in CLUTTER_SEEDS[: 1 if quick else None]:
         s = copy.deepcopy(base)
         s.random_seed = seed
         out.append(HeldOutScene("clutter", f"clutter seed {seed}", s))
+    for seed in SCALE_SEEDS[: 1 if quick else None]:
+        s = copy.deepcopy(base)
+        s.random_seed = seed
+        s.gripper.preset = SCALE_GRIPPER
+        out.append(HeldOutScene("clutter_2f140", f"clutter seed {seed}, {SCALE_GRIPPER}", s))
     singles: list[tuple[str, object]] = []
     for cat in HELD_OUT_CATEGORIES:
         for seed in SINGULATED_SEEDS:

@@ -111,3 +111,11 @@ def test_a_missing_heatmap_checkpoint_says_what_to_do(tmp_path, tiny_ngs_checkpo
         make_detector("ngs", _ngs(tiny_ngs_checkpoint, tmp_path / "none.safetensors"))
     with pytest.raises(InvalidParameterError, match="centers must be one of heatmap, fps"):
         load_detector_config("ngs", text="{centers: grid}")
+
+
+def test_the_centre_depth_offset_comes_from_the_card_unless_given(tiny_ngs_checkpoint):
+    assert make_detector("ngs", _ngs(tiny_ngs_checkpoint)).center_depth_offset == 0.0
+    det = make_detector("ngs", _ngs(tiny_ngs_checkpoint, center_depth_offset=0.01))
+    assert det.center_depth_offset == 0.01
+    with pytest.raises(InvalidParameterError, match="center_depth_offset must be a finite"):
+        _ngs(tiny_ngs_checkpoint, center_depth_offset=".nan")

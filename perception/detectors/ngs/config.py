@@ -4,6 +4,7 @@ registry imports this module, the detector itself loads lazily)."""
 import dataclasses
 import math
 from pathlib import Path
+from typing import Optional
 
 from perception.cloud import CloudConfig
 from perception.detectors.postprocess import PostprocessConfig
@@ -36,6 +37,9 @@ class NGSDetectorConfig:
       heatmap_min_prob: heatmap peaks below this are not centres.
       heatmap_min_distance_px: heatmap peaks are at least this far apart [px].
       num_centers: patch centres per frame (at most).
+      center_depth_offset: the detector's own centres (heatmap, fps, mask) move this far
+        behind the observed surface along their camera ray [m], as in training; None = the
+        checkpoint's training value (``training.data.center_depth_offset`` on its card).
       per_patch: grasps decoded per patch.
       min_score: grasps below this score are dropped before post-processing.
       w_ref_factor: w_ref = this x the gripper's opening (the paper: 2).
@@ -50,6 +54,7 @@ class NGSDetectorConfig:
     heatmap_min_prob: float = 0.05
     heatmap_min_distance_px: float = 12.0
     num_centers: int = 48
+    center_depth_offset: Optional[float] = None  # noqa: UP045 - pydrake's YAML reads typing.Optional
     per_patch: int = 3
     min_score: float = 0.02
     w_ref_factor: float = 2.0
@@ -79,6 +84,12 @@ class NGSDetectorConfig:
         if not (isinstance(v, (int, float)) and 0 <= v <= 1):
             raise InvalidParameterError(
                 f"NGSDetectorConfig.heatmap_min_prob must be in [0, 1], got {v!r}"
+            )
+        v = self.center_depth_offset
+        if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v)):
+            raise InvalidParameterError(
+                "NGSDetectorConfig.center_depth_offset must be a finite length [m] or null, "
+                f"got {v!r}"
             )
         for name, lo in (
             ("min_score", 0.0),

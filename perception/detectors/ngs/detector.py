@@ -3,12 +3,14 @@
 Per detection (camera frame C, metres):
 
 1. the frame's cloud (``perception.cloud``, for the centres and the collision check);
-2. patch centres: the caller's ``centers``; else, given ``mask``, ``num_centers`` points
-   spread uniformly over the cloud's foreground inside it (farthest-point sampling); else
-   the grasp heatmap model's best ``num_centers`` peaks (``centers: heatmap``, the
-   default; ``perception.detectors.ngs.heatmap``), back-projected through the depth and
-   kept inside the cloud's workspace, or farthest-point samples of the table-free
-   foreground (``centers: fps``, the paper's no-heatmap alternative);
+2. patch centres: the caller's ``centers`` (used as given); else, given ``mask``,
+   ``num_centers`` points spread uniformly over the cloud's foreground inside it
+   (farthest-point sampling); else the grasp heatmap model's best ``num_centers`` peaks
+   (``centers: heatmap``, the default; ``perception.detectors.ngs.heatmap``),
+   back-projected through the depth and kept inside the cloud's workspace, or
+   farthest-point samples of the table-free foreground (``centers: fps``, the paper's
+   no-heatmap alternative); these own centres then move ``center_depth_offset`` behind the
+   surface along their rays, as in training;
 3. depth-adaptive patches with w_ref = ``w_ref_factor`` x the gripper's opening
    (``perception.detectors.ngs.patches``): a gripper of another size changes w_ref, and the
    same checkpoint serves it (the scale invariance of the Normalized Grasp Space);
@@ -102,6 +104,11 @@ class NGSDetector:
         load_weights(self.net, tensors, repr(str(path)))
         self.card = card
         self.checkpoint = path
+        offset = self.config.center_depth_offset
+        if offset is None:
+            data = card.get("training", {}).get("data", {}) if isinstance(card, dict) else {}
+            offset = float(data.get("center_depth_offset", 0.0))
+        self.center_depth_offset = offset
         self.heatmap: GraspHeatmap | None = None
         if self.config.centers == "heatmap":
             hp = (
@@ -181,7 +188,8 @@ class NGSDetector:
         timer = StageTimer()
         with timer.stage("cloud"):
             cloud = prepare_cloud(frame, cfg.cloud, rng=rng)
-        if centers_C is None and mask is None and self.heatmap is not None:
+        own = centers_C is None
+        if own and mask is None and self.heatmap is not None:
             with timer.stage("heatmap"):
                 centers_C = self._heatmap_centers(frame)
         with timer.stage("centers"):
@@ -191,6 +199,9 @@ class NGSDetector:
                     pts = pts[in_mask(pts, frame.K, mask)]
                 centers_C = pts[farthest_points(pts, cfg.num_centers, rng)]
             centers_C = centers_C[centers_C[:, 2] > 0]
+            if own and self.center_depth_offset and len(centers_C):
+                z = centers_C[:, 2]
+                centers_C = centers_C * ((z + self.center_depth_offset) / z)[:, None]
         if len(centers_C) == 0:
             self._timings = timer.timings()
             self.last_counts = None
