@@ -6,7 +6,10 @@ Steps (each optional where it says so; all in the camera frame C [m], SI units):
    pixels whose depth differs from their 3x3 median by more than it (the mixed depths a real
    sensor returns along object edges) are dropped too (OpenCV's median filter).
 2. Crop: depth in [``min_depth``, ``max_depth``]; with ``workspace`` the points outside that
-   world-frame box (the frame's ``X_WC`` moves them to W) are dropped.
+   world-frame box (the frame's ``X_WC`` moves them to W) are dropped. With
+   ``pixel_stride`` > 1 only every stride-th pixel of every stride-th row is back-projected
+   (a cloud voxelled coarser than the pixel spacing loses little, and costs a stride^2
+   less).
 3. Voxel downsampling (open3d) at ``voxel_size``.
 4. Support-plane removal: open3d's RANSAC plane fit; the plane is accepted when its normal is
    within ``plane_max_tilt_deg`` of the world's up axis and it holds at least
@@ -54,6 +57,7 @@ class CloudConfig:
       workspace: [x_min, x_max, y_min, y_max, z_min, z_max] box in the world frame W [m];
         None keeps everything in the depth range.
       flying_pixel_threshold: drop pixels this far from their 3x3 median depth [m]; 0 = off.
+      pixel_stride: back-project every this-many-th pixel in each direction (1 = all).
       voxel_size: voxel edge of the downsampling [m]; 0 = no downsampling.
       remove_plane: fit and remove the support plane.
       plane_distance: points within this of the plane are the plane [m].
@@ -72,6 +76,7 @@ class CloudConfig:
     max_depth: float = 3.0
     workspace: Optional[list[float]] = None  # noqa: UP045 - pydrake's YAML reads typing.Optional
     flying_pixel_threshold: float = 0.02
+    pixel_stride: int = 1
     voxel_size: float = 0.004
     remove_plane: bool = True
     plane_distance: float = 0.006
@@ -94,7 +99,7 @@ class CloudConfig:
             self.max_depth > self.min_depth,
             f"CloudConfig.max_depth ({self.max_depth}) must exceed min_depth ({self.min_depth})",
         )
-        for name in ("plane_iterations", "normal_neighbours", "cluster_min_points"):
+        for name in ("plane_iterations", "normal_neighbours", "cluster_min_points", "pixel_stride"):
             v = getattr(self, name)
             _check(
                 isinstance(v, int) and not isinstance(v, bool) and v >= 1,
@@ -216,6 +221,10 @@ def prepare_cloud(
     ok = valid_depth_mask(frame.depth, cfg.flying_pixel_threshold)
     z = frame.depth
     ok &= (z >= cfg.min_depth) & (z <= cfg.max_depth)
+    if cfg.pixel_stride > 1:
+        keep = np.zeros_like(ok)
+        keep[:: cfg.pixel_stride, :: cfg.pixel_stride] = True
+        ok &= keep
     p_C, _ = frame.points_C(ok)
     X_WC = np.array(frame.X_WC)
     if cfg.workspace is not None and len(p_C):

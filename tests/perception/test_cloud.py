@@ -54,6 +54,23 @@ def test_normals_are_unit_face_the_camera_and_follow_the_faces(two_boxes):
     assert np.all(n_W[top, 2] > 0.98)
 
 
+def test_a_pixel_stride_back_projects_every_strideth_pixel(two_boxes):
+    cfg = CloudConfig(voxel_size=0.0, remove_plane=False, flying_pixel_threshold=0.0)
+    full = prepare_cloud(two_boxes, cfg)
+    sub = prepare_cloud(two_boxes, CloudConfig(**{**cfg.__dict__, "pixel_stride": 3}))
+    grid = np.zeros(two_boxes.depth.shape, bool)
+    grid[::3, ::3] = True
+    expect, _ = two_boxes.points_C(two_boxes.valid_depth() & grid)
+    np.testing.assert_array_equal(sub.scene_points, expect)
+    assert 8 * len(sub.scene_points) < len(full.scene_points) < 10 * len(sub.scene_points)
+
+
+def test_without_normals_each_point_gets_the_ray_to_the_camera(two_boxes):
+    cloud = prepare_cloud(two_boxes, CloudConfig(voxel_size=0.003, normals=False))
+    ray = -cloud.points / np.linalg.norm(cloud.points, axis=1, keepdims=True)
+    np.testing.assert_allclose(cloud.normals, ray, atol=1e-12)
+
+
 def test_workspace_crop_and_depth_range(two_boxes):
     cfg = CloudConfig(workspace=[0.0, 0.2, -0.2, 0.2, -0.05, 0.3])
     cloud = prepare_cloud(two_boxes, cfg)
@@ -102,6 +119,8 @@ def test_project_points_inverts_back_projection(two_boxes):
         ("plane_max_tilt_deg", 120.0, "(0, 90]"),
         ("cluster_min_points", 0, "integer >= 1"),
         ("remove_plane", "yes", "true or false"),
+        ("pixel_stride", 0, "pixel_stride must be an integer >= 1"),
+        ("normals", 1, "normals must be true or false"),
     ],
 )
 def test_bad_cloud_config_is_refused(field, value, fragment):

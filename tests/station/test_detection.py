@@ -111,8 +111,9 @@ def test_bench_detect_quick_reports_speed_quality_and_what_is_unavailable(tmp_pa
     r = json.loads(out.read_text())
     a = r["detectors"]["antipodal"]
     assert a["median_ms"] > 0 and set(a["stages_median_ms"]) >= {"cloud", "postprocess"}
-    assert set(r["sets"]) == {"clutter", "singulated"}
-    for kind in ("clutter", "singulated"):
+    assert set(r["sets"]) == {"clutter", "clutter_2f140", "singulated"}
+    for kind in ("clutter", "clutter_2f140", "singulated"):
         assert a[kind]["scenes"] == 1 and 0.0 <= a[kind]["collision_rate"] <= 1.0
+    assert a["reproduce"]["scene"] == "clutter seed 1000" and a["reproduce"]["grasps"] > 0
     if "ngs" not in r["detectors"]:  # no checkpoint shipped yet: said, not crashed
         assert "no ngs checkpoint" in r["unavailable"]["ngs"]

@@ -60,7 +60,9 @@ class NGSDetectorConfig:
     w_ref_factor: float = 2.0
     threads: int = 0
     cloud: CloudConfig = dataclasses.field(
-        default_factory=lambda: CloudConfig(voxel_size=0.005, cluster=False, normals=False)
+        default_factory=lambda: CloudConfig(
+            voxel_size=0.005, cluster=False, normals=False, pixel_stride=2
+        )
     )
     postprocess: PostprocessConfig = dataclasses.field(default_factory=PostprocessConfig)
 
