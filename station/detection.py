@@ -21,6 +21,7 @@ from pydrake.perception import BaseField, Fields, PointCloud
 from pydrake.systems.framework import DiagramBuilder
 
 from perception.detectors import Detector, load_detector_config, make_detector
+from perception.cloud import project_points
 from perception.frames import RgbdFrame
 from perception.grasps.grasp_set import GraspSet
 from perception.grasps.gripper import GripperSpec
@@ -29,7 +30,12 @@ from station.camera_frames import camera_frame, camera_spec
 from station.cameras import intrinsics_matrix
 from station.clutter import SettleReport, drop_and_settle
 from station.errors import StationError
-from station.evaluation.picture import detection_picture, grasp_segments, score_colors
+from station.evaluation.picture import (
+    detection_picture,
+    grasp_segments,
+    heatmap_picture,
+    score_colors,
+)
 from station.grasp_clearance import grasp_clearance
 from station.images import write_png
 from station.output_paths import check_output_dir, staged_dir
@@ -214,7 +220,8 @@ def run_detect(
 ) -> DetectResult:
     """Settle the scenario, capture ``camera`` (default: the first), detect, and write
     ``grasps.npy`` (graspnetAPI rows, camera frame), ``camera.json``, ``detection.png``
-    (top grasps on the RGB image), ``grasps.html`` (Meshcat: grasps over the point cloud)
+    (top grasps on the RGB image), ``heatmap.png`` (a detector with a grasp heatmap: it
+    over the image, with the patch centres), ``grasps.html`` (Meshcat: grasps over the point cloud)
     and ``detection.json`` (counts and stage timings). The folder is replaced as a whole
     once every file is written."""
     out = check_detect_out(out_dir)
@@ -248,6 +255,12 @@ def run_detect(
             summary["counts"] = dataclasses.asdict(counts)
         (work / "detection.json").write_text(json.dumps(summary, indent=2))
         names = ["grasps.npy", "camera.json", "detection.png", "detection.json"]
+        heatmap = getattr(detector, "heatmap", None)
+        if heatmap is not None:  # the ngs detector's grasp heatmap and its patch centres
+            prob = heatmap.predict(frame)
+            peaks = project_points(detector.heatmap_centers(frame, prob), frame.K)
+            write_png(work / "heatmap.png", heatmap_picture(frame, prob, peaks))
+            names.append("heatmap.png")
         if html:
             (work / "grasps.html").write_text(grasps_html(frame, grasps_W, model))
             names.append("grasps.html")

@@ -151,6 +151,25 @@ def detection_picture(
     return contact_sheet([(view.camera, view.rgb), (caption, drawn)], legend)
 
 
+def heatmap_picture(
+    view: RgbdFrame, prob: np.ndarray, peaks: np.ndarray | None = None
+) -> np.ndarray:
+    """A titled sheet: the view and the grasp heatmap ``prob`` (any resolution, [0, 1])
+    blended over it in turbo colours, with the patch centres ``peaks`` ((M, 2) full-image
+    (row, column) pixels) as white circles."""
+    p = cv2.resize(np.asarray(prob, np.float32), (view.width, view.height), cv2.INTER_LINEAR)
+    bgr = cv2.applyColorMap((255 * np.clip(p, 0, 1)).astype(np.uint8), cv2.COLORMAP_TURBO)
+    alpha = np.clip(0.25 + 0.75 * p, 0, 1)[..., None]
+    blend = (1 - alpha) * view.rgb + alpha * bgr[..., ::-1]
+    out = np.ascontiguousarray(blend.astype(np.uint8))
+    for r, c in np.asarray(peaks if peaks is not None else np.zeros((0, 2)), int):
+        cv2.circle(out, (int(c), int(r)), 5, (255, 255, 255), 1, cv2.LINE_AA)
+    n = 0 if peaks is None else len(peaks)
+    caption = f"grasp heatmap (max {float(np.max(prob)) if prob.size else 0:.2f}), {n} centres"
+    legend = [("likely grasp", (200, 30, 30)), ("unlikely", (40, 60, 200))]
+    return contact_sheet([(view.camera, view.rgb), (caption, out)], legend)
+
+
 def evaluation_picture(view: RgbdFrame, report: GraspEvalReport) -> np.ndarray:
     """A titled sheet: the plain view and the view with grasps, plus the legend."""
     drawn, count = draw_grasps(view, report)

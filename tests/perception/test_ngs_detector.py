@@ -96,7 +96,7 @@ def test_heatmap_centres_are_the_back_projected_peaks(
     det.detect(frame, rng=np.random.default_rng(0))
     assert "heatmap" in dict(det.last_timings.stages)
     assert det.last_counts.proposed == det.config.per_patch  # one centre
-    centres = det._heatmap_centers(frame)
+    centres = det.heatmap_centers(frame)
     pr, pc = (r // ds) * ds + ds // 2, (c // ds) * ds + ds // 2
     z = frame.depth[pr, pc]
     K = frame.K

@@ -39,7 +39,7 @@ def test_targets_are_one_at_the_labels_and_gaussian_around():
     assert not heatmap_target(np.zeros((0, 2)), (120, 160), 4, 1.5).any()
 
 
-def test_peaks_are_local_maxima_best_first_and_apart():
+def test_peaks_are_best_first_and_apart():
     prob = np.zeros((30, 40), np.float32)
     prob[5, 5], prob[20, 30], prob[20, 32], prob[10, 10] = 0.5, 0.9, 0.8, 0.01
     px, p = heatmap_peaks(prob, 4, 10, min_prob=0.05, min_distance_px=12.0)
@@ -48,6 +48,21 @@ def test_peaks_are_local_maxima_best_first_and_apart():
     px, _ = heatmap_peaks(prob, 4, 10, min_prob=0.05, min_distance_px=4.0)
     assert len(px) == 3
     assert len(heatmap_peaks(prob, 4, 1)[0]) == 1
+    # A broad blob gives several centres, each at least the distance from the others.
+    yy, xx = np.mgrid[:30, :40]
+    blob = np.exp(-((yy - 15.0) ** 2 + (xx - 20.0) ** 2) / (2 * 6.0**2)).astype(np.float32)
+    px, p = heatmap_peaks(blob, 4, 50, min_prob=0.3, min_distance_px=12.0)
+    assert len(px) > 5 and np.all(np.diff(p) <= 0) and tuple(px[0]) == (62, 82)
+    d = np.linalg.norm(px[:, None] - px[None], axis=2) + 1e9 * np.eye(len(px))
+    assert d.min() >= 12.0
+    # The slow reference: every pixel above min_prob in order, kept when far from all kept.
+    ref = []
+    rows, cols = np.nonzero(blob >= 0.3)
+    for i in np.argsort(-blob[rows, cols], kind="stable"):
+        q = np.array([rows[i], cols[i]]) * 4 + 2
+        if all(np.linalg.norm(q - r) >= 12.0 for r in ref):
+            ref.append(q)
+    np.testing.assert_array_equal(px, np.array(ref[:50]))
 
 
 def test_the_input_ignores_the_cameras_distance_and_marks_invalid_depth():

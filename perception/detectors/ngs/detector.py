@@ -135,11 +135,11 @@ class NGSDetector:
         self._timings = StageTimings()
         self.last_counts: PostprocessCounts | None = None
 
-    def _heatmap_centers(self, frame: RgbdFrame) -> np.ndarray:
-        """(M, 3) camera-frame points at the heatmap's best peaks with valid depth, inside
-        the cloud's depth range and workspace."""
+    def heatmap_pixels(self, prob: np.ndarray) -> np.ndarray:
+        """(M, 2) full-image (row, column) pixels of the heatmap's best peaks, best first
+        (at most 4 x ``num_centers``: those without valid depth or outside the workspace
+        drop out next)."""
         cfg = self.config
-        prob = self.heatmap.predict(frame)
         px, _ = heatmap_peaks(
             prob,
             self.heatmap.downsample,
@@ -147,6 +147,14 @@ class NGSDetector:
             min_prob=cfg.heatmap_min_prob,
             min_distance_px=cfg.heatmap_min_distance_px,
         )
+        return px
+
+    def heatmap_centers(self, frame: RgbdFrame, prob: np.ndarray | None = None) -> np.ndarray:
+        """(M, 3) camera-frame surface points at the heatmap's best peaks with valid depth,
+        inside the cloud's depth range and workspace, best first (``prob``: the frame's
+        heatmap when already predicted)."""
+        cfg = self.config
+        px = self.heatmap_pixels(self.heatmap.predict(frame) if prob is None else prob)
         h, w = frame.depth.shape
         px = np.clip(px, 0, [h - 1, w - 1])
         z = frame.depth[px[:, 0], px[:, 1]].astype(np.float64)
@@ -191,7 +199,7 @@ class NGSDetector:
         own = centers_C is None
         if own and mask is None and self.heatmap is not None:
             with timer.stage("heatmap"):
-                centers_C = self._heatmap_centers(frame)
+                centers_C = self.heatmap_centers(frame)
         with timer.stage("centers"):
             if centers_C is None:
                 pts = cloud.points

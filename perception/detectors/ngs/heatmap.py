@@ -10,8 +10,8 @@ and the patch centres it proposes (the RNGNet paper's first stage).
   (``perception.training.ngs_data.visible_label_pixels``), each a Gaussian of
   ``sigma_px`` (input pixels), the maximum where they overlap; trained with the
   penalty-reduced focal loss of keypoint heatmaps (``heatmap_loss``).
-* Centres (``heatmap_peaks``): local maxima (3 x 3 at the input resolution, then at least
-  ``min_distance_px`` apart in the full image) above ``min_prob``, best first, at most k,
+* Centres (``heatmap_peaks``): the best pixels above ``min_prob`` after non-maximum
+  suppression within ``min_distance_px`` (full-image pixels), best first, at most k,
   returned as full-resolution pixels.
 """
 
@@ -163,23 +163,33 @@ def heatmap_peaks(
     min_prob: float = 0.05,
     min_distance_px: float = 12.0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Full-resolution (row, column) pixels (M, 2) of the heatmap's best local maxima and
-    their probabilities (M,), best first (module docstring)."""
-    t = torch.from_numpy(np.ascontiguousarray(prob, np.float32))[None, None]
-    peak = (F.max_pool2d(t, 3, 1, 1) == t)[0, 0].numpy() & (prob >= min_prob)
-    rows, cols = np.nonzero(peak)
+    """Full-resolution (row, column) pixels (M, 2) of the heatmap's best pixels and their
+    probabilities (M,), best first: a pixel of at least ``min_prob`` is taken unless a
+    better one taken before lies within ``min_distance_px`` (full-image pixels), until k
+    are taken (non-maximum suppression: a broad region of likely grasps gives several
+    centres, a narrow one its peak)."""
+    prob = np.asarray(prob, np.float32)
+    h, w = prob.shape
+    rows, cols = np.nonzero(prob >= min_prob)
     vals = prob[rows, cols]
     order = np.argsort(-vals, kind="stable")
-    px = (np.stack([rows, cols], axis=1)[order] * downsample + downsample // 2).astype(np.int64)
-    vals = vals[order]
+    r_s = max(0.0, min_distance_px / downsample)
+    reach = int(np.ceil(r_s))
+    dy, dx = np.mgrid[-reach : reach + 1, -reach : reach + 1]
+    disk = (dy**2 + dx**2) < r_s**2
+    suppressed = np.zeros((h + 2 * reach, w + 2 * reach), dtype=bool)
     keep: list[int] = []
-    for i in range(len(px)):
+    for i in order:
         if len(keep) >= k:
             break
-        if keep and np.min(np.linalg.norm(px[keep] - px[i], axis=1)) < min_distance_px:
+        r, c = rows[i], cols[i]
+        if suppressed[r + reach, c + reach]:
             continue
-        keep.append(i)
-    return px[keep], vals[keep]
+        keep.append(int(i))
+        suppressed[r : r + 2 * reach + 1, c : c + 2 * reach + 1] |= disk
+    idx = np.asarray(keep, dtype=np.int64)
+    px = np.stack([rows[idx], cols[idx]], axis=1) * downsample + downsample // 2
+    return px.astype(np.int64).reshape(-1, 2), vals[idx]
 
 
 class GraspHeatmap:
