@@ -20,8 +20,8 @@ from pydrake.geometry import Rgba
 from pydrake.perception import BaseField, Fields, PointCloud
 from pydrake.systems.framework import DiagramBuilder
 
-from perception.detectors import Detector, load_detector_config, make_detector
 from perception.cloud import project_points
+from perception.detectors import Detector, load_detector_config, make_detector
 from perception.frames import RgbdFrame
 from perception.grasps.grasp_set import GraspSet
 from perception.grasps.gripper import GripperSpec
