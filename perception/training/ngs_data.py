@@ -19,8 +19,12 @@ appendix B describes:
    [``scale_range[0]``, ``scale_range[1]``] (the paper's [w_ref / 2, 2 w_ref]);
 5. depth-noise augmentation: N(0, sigma^2) with sigma uniform in [0, ``max_depth_noise``]
    [m] added to the view's valid depth;
-6. the view's labels (the scene's, in its camera frame) normalised to each patch and turned
-   into targets (``perception.detectors.ngs.targets``).
+6. the view's labels (the scene's, in its camera frame), less those the detector's
+   post-processing would drop in this view when ``drop_occluded_labels`` (a finger with more
+   than ``max_occluded_share`` of it hidden behind the observed surface,
+   ``perception.detectors.postprocess.occluded_share``: the network learns only grasps it
+   may output), normalised to each patch and turned into targets
+   (``perception.detectors.ngs.targets``).
 
 One item is one view: its patches and targets. Every draw comes from
 ``numpy.random.default_rng([seed, epoch, item])``, so an epoch is the same on every run (and
@@ -39,8 +43,10 @@ from perception.dataset import SceneDataset
 from perception.detectors.ngs.patches import NormalizedGrasps, extract_patches, xyz_map
 from perception.detectors.ngs.rotations import matrix_to_euler
 from perception.detectors.ngs.targets import LABEL_RADIUS, PatchTargets, patch_targets
+from perception.detectors.postprocess import occluded_share
 from perception.errors import InvalidParameterError
 from perception.grasps.gripper import GripperSpec, robotiq_2f85
+from perception.grasps.gripper_geometry import GripperBoxModel
 
 #: The blurred mask counts as object above this level.
 DILATION_LEVEL = 0.05
@@ -62,6 +68,8 @@ class NGSDataConfig:
       center_depth_offset: the centre's move behind the surface along its ray [m].
       center_depth_jitter: +- range of the centre's random move along its ray [m].
       max_depth_noise: largest sigma of the added depth noise [m].
+      drop_occluded_labels: drop the labels a view cannot vouch for (step 6).
+      max_occluded_share: the post-processing's limit for that (its default).
       val_share: share of the scenes (the last ones) kept for validation.
       scenes: use the dataset's first this many scenes (0 = all); they must all exist.
     """
@@ -77,6 +85,8 @@ class NGSDataConfig:
     center_depth_offset: float = 0.0
     center_depth_jitter: float = 0.01
     max_depth_noise: float = 0.003
+    drop_occluded_labels: bool = True
+    max_occluded_share: float = 0.1
     val_share: float = 0.1
     scenes: int = 0
 
@@ -101,6 +111,18 @@ class NGSDataConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise InvalidParameterError(f"NGSDataConfig.{name} must be positive, got {v!r}")
+        if not isinstance(self.drop_occluded_labels, bool):
+            raise InvalidParameterError(
+                "NGSDataConfig.drop_occluded_labels must be true or false, got "
+                f"{self.drop_occluded_labels!r}"
+            )
+        if not (
+            isinstance(self.max_occluded_share, (int, float)) and 0 <= self.max_occluded_share <= 1
+        ):
+            raise InvalidParameterError(
+                "NGSDataConfig.max_occluded_share must be in [0, 1], got "
+                f"{self.max_occluded_share!r}"
+            )
         for name in ("background_share", "label_share", "val_share"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and 0 <= v < 1):
@@ -183,6 +205,7 @@ class NGSViewDataset(torch.utils.data.Dataset):
             raise InvalidParameterError(f"split must be train, val or all, got {split!r}")
         self.config = config or NGSDataConfig()
         self.gripper = gripper or robotiq_2f85()
+        self.box_model = GripperBoxModel.from_spec(self.gripper)
         self.data = SceneDataset(root)
         n = len(self.data)
         if self.config.scenes:
@@ -228,6 +251,9 @@ class NGSViewDataset(torch.utils.data.Dataset):
         rng = np.random.default_rng([self.seed, self.epoch, k])
         frame = self.data.frame(i, v)
         labels = self.data.labels_in_camera(i, v)
+        if cfg.drop_occluded_labels and len(labels):
+            hidden = occluded_share(labels, frame.depth, frame.K, self.box_model)
+            labels = labels[hidden <= cfg.max_occluded_share]
         depth = frame.depth.astype(np.float64)
         ok = frame.valid_depth()
         sigma = rng.uniform(0.0, cfg.max_depth_noise)
