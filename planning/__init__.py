@@ -53,8 +53,12 @@ from planning.pick_plan import (
     PickPlan,
     PickStage,
     PickStatus,
+    TimeParameterizer,
+    TransitPlanner,
     plan_pick,
     pregrasp_poses,
+    rrt_transit,
+    timed_and_checked,
 )
 from planning.rrt import PlanResult, PlanStatus, RRTConfig, path_length, plan_rrt_connect, shortcut
 from planning.timing import (
@@ -76,6 +80,10 @@ from planning.timing import (
 from planning.trajectory_check import TrajectoryCheck, check_trajectory, dense_samples
 
 __all__ = [
+    "TimeParameterizer",
+    "TransitPlanner",
+    "rrt_transit",
+    "timed_and_checked",
     "describe_contacts",
     "dense_samples",
     "convex_from_points",

@@ -15,6 +15,8 @@ import contextlib
 import dataclasses
 import enum
 import math
+from collections.abc import Callable
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -30,6 +32,27 @@ from planning.kinematics.arm_model import UR5eArm
 from planning.rrt import PlanResult, RRTConfig, plan_rrt_connect
 from planning.timing import TimingResult, parameterize
 from planning.trajectory_check import check_trajectory
+
+
+class TransitPlanner(Protocol):
+    """A planner for the transit: a collision-free joint path from ``q_start`` (6,) to any of
+    ``goals`` (K, 6), checked by ``checker`` (an ``ArmCollisionChecker``). RRT-Connect
+    (:func:`rrt_transit`) is the default; any callable with this signature replaces it."""
+
+    def __call__(
+        self, checker, q_start: NDArray, goals: NDArray, config: PickConfig, seed: int
+    ) -> PlanResult: ...
+
+
+#: A time parameterization: (path (M, 6), vel, acc, joint_limits=(lo, hi), interpolation=)
+#: -> TimingResult (always a usable trajectory); ``planning.timing.parameterize`` (TOPP-RA)
+#: is the default.
+TimeParameterizer = Callable[..., TimingResult]
+
+
+def rrt_transit(checker, q_start, goals, config: PickConfig, seed: int) -> PlanResult:
+    """The default transit planner: RRT-Connect with ``config.rrt``."""
+    return plan_rrt_connect(checker, q_start, goals, config.rrt, seed=seed)
 
 
 class PickStatus(enum.Enum):
@@ -156,17 +179,18 @@ def timed_and_checked(
     vel: float,
     acc: float,
     check_step: float,
+    parameterizer: TimeParameterizer | None = None,
 ) -> tuple[TimingResult | None, str]:
-    """TOPP-RA through the waypoints (a smooth spline); if the spline leaves the checked
-    polyline into a collision, time the polyline itself (it stops at every waypoint). Each
-    is checked densely (``check_trajectory``: samples ``check_step`` apart and the edges
-    between them). Returns the timing and how it was made, or None and why."""
+    """TOPP-RA (or ``parameterizer``) through the waypoints (a smooth spline); if the spline
+    leaves the checked polyline into a collision, time the polyline itself (it stops at
+    every waypoint). Each is checked densely (``check_trajectory``: samples ``check_step``
+    apart and the edges between them). Returns the timing and how it was made, or None and
+    why."""
     lower, upper = checker.lower, checker.upper
+    timer = parameterizer or parameterize
     why = []
     for interpolation in ("spline", "polyline"):
-        timing = parameterize(
-            path, vel, acc, joint_limits=(lower, upper), interpolation=interpolation
-        )
+        timing = timer(path, vel, acc, joint_limits=(lower, upper), interpolation=interpolation)
         check = check_trajectory(timing.trajectory, checker, check_step)
         if check.free:
             return timing, interpolation
@@ -197,9 +221,13 @@ def plan_pick(
     config: PickConfig = PickConfig(),
     seed: int = 0,
     grasped: GraspedObject | None = None,
+    *,
+    transit: TransitPlanner | None = None,
+    parameterizer: TimeParameterizer | None = None,
 ) -> PickPlan:
     """Plan a pick of the best reachable grasp among candidates X_WG ((4,4) or (K,4,4), in
-    preference order; TCP poses in W) from ``q_start``.
+    preference order; TCP poses in W) from ``q_start``. ``transit`` replaces RRT-Connect for
+    the move to the pre-grasp, ``parameterizer`` TOPP-RA for the timing.
 
     ``checker`` is an ``ArmCollisionChecker`` whose carry body is at the TCP (as
     ``station.planning_model`` builds it) when ``grasped`` is given: the lift is then checked
@@ -212,10 +240,14 @@ def plan_pick(
             PickStatus.INVALID_INPUT, "q_start must be 6 finite numbers and X_WG finite 4x4 poses"
         )
     with checker.fingers_at(config.approach_opening):
-        return _plan(arm, checker, q0, G, config, seed, grasped)
+        return _plan(
+            arm, checker, q0, G, config, seed, grasped, transit or rrt_transit, parameterizer
+        )
 
 
-def _plan(arm, checker, q0, G, config: PickConfig, seed: int, grasped) -> PickPlan:
+def _plan(
+    arm, checker, q0, G, config: PickConfig, seed: int, grasped, planner, parameterizer
+) -> PickPlan:
     goals = goal_set(arm, pregrasp_poses(G, config.pregrasp_distance), q0, checker)
     if len(goals) == 0:
         return PickPlan(
@@ -230,7 +262,7 @@ def _plan(arm, checker, q0, G, config: PickConfig, seed: int, grasped) -> PickPl
     for attempt in range(config.max_attempts):
         if len(Q) == 0:
             break
-        transit = plan_rrt_connect(checker, q0, Q, config.rrt, seed=seed + attempt)
+        transit = planner(checker, q0, Q, config, seed + attempt)
         if not transit.success:
             return PickPlan(
                 PickStatus.TRANSIT_FAILED,
@@ -270,7 +302,9 @@ def _plan(arm, checker, q0, G, config: PickConfig, seed: int, grasped) -> PickPl
                     stack.enter_context(checker.padded(config.approach_margin))
                 if name == "lift":
                     stack.enter_context(_lift_context(checker, grasped, G[k], lift.path[0], config))
-                timing, how = timed_and_checked(path, checker, v, a, config.check_step)
+                timing, how = timed_and_checked(
+                    path, checker, v, a, config.check_step, parameterizer
+                )
             if timing is None:
                 return PickPlan(
                     PickStatus.TIMING_FAILED,

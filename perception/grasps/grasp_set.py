@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import os
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -31,6 +31,9 @@ ROTATION_TOLERANCE = 1e-4
 
 UNKNOWN_OBJECT_ID = -1
 """Object id of grasps not tied to a known object (graspnetAPI's default)."""
+
+if TYPE_CHECKING:
+    from perception.grasps.gripper import GripperSpec
 
 
 def _as_float_array(name: str, value: Any, shape_tail: tuple[int, ...]) -> np.ndarray:
@@ -335,6 +338,14 @@ class GraspSet:
             np.concatenate([s.object_ids for s in sets]),
             sets[0].frame,
         )
+
+    def tcp_poses(self, spec: GripperSpec) -> np.ndarray:
+        """(N, 4, 4) poses of ``spec``'s TCP (the pad centre) in this set's frame: where the
+        gripper must be for each grasp (the fingertips ``depth`` past the closing line;
+        ``perception.grasps.gripper_geometry.tcp_poses``). Give them to a planner."""
+        from perception.grasps.gripper_geometry import tcp_poses
+
+        return tcp_poses(self, spec)
 
     def sorted_by_score(self, descending: bool = True) -> GraspSet:
         """The grasps ordered by score (stable: ties keep their order)."""

@@ -1,0 +1,57 @@
+"""The pick pipeline: one Drake diagram from camera to lifted object (clutter clearance)."""
+
+from station.pipeline.capture import Capture, capture, object_render_labels, robot_render_labels
+from station.pipeline.config import PipelineConfig, PipelineConfigError
+from station.pipeline.diagram import PickDiagram, make_pick_diagram
+from station.pipeline.episode import run_episode
+from station.pipeline.planner import PipelinePlanner, PlannedPick, bin_drop_position
+from station.pipeline.records import STAGES, AttemptRecord, EpisodeResult, Outcome, summarize
+from station.pipeline.selection import (
+    GraspSelector,
+    ObjectCandidates,
+    PerceivedScene,
+    ScoreSelector,
+    closing_centres,
+    perceive,
+)
+from station.pipeline.sources import (
+    CallableSource,
+    DetectorSource,
+    FileSource,
+    GraspSource,
+    grasps_in_world,
+)
+from station.pipeline.supervisor import Phase, PickSupervisor
+
+__all__ = [
+    "STAGES",
+    "AttemptRecord",
+    "CallableSource",
+    "Capture",
+    "DetectorSource",
+    "EpisodeResult",
+    "FileSource",
+    "GraspSelector",
+    "GraspSource",
+    "ObjectCandidates",
+    "Outcome",
+    "PerceivedScene",
+    "Phase",
+    "PickDiagram",
+    "PickSupervisor",
+    "PipelineConfig",
+    "PipelineConfigError",
+    "PipelinePlanner",
+    "PlannedPick",
+    "ScoreSelector",
+    "bin_drop_position",
+    "capture",
+    "closing_centres",
+    "grasps_in_world",
+    "make_pick_diagram",
+    "object_render_labels",
+    "perceive",
+    "robot_render_labels",
+    "run_episode",
+    "summarize",
+]

@@ -1,0 +1,103 @@
+"""The pick pipeline's typed config (YAML-loadable like the scenarios: no postponed
+annotations here, pydrake's YAML reader needs the real types)."""
+
+import dataclasses
+import math
+from typing import Optional
+
+from station.errors import StationError
+
+
+class PipelineConfigError(StationError, ValueError):
+    """A pipeline config field is out of range; the message names it and what is valid."""
+
+
+def _positive(name: str, v: object, *, zero: bool = False) -> None:
+    ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+    ok = ok and (v >= 0 if zero else v > 0)
+    if not ok:
+        raise PipelineConfigError(
+            f"PipelineConfig.{name} must be a finite number {'>= 0' if zero else '> 0'}, got {v!r}"
+        )
+
+
+@dataclasses.dataclass
+class PipelineConfig:
+    """How the pick pipeline clears a table (SI units).
+
+    Attributes:
+      detector: the registered detector that finds grasps (``antipodal``, ``ngs``, ...).
+      detector_config: YAML over that detector's defaults ("" = its defaults).
+      camera: the scenario camera that captures (empty = the first).
+      max_attempts: attempts per scene before giving up (the paper's protocol: 15).
+      max_objects_tried: per attempt, the objects (grasp clusters, best grasp first) tried
+        before the attempt fails for want of a plan.
+      max_grasps_per_object: candidates per object given to the planner, best first.
+      lift_height: the straight lift after closing [m].
+      drop_position: [x, y, z] in W where the TCP opens over the bin [m]; None = above the
+        centre of the scenario's welded ``bin`` model, ``drop_height`` over its floor.
+      drop_height: the TCP's height over the bin's floor when it opens [m].
+      hold_min_width: a closed gripper reading more than this holds something [m].
+      hold_min_force: ... and squeezes with at least this per finger [N].
+      control_period: how often the supervisor looks at the cell [s].
+      settle_after_drop: time to wait after opening over the bin [s].
+      motion_timeout: extra time over a plan's duration before its motion counts as stuck
+        (a collision during execution) [s].
+      max_tracking_error: a joint further than this from its command during a motion
+        means the arm hit something [rad].
+      obstacle_voxel: voxel edge of the perceived obstacles the planner avoids [m].
+      max_episode_time: simulated seconds after which an episode ends [s].
+      seed: seeds detection and planning (with the attempt number).
+    """
+
+    detector: str = "antipodal"
+    detector_config: str = ""
+    camera: str = ""
+    max_attempts: int = 15
+    max_objects_tried: int = 3
+    max_grasps_per_object: int = 10
+    lift_height: float = 0.15
+    drop_position: Optional[list[float]] = None  # noqa: UP045 - pydrake's YAML reads typing.Optional
+    drop_height: float = 0.30
+    hold_min_width: float = 0.002
+    hold_min_force: float = 1.0
+    control_period: float = 0.05
+    settle_after_drop: float = 0.6
+    motion_timeout: float = 3.0
+    max_tracking_error: float = 0.15
+    obstacle_voxel: float = 0.015
+    max_episode_time: float = 600.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("max_attempts", "max_objects_tried", "max_grasps_per_object"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+                raise PipelineConfigError(
+                    f"PipelineConfig.{name} must be an integer >= 1, got {v!r}"
+                )
+        if not (isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0):
+            raise PipelineConfigError(
+                f"PipelineConfig.seed must be an integer >= 0, got {self.seed!r}"
+            )
+        for name in ("lift_height", "drop_height", "control_period", "max_tracking_error",
+                     "obstacle_voxel", "max_episode_time"):  # fmt: skip
+            _positive(name, getattr(self, name))
+        for name in ("hold_min_width", "hold_min_force", "settle_after_drop",
+                     "motion_timeout"):  # fmt: skip
+            _positive(name, getattr(self, name), zero=True)
+        if self.drop_position is not None:
+            p = self.drop_position
+            if not (
+                isinstance(p, (list, tuple))
+                and len(p) == 3
+                and all(isinstance(x, (int, float)) and math.isfinite(x) for x in p)
+            ):
+                raise PipelineConfigError(
+                    f"PipelineConfig.drop_position must be [x, y, z] in W [m] or null, got {p!r}"
+                )
+        for name in ("detector", "detector_config", "camera"):
+            if not isinstance(getattr(self, name), str):
+                raise PipelineConfigError(
+                    f"PipelineConfig.{name} must be a string, got {getattr(self, name)!r}"
+                )

@@ -1,0 +1,225 @@
+"""The pipeline's motion planning: pick an object among the selected candidates, carry it
+to the bin, go home. Built once per episode from the scenario (the planner's model of the
+cell: table, bin, arm and gripper; objects only as perceived points).
+
+Seams: ``transit`` (a ``planning.TransitPlanner``: checker, start, goals -> path; RRT-Connect
+by default) and ``parameterizer`` (a ``planning.TimeParameterizer``; TOPP-RA by default)
+replace the transit planner and the timing everywhere here. Every timed segment is checked
+densely against the perceived obstacles (``planning.timed_and_checked``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from planning import (
+    GraspedObject,
+    GripperCommand,
+    InvalidInputError,
+    PickConfig,
+    PickPlan,
+    PickStatus,
+    TimeParameterizer,
+    TransitPlanner,
+    plan_pick,
+    rrt_transit,
+    timed_and_checked,
+)
+from planning.goals import goal_set
+from planning.timing import parameterize
+from station.errors import StationError
+from station.grasp_clearance import grasp_clearance
+from station.pipeline.config import PipelineConfig
+from station.pipeline.records import Outcome
+from station.pipeline.selection import ObjectCandidates, PerceivedScene
+from station.planning_model import make_planning_model
+from station.scenario import Scenario
+
+_STATUS_OUTCOME = {
+    PickStatus.NO_REACHABLE_PREGRASP: Outcome.NO_IK,
+    PickStatus.TRANSIT_FAILED: Outcome.NO_PATH,
+    PickStatus.APPROACH_FAILED: Outcome.NO_PATH,
+    PickStatus.LIFT_FAILED: Outcome.NO_PATH,
+    PickStatus.TIMING_FAILED: Outcome.TIMING_FAILED,
+    PickStatus.INVALID_INPUT: Outcome.NO_IK,
+}
+
+
+def bin_drop_position(scenario: Scenario, height: float) -> np.ndarray:
+    """[x, y, z] in W: ``height`` over the floor of the scenario's welded ``bin`` model."""
+    for d in scenario.directives:
+        weld = getattr(d, "add_weld", None)
+        if weld is not None and weld.child.startswith("bin::"):
+            X = weld.X_PC.GetDeterministicValue() if weld.X_PC is not None else None
+            p = np.zeros(3) if X is None else np.asarray(X.translation(), float)
+            return p + [0.0, 0.0, height]
+    raise StationError(
+        "the scenario has no welded 'bin' model to drop objects into; add one (see the "
+        "shipped clutter scenario) or give the pipeline a drop_position"
+    )
+
+
+@dataclasses.dataclass
+class PlannedPick:
+    """A pick plan for one of the candidates, or why none: ``plan`` (None if no object
+    could be planned), the object tried last, its outcome if it failed, the wall time spent
+    planning and timing [ms]."""
+
+    plan: PickPlan | None
+    target: ObjectCandidates | None
+    grasped: GraspedObject | None
+    failure: Outcome | None
+    message: str
+    plan_ms: float
+
+
+class PipelinePlanner:
+    """Plans the motions of clutter clearance (module docstring)."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        config: PipelineConfig,
+        *,
+        transit: TransitPlanner | None = None,
+        parameterizer: TimeParameterizer | None = None,
+    ) -> None:
+        self.config = config
+        self.model = make_planning_model(scenario)
+        self.checker = self.model.collision_checker()
+        self.arm = self.model.ur5e_arm()
+        self.gripper = self.model.gripper_spec
+        self.clearance = grasp_clearance(self.gripper)
+        self.transit = transit or rrt_transit
+        base = parameterizer or parameterize
+        self.parameterize_ms = 0.0  # wall time spent timing paths, accumulated
+
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return base(*args, **kwargs)
+            finally:
+                self.parameterize_ms += 1e3 * (time.perf_counter() - t0)
+
+        self.parameterizer = timed
+        self.q_home = np.asarray(scenario.arm.initial_q, float)
+        self.drop_W = (
+            np.asarray(config.drop_position, float)
+            if config.drop_position is not None
+            else bin_drop_position(scenario, config.drop_height)
+        )
+        self.q_drop = self._drop_configuration()
+
+    # ------------------------------------------------------------------ configurations
+    def _drop_configuration(self) -> np.ndarray:
+        """The arm over the bin, the gripper pointing down: the collision-free IK branch
+        nearest home, over eight turns about the vertical."""
+        poses = []
+        for yaw in np.linspace(0, 2 * np.pi, 8, endpoint=False):
+            X = np.eye(4)
+            x = np.array([0.0, 0.0, -1.0])
+            y = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+            X[:3, :3] = np.c_[x, y, np.cross(x, y)]
+            X[:3, 3] = self.drop_W
+            poses.append(X)
+        goals = goal_set(self.arm, np.asarray(poses), self.q_home, self.checker)
+        if len(goals) == 0:
+            raise StationError(
+                f"the arm cannot reach the drop position {self.drop_W.round(3).tolist()} "
+                "collision-free with the gripper down; move it (drop_position, drop_height)"
+            )
+        return goals.q[int(np.argmin(np.linalg.norm(goals.q - self.q_home, axis=1)))]
+
+    def pick_config(self, widths: np.ndarray) -> PickConfig:
+        """The pick's geometry for candidates of these widths [m] (the detectors' approach
+        clearance, so the planner checks what the grasps assumed)."""
+        return PickConfig(
+            **self.clearance.pick_parameters(float(np.max(widths))),
+            lift_height=self.config.lift_height,
+        )
+
+    # ------------------------------------------------------------------ planning
+    def set_obstacles(self, scene: PerceivedScene, exclude: np.ndarray | None = None) -> None:
+        """The perceived obstacles: the scene's points (less ``exclude``) as voxels."""
+        self.checker.clear_perceived()
+        if len(scene.points):
+            self.checker.set_perceived_points(
+                scene.points, self.config.obstacle_voxel, exclude=exclude
+            )
+
+    def pick(
+        self, q: np.ndarray, objects: list[ObjectCandidates], scene: PerceivedScene, seed: int
+    ) -> PlannedPick:
+        """Plan a pick of the first object (in order) that has a plan."""
+        t0 = time.perf_counter()
+        if not objects:
+            return PlannedPick(None, None, None, Outcome.NO_GRASP, "no candidates", 0.0)
+        failure, messages = Outcome.NO_IK, []
+        for obj in objects:
+            mask = scene.object_mask(obj.key, obj.centre_W)
+            self.set_obstacles(scene, exclude=mask)
+            grasped = None
+            if mask.sum() >= 4:
+                try:
+                    grasped = GraspedObject(scene.points[mask])
+                except InvalidInputError:
+                    grasped = None
+            plan = plan_pick(
+                self.arm,
+                self.checker,
+                q,
+                obj.X_WT,
+                self.pick_config(obj.widths),
+                seed,
+                grasped,
+                transit=self.transit,
+                parameterizer=self.parameterizer,
+            )
+            if plan.success:
+                ms = 1e3 * (time.perf_counter() - t0)
+                return PlannedPick(plan, obj, grasped, None, "", ms)
+            failure = _STATUS_OUTCOME.get(plan.status, Outcome.NO_PATH)
+            messages.append(f"object {obj.key}: {plan.status.value} ({plan.message})")
+        ms = 1e3 * (time.perf_counter() - t0)
+        return PlannedPick(None, objects[-1], None, failure, "; ".join(messages), ms)
+
+    def _timed_transit(self, q_from: np.ndarray, q_to: np.ndarray, seed: int):
+        """A timed, checked transit, or (None, why)."""
+        cfg = PickConfig()
+        res = self.transit(self.checker, q_from, q_to[None], cfg, seed)
+        if not res.success:
+            return None, f"no path: {res.status.value} ({res.message})"
+        timing, how = timed_and_checked(
+            res.path, self.checker, cfg.vel_limits, cfg.acc_limits, cfg.check_step,
+            self.parameterizer,
+        )  # fmt: skip
+        if timing is None:
+            return None, f"timing: {how}"
+        return timing, ""
+
+    def transport(self, q_from: np.ndarray, seed: int) -> tuple[list, str]:
+        """Items that carry what the gripper holds to the bin, open there, and go home; or
+        ([], why). The obstacles are those of the last :meth:`pick` (the picked object left
+        out)."""
+        to_bin, why = self._timed_transit(q_from, self.q_drop, seed)
+        if to_bin is None:
+            return [], f"to the bin: {why}"
+        home, why = self._timed_transit(self.q_drop, self.q_home, seed + 1)
+        if home is None:
+            return [], f"from the bin home: {why}"
+        opening = self.gripper.max_opening
+        return [to_bin, GripperCommand(opening, self.config.settle_after_drop), home], ""
+
+    def home(self, q_from: np.ndarray, seed: int) -> tuple[list, str]:
+        """Items that open the gripper and go home; or ([], why)."""
+        opening = self.gripper.max_opening
+        if np.allclose(q_from, self.q_home, atol=1e-3):
+            return [GripperCommand(opening, 0.3)], ""
+        with self.checker.fingers_at(opening):
+            home, why = self._timed_transit(q_from, self.q_home, seed)
+        if home is None:
+            return [], why
+        return [GripperCommand(opening, 0.3), home], ""

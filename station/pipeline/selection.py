@@ -1,0 +1,132 @@
+"""Grasp selection: which grasps the planner tries, grouped by the object they are on.
+
+The perceived scene (:func:`perceive`) is the captured frame's cloud in W with the robot and
+the table removed, split into clusters (open3d DBSCAN; ideally one per object). A grasp is
+on the cluster of the foreground point nearest its closing centre (t + depth x). The planner
+then tries the objects in the order of their best grasp, each with its best candidates, with
+that object's points left out of the obstacles (the fingers must reach around it) and used as
+the carried object during the lift.
+
+The default :class:`ScoreSelector` keeps grasps whose approach does not point up (a gripper
+cannot come from under the table: approach z <= ``max_approach_up``), ranks by score and
+groups. Any object with a ``select(grasps_W, scene)`` method returning the same groups
+replaces it (the :class:`GraspSelector` protocol).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from perception.cloud import CloudConfig, prepare_cloud
+from perception.frames import RgbdFrame
+from perception.grasps.grasp_set import GraspSet
+from perception.grasps.gripper import GripperSpec
+
+#: Points within this of a grasp's closing centre belong to its object when it has no
+#: cluster (a noise point was nearest) [m].
+NEAR_RADIUS = 0.05
+
+
+@dataclasses.dataclass(frozen=True)
+class PerceivedScene:
+    """The captured cloud in W: ``points`` (N, 3) off the table, ``clusters`` (N,) int
+    (-1 noise), ``plane`` [a, b, c, d] of the table in W (or None)."""
+
+    points: np.ndarray
+    clusters: np.ndarray
+    plane: np.ndarray | None
+
+    def object_mask(self, key: int, centre_W: np.ndarray) -> np.ndarray:
+        """(N,) bool: the points of object ``key`` (a cluster), or for key -1 those within
+        ``NEAR_RADIUS`` of ``centre_W``."""
+        if key >= 0:
+            return self.clusters == key
+        return np.linalg.norm(self.points - centre_W, axis=1) < NEAR_RADIUS
+
+
+def perceive(frame: RgbdFrame, config: CloudConfig | None = None) -> PerceivedScene:
+    """The frame's :class:`PerceivedScene` (cluster labels on; the robot should already be
+    filtered out of the frame, ``station.pipeline.capture``)."""
+    cfg = config or CloudConfig(voxel_size=0.005, cluster=True, normals=False, pixel_stride=2)
+    cloud = prepare_cloud(frame, cfg)
+    X = np.asarray(frame.X_WC, float)
+    pts = cloud.points @ X[:3, :3].T + X[:3, 3]
+    plane = None
+    if cloud.plane is not None:
+        n_W = X[:3, :3] @ cloud.plane[:3]
+        plane = np.r_[n_W, cloud.plane[3] - n_W @ X[:3, 3]]
+    return PerceivedScene(pts, np.asarray(cloud.clusters), plane)
+
+
+@dataclasses.dataclass(frozen=True)
+class ObjectCandidates:
+    """The candidates on one object: ``key`` (its cluster, -1: none), ``indices`` into the
+    grasp set (best first), their TCP poses ``X_WT`` (K, 4, 4) and widths (K,) [m], and the
+    closing centre of the best (3,) in W."""
+
+    key: int
+    indices: np.ndarray
+    X_WT: np.ndarray
+    widths: np.ndarray
+    centre_W: np.ndarray
+
+
+@runtime_checkable
+class GraspSelector(Protocol):
+    """``select(grasps_W, scene, gripper)`` -> objects to try, best first."""
+
+    def select(
+        self, grasps_W: GraspSet, scene: PerceivedScene, gripper: GripperSpec
+    ) -> list[ObjectCandidates]: ...
+
+
+def closing_centres(grasps: GraspSet) -> np.ndarray:
+    """(N, 3) the middle of each grasp's closing line, t + depth x, in its frame."""
+    return grasps.translations + grasps.depths[:, None] * grasps.rotations[:, :, 0]
+
+
+@dataclasses.dataclass
+class ScoreSelector:
+    """Rank by score, group by object (module docstring)."""
+
+    max_objects: int = 3
+    per_object: int = 10
+    max_approach_up: float = 0.2
+
+    def select(
+        self, grasps_W: GraspSet, scene: PerceivedScene, gripper: GripperSpec
+    ) -> list[ObjectCandidates]:
+        if len(grasps_W) == 0:
+            return []
+        ok = grasps_W.rotations[:, 2, 0] <= self.max_approach_up
+        order = np.flatnonzero(ok)[np.argsort(-grasps_W.scores[ok], kind="stable")]
+        if len(order) == 0:
+            return []
+        g = grasps_W[order]
+        centres = closing_centres(g)
+        if len(scene.points):
+            d, nearest = cKDTree(scene.points).query(centres)
+            keys = np.where(d < NEAR_RADIUS, scene.clusters[nearest], -1)
+        else:
+            keys = np.full(len(g), -1)
+        X = g.tcp_poses(gripper)
+        out: list[ObjectCandidates] = []
+        seen: dict[int, list[int]] = {}
+        for i, k in enumerate(keys):
+            k = int(k)
+            if k == -1:  # no cluster: its own object around the grasp
+                seen[-1 - i] = [i]
+            else:
+                seen.setdefault(k, []).append(i)
+        for key, members in list(seen.items())[: self.max_objects]:
+            m = np.asarray(members[: self.per_object])
+            out.append(
+                ObjectCandidates(
+                    key if key >= 0 else -1, order[m], X[m], g.widths[m], centres[m[0]]
+                )
+            )
+        return out

@@ -1,0 +1,406 @@
+"""The pick supervisor: a Drake ``LeafSystem`` with discrete (abstract) state that runs
+clutter clearance, attempt by attempt, by sending plans to the trajectory executor.
+
+Each ``control_period`` it looks at its inputs and, by phase:
+
+* ``CAPTURE`` (the arm at home, the executor idle): end the episode when the table is clear
+  or the attempts are spent; else render the camera (only now: images are pulled from the
+  camera ports when a frame is captured), filter the robot out, get grasps from the source,
+  select, plan, and append the plan (open, transit, approach, close, lift) to the executor.
+  No grasp ends the episode; no plan ends the attempt.
+* ``PICKING``: when the executor is done, check the hold (gripper width and force). Held:
+  plan to the bin, open, home (``TRANSPORT``). Not held: open and home (``RETURN``), the
+  attempt missed.
+* ``TRANSPORT`` / ``RETURN``: when done, record the outcome and capture again.
+* In any motion, a tracking error over ``max_tracking_error`` or a motion running
+  ``motion_timeout`` past its plan means the arm hit something: cancel, go home, record a
+  collision.
+
+Outcomes are judged from the simulation's body poses (``body_poses``, ground truth for the
+record only; no decision of the pipeline's uses it except ending the episode when the table
+is clear): the lifted object is the one that rose with the lift; it succeeded when it lies in
+the bin after the transport.
+
+Ports: inputs ``arm_measured_state`` (12), ``arm_desired_state`` (12, the executor's),
+``executor_done`` (1), ``gripper_width`` (1) [m], ``gripper_force`` (1) [N],
+``color_image``, ``depth_image``, ``label_image``, ``X_WC`` (the camera's, abstract) and
+``body_poses`` (abstract); outputs ``executor_command`` (abstract ``ExecutorCommand``) and
+``phase`` (1: the :class:`Phase` index).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+import time
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSystem, State
+from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U
+
+from perception.frames import RgbdFrame
+from planning import CommandKind, ExecutorCommand, GripperCommand
+from planning.system_lifetime import weak_callback
+from station.images import depth_array, label_array, rgb_array
+from station.pipeline.capture import filtered
+from station.pipeline.config import PipelineConfig
+from station.pipeline.planner import PipelinePlanner
+from station.pipeline.records import AttemptRecord, Outcome
+from station.pipeline.selection import GraspSelector, perceive
+from station.pipeline.sources import GraspSource, grasps_in_world
+
+#: Half the bin's inside width [m]: an object within this of the drop point (x, y) and low
+#: is in the bin.
+BIN_HALF_WIDTH = 0.15
+#: The table's top outline in W [m] (x, y), as the shipped table model.
+TABLE_X = (0.15, 0.95)
+TABLE_Y = (-0.40, 0.40)
+
+
+class Phase(enum.Enum):
+    IDLE = 0
+    CAPTURE = 1
+    PICKING = 2
+    TRANSPORT = 3
+    RETURN = 4
+    DONE = 5
+
+
+@dataclasses.dataclass(frozen=True)
+class SupervisorState:
+    """The supervisor's state (immutable: replaced, never mutated)."""
+
+    phase: Phase = Phase.IDLE
+    attempt: int = 0
+    seq: int = -1
+    command: ExecutorCommand = ExecutorCommand()
+    deadline: float = math.inf
+    max_error: float = 0.0
+    current: AttemptRecord | None = None
+    start_z: tuple[float, ...] = ()
+    on_table_at_capture: tuple[str, ...] = ()
+    motion_wall: float = 0.0
+    records: tuple[AttemptRecord, ...] = ()
+    ended: str = ""
+    initial_on_table: tuple[str, ...] = ()
+
+    def __deepcopy__(self, memo: dict) -> SupervisorState:
+        return self  # immutable
+
+
+class PickSupervisor(LeafSystem):
+    """Runs clutter clearance (module docstring)."""
+
+    def __init__(
+        self,
+        planner: PipelinePlanner,
+        source: GraspSource,
+        selector: GraspSelector,
+        config: PipelineConfig,
+        *,
+        K: np.ndarray,
+        camera: str,
+        object_names: list[str],
+        object_body_indices: list[int],
+        robot_labels: set[int],
+        object_labels: list[set[int]],
+    ) -> None:
+        super().__init__()
+        self.planner = planner
+        self.source = source
+        self.selector = selector
+        self.config = config
+        self.K = np.asarray(K, float)
+        self.camera = camera
+        self.object_names = list(object_names)
+        self.object_bodies = list(object_body_indices)
+        self.robot_labels = set(robot_labels)
+        self.object_labels = [set(x) for x in object_labels]
+        self._state = self.DeclareAbstractState(AbstractValue.Make(SupervisorState()))
+        self.DeclareVectorInputPort("arm_measured_state", 12)
+        self.DeclareVectorInputPort("arm_desired_state", 12)
+        self.DeclareVectorInputPort("executor_done", 1)
+        self.DeclareVectorInputPort("gripper_width", 1)
+        self.DeclareVectorInputPort("gripper_force", 1)
+        self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U()))
+        self.DeclareAbstractInputPort("depth_image", AbstractValue.Make(ImageDepth32F()))
+        self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I()))
+        self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
+        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        ticket = {self.abstract_state_ticket(self._state)}
+        self.DeclareAbstractOutputPort(
+            "executor_command",
+            lambda: AbstractValue.Make(ExecutorCommand()),
+            weak_callback(self._calc_command),
+            prerequisites_of_calc=ticket,
+        )
+        self.DeclareVectorOutputPort(
+            "phase", 1, weak_callback(self._calc_phase), prerequisites_of_calc=ticket
+        )
+        self.DeclarePeriodicUnrestrictedUpdateEvent(
+            config.control_period, 0.0, weak_callback(self._update)
+        )
+
+    # ----------------------------------------------------------------- public helpers
+    def state(self, context: Context) -> SupervisorState:
+        return context.get_abstract_state(self._state).get_value()
+
+    def start(self, context: Context) -> None:
+        """Begin the episode now (call with the supervisor's own context, after the clutter
+        has settled): the objects on the table now are the ones to clear."""
+        on_table = tuple(self._on_table(self._poses(context)))
+        context.SetAbstractState(
+            self._state, SupervisorState(phase=Phase.CAPTURE, initial_on_table=on_table)
+        )
+
+    def finished(self, context: Context) -> bool:
+        return self.state(context).phase is Phase.DONE
+
+    def stop(self, context: Context, reason: str) -> None:
+        """End the episode from outside (a time limit, a simulation error): the attempt in
+        progress is recorded with ``reason``."""
+        s = self.state(context)
+        records = s.records
+        if s.current is not None:
+            cur = dataclasses.replace(s.current, outcome=Outcome.SIMULATION_ERROR, message=reason)
+            records = records + (cur,)
+        context.SetAbstractState(
+            self._state,
+            dataclasses.replace(s, phase=Phase.DONE, current=None, records=records, ended=reason),
+        )
+
+    # ----------------------------------------------------------------- ports
+    def _calc_command(self, context: Context, out: AbstractValue) -> None:
+        out.set_value(self.state(context).command)
+
+    def _calc_phase(self, context: Context, out: BasicVector) -> None:
+        out.SetFromVector([float(self.state(context).phase.value)])
+
+    def _vec(self, context: Context, name: str) -> np.ndarray:
+        return np.asarray(self.GetInputPort(name).Eval(context), float)
+
+    def _poses(self, context: Context) -> list[np.ndarray]:
+        poses = self.GetInputPort("body_poses").Eval(context)
+        return [poses[i].translation() for i in self.object_bodies]
+
+    # ----------------------------------------------------------------- ground truth
+    def _in_bin(self, p: np.ndarray) -> bool:
+        d = self.planner.drop_W
+        return bool(np.all(np.abs(p[:2] - d[:2]) < BIN_HALF_WIDTH) and p[2] < d[2] - 0.1)
+
+    def _on_table(self, positions: list[np.ndarray]) -> list[str]:
+        out = []
+        for name, p in zip(self.object_names, positions, strict=True):
+            over = TABLE_X[0] < p[0] < TABLE_X[1] and TABLE_Y[0] < p[1] < TABLE_Y[1]
+            if over and p[2] > -0.05 and not self._in_bin(p):
+                out.append(name)
+        return out
+
+    def in_bin(self, context: Context) -> list[str]:
+        """Names of the objects in the bin now."""
+        pos = self._poses(context)
+        return [n for n, p in zip(self.object_names, pos, strict=True) if self._in_bin(p)]
+
+    def on_table(self, context: Context) -> list[str]:
+        """Names of the objects on the table now."""
+        return self._on_table(self._poses(context))
+
+    # ----------------------------------------------------------------- commands
+    def _send(self, s: SupervisorState, kind: CommandKind, items: list, t: float, phase: Phase):
+        seq = s.seq + 1
+        duration = sum(getattr(i, "duration", 0.0) for i in items) + sum(
+            i.dwell for i in items if isinstance(i, GripperCommand)
+        )
+        return dataclasses.replace(
+            s,
+            phase=phase,
+            seq=seq,
+            command=ExecutorCommand(kind, tuple(items), seq),
+            deadline=t + duration + self.config.control_period * 4 + self.config.motion_timeout,
+            max_error=0.0,
+            motion_wall=time.perf_counter(),
+        )
+
+    def _finish(self, s: SupervisorState, outcome: Outcome, message: str, t: float, **kw):
+        cur = s.current or AttemptRecord(s.attempt, outcome)
+        ms = dict(cur.stage_ms)
+        if s.phase in (Phase.PICKING, Phase.TRANSPORT, Phase.RETURN):
+            ms["execute"] = ms.get("execute", 0.0) + 1e3 * (time.perf_counter() - s.motion_wall)
+        rec = dataclasses.replace(cur, outcome=outcome, message=message, stage_ms=ms, **kw)
+        rec = dataclasses.replace(rec, sim_time=t - rec.sim_time)
+        return dataclasses.replace(s, current=None, records=s.records + (rec,))
+
+    # ----------------------------------------------------------------- the update
+    def _update(self, context: Context, state: State) -> EventStatus:
+        s = self.state(context)
+        if s.phase in (Phase.IDLE, Phase.DONE):
+            return EventStatus.DidNothing()
+        t = context.get_time()
+        if s.phase is Phase.CAPTURE:
+            new = self._capture(context, s, t)
+        else:
+            new = self._monitor(context, s, t)
+        if new is not s:
+            state.get_mutable_abstract_state(self._state).set_value(new)
+            return EventStatus.Succeeded()
+        return EventStatus.DidNothing()
+
+    def _monitor(self, context: Context, s: SupervisorState, t: float) -> SupervisorState:
+        meas = self._vec(context, "arm_measured_state")[:6]
+        des = self._vec(context, "arm_desired_state")[:6]
+        err = max(s.max_error, float(np.abs(meas - des).max()))
+        done = self._vec(context, "executor_done")[0] > 0.5
+        if s.phase is not Phase.RETURN or s.current is not None:
+            if err > self.config.max_tracking_error or t > s.deadline:
+                why = (
+                    f"tracking error {err:.3f} rad"
+                    if err > self.config.max_tracking_error
+                    else "the motion did not finish in time"
+                )
+                s = self._finish(s, Outcome.COLLISION, f"{s.phase.name.lower()}: {why}", t)
+                return self._go_home(context, s, t, cancel=True)
+        if not done:
+            return dataclasses.replace(s, max_error=err) if err != s.max_error else s
+        if s.phase is Phase.PICKING:
+            return self._after_lift(context, s, t)
+        if s.phase is Phase.TRANSPORT:
+            return self._after_transport(context, s, t)
+        # RETURN done: the next attempt
+        if s.current is not None:
+            s = self._finish(s, s.current.outcome, s.current.message, t)
+        return dataclasses.replace(s, phase=Phase.CAPTURE)
+
+    def _commanded_q(self, context: Context) -> np.ndarray:
+        """Where the executor holds the arm (plans start there, not at the measured q)."""
+        return self._vec(context, "arm_desired_state")[:6]
+
+    def _go_home(self, context: Context, s: SupervisorState, t: float, cancel: bool):
+        q = self._commanded_q(context)
+        items, why = self.planner.home(q, self.config.seed + 7919 * s.attempt)
+        if not items:
+            return dataclasses.replace(s, phase=Phase.DONE, ended=f"cannot return home: {why}")
+        kind = CommandKind.REPLACE if cancel else CommandKind.APPEND
+        return self._send(s, kind, items, t, Phase.RETURN)
+
+    def _capture(self, context: Context, s: SupervisorState, t: float) -> SupervisorState:
+        cfg = self.config
+        if self._vec(context, "executor_done")[0] < 0.5:
+            return s
+        positions = self._poses(context)
+        on_table = self._on_table(positions)
+        if not any(n in s.initial_on_table for n in on_table):
+            return dataclasses.replace(s, phase=Phase.DONE, ended="table cleared")
+        if s.attempt >= cfg.max_attempts:
+            return dataclasses.replace(s, phase=Phase.DONE, ended="attempt limit reached")
+        k = s.attempt
+        rec = AttemptRecord(k, Outcome.SUCCESS, sim_time=t)
+        ms: dict[str, float] = {}
+        t0 = time.perf_counter()
+        frame = RgbdFrame(
+            rgb=rgb_array(self.GetInputPort("color_image").Eval(context)),
+            depth=depth_array(self.GetInputPort("depth_image").Eval(context)),
+            K=self.K,
+            X_WC=self.GetInputPort("X_WC").Eval(context).GetAsMatrix4(),
+            camera=self.camera,
+            labels=label_array(self.GetInputPort("label_image").Eval(context)),
+        )
+        cap = filtered(frame, self.robot_labels, self.object_labels)
+        ms["capture"] = 1e3 * (time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        rng = np.random.default_rng([cfg.seed, k])
+        grasps_W = grasps_in_world(self.source.grasps(cap.frame, k, rng), cap.frame)
+        ms["detect"] = 1e3 * (time.perf_counter() - t0)
+        s = dataclasses.replace(
+            s,
+            attempt=k + 1,
+            start_z=tuple(float(p[2]) for p in positions),
+            on_table_at_capture=tuple(on_table),
+        )
+        if len(grasps_W) == 0:
+            s = dataclasses.replace(s, current=dataclasses.replace(rec, stage_ms=ms))
+            s = self._finish(s, Outcome.NO_GRASP, f"{self.source.name} found no grasp", t)
+            return dataclasses.replace(s, phase=Phase.DONE, ended="no grasp found")
+        t0 = time.perf_counter()
+        scene = perceive(cap.frame)
+        objects = self.selector.select(grasps_W, scene, self.planner.gripper)
+        ms["select"] = 1e3 * (time.perf_counter() - t0)
+        if not objects:
+            s = dataclasses.replace(s, current=dataclasses.replace(rec, stage_ms=ms))
+            s = self._finish(
+                s, Outcome.NO_GRASP, f"the selector kept none of {len(grasps_W)} grasps", t
+            )
+            return dataclasses.replace(s, phase=Phase.DONE, ended="no grasp found")
+        q = self._commanded_q(context)
+        param0 = getattr(self.planner, "parameterize_ms", 0.0)
+        planned = self.planner.pick(q, objects, scene, cfg.seed + 7919 * k)
+        ms["parameterize"] = getattr(self.planner, "parameterize_ms", 0.0) - param0
+        ms["plan"] = planned.plan_ms - ms["parameterize"]
+        if planned.plan is None:
+            s = dataclasses.replace(s, current=dataclasses.replace(rec, stage_ms=ms))
+            return self._finish(s, planned.failure or Outcome.NO_PATH, planned.message, t)
+        target = planned.target
+        g = grasps_W[int(target.indices[planned.plan.grasp_index])]
+        rec = dataclasses.replace(rec, stage_ms=ms, grasp_W=g.to_graspnet_array()[0].tolist())
+        s = dataclasses.replace(s, current=rec)
+        return self._send(s, CommandKind.APPEND, list(planned.plan.items), t, Phase.PICKING)
+
+    def _lifted(self, context: Context, s: SupervisorState) -> str | None:
+        pos = self._poses(context)
+        rise = [p[2] - z0 for p, z0 in zip(pos, s.start_z, strict=True)]
+        best = int(np.argmax(rise)) if rise else -1
+        if best >= 0 and rise[best] > 0.5 * self.config.lift_height:
+            return self.object_names[best]
+        return None
+
+    def _after_lift(self, context: Context, s: SupervisorState, t: float) -> SupervisorState:
+        cfg = self.config
+        width = self._vec(context, "gripper_width")[0]
+        force = self._vec(context, "gripper_force")[0]
+        held = width > cfg.hold_min_width and force >= cfg.hold_min_force
+        lifted = self._lifted(context, s)
+        cur = dataclasses.replace(s.current, lifted=lifted)
+        ms = dict(cur.stage_ms)
+        ms["execute"] = ms.get("execute", 0.0) + 1e3 * (time.perf_counter() - s.motion_wall)
+        s = dataclasses.replace(s, current=dataclasses.replace(cur, stage_ms=ms))
+        if not held:
+            outcome = Outcome.SLIPPED_LIFT if lifted else Outcome.MISSED
+            why = f"after the lift the gripper reads {1e3 * width:.1f} mm, {force:.1f} N"
+            s = dataclasses.replace(
+                s, current=dataclasses.replace(s.current, outcome=outcome, message=why)
+            )
+            return self._go_home(context, s, t, cancel=False)
+        q = self._commanded_q(context)
+        items, why = self.planner.transport(q, cfg.seed + 7919 * s.attempt + 1)
+        if not items:
+            s = dataclasses.replace(
+                s, current=dataclasses.replace(s.current, outcome=Outcome.NO_PATH, message=why)
+            )
+            return self._go_home(context, s, t, cancel=False)
+        return self._send(s, CommandKind.APPEND, items, t, Phase.TRANSPORT)
+
+    def _after_transport(self, context: Context, s: SupervisorState, t: float) -> SupervisorState:
+        pos = dict(zip(self.object_names, self._poses(context), strict=True))
+        target = s.current.lifted if s.current is not None else None
+        in_bin = {n for n, p in pos.items() if self._in_bin(p)}
+        on_table = set(self._on_table(list(pos.values())))
+        knocked = [
+            n
+            for n in s.on_table_at_capture
+            if n != target and n not in on_table and n not in in_bin
+        ]
+        if target is None:  # held something (width, force) that did not rise with the lift
+            outcome, why = Outcome.MISSED, "nothing rose with the lift"
+        elif target in in_bin:
+            outcome, why = Outcome.SUCCESS, ""
+        elif target in on_table:
+            outcome, why = Outcome.SLIPPED_TRANSPORT, f"{target} fell back onto the table"
+        else:
+            outcome, why = (
+                Outcome.DROPPED_OUTSIDE,
+                f"{target} is neither in the bin nor on the table",
+            )
+        s = self._finish(s, outcome, why, t, knocked_off=knocked)
+        return dataclasses.replace(s, phase=Phase.CAPTURE)
