@@ -113,6 +113,7 @@ def make_pick_diagram(
     c(st.GetOutputPort("arm.measured_state"), sup.GetInputPort("arm_measured_state"))
     c(ex.GetOutputPort("arm_desired_state"), sup.GetInputPort("arm_desired_state"))
     c(ex.GetOutputPort("done"), sup.GetInputPort("executor_done"))
+    c(ex.GetOutputPort("progress"), sup.GetInputPort("executor_progress"))
     c(st.GetOutputPort("gripper.measured_width"), sup.GetInputPort("gripper_width"))
     c(st.GetOutputPort("gripper.measured_force"), sup.GetInputPort("gripper_force"))
     name = spec.name

@@ -14,6 +14,7 @@ import dataclasses
 import time
 
 import numpy as np
+from pydrake.math import RigidTransform
 
 from planning import (
     GraspedObject,
@@ -28,6 +29,7 @@ from planning import (
     rrt_transit,
     timed_and_checked,
 )
+from planning.collision import convex_from_points
 from planning.goals import goal_set
 from planning.timing import parameterize
 from station.errors import StationError
@@ -74,6 +76,10 @@ class PlannedPick:
     failure: Outcome | None
     message: str
     plan_ms: float
+
+
+#: How far the TCP moves straight up to leave a collision before going home [m].
+RETREAT_HEIGHT = 0.08
 
 
 class PipelinePlanner:
@@ -200,11 +206,22 @@ class PipelinePlanner:
             return None, f"timing: {how}"
         return timing, ""
 
-    def transport(self, q_from: np.ndarray, seed: int) -> tuple[list, str]:
+    def transport(
+        self, q_from: np.ndarray, seed: int, carried_G: np.ndarray | None = None
+    ) -> tuple[list, str]:
         """Items that carry what the gripper holds to the bin, open there, and go home; or
         ([], why). The obstacles are those of the last :meth:`pick` (the picked object left
-        out)."""
-        to_bin, why = self._timed_transit(q_from, self.q_drop, seed)
+        out); ``carried_G`` (N, 3), the held object's perceived points in the TCP frame, is
+        checked with the arm on the way to the bin."""
+        if carried_G is not None and len(carried_G) >= 4:
+            width = float(np.ptp(carried_G[:, 1]))
+            shape = convex_from_points(carried_G, "carried")
+            with self.checker.carrying(
+                shape, RigidTransform(), min(width, self.gripper.max_opening), q_grasp=q_from
+            ):
+                to_bin, why = self._timed_transit(q_from, self.q_drop, seed)
+        else:
+            to_bin, why = self._timed_transit(q_from, self.q_drop, seed)
         if to_bin is None:
             return [], f"to the bin: {why}"
         home, why = self._timed_transit(self.q_drop, self.q_home, seed + 1)
@@ -213,13 +230,43 @@ class PipelinePlanner:
         opening = self.gripper.max_opening
         return [to_bin, GripperCommand(opening, self.config.settle_after_drop), home], ""
 
-    def home(self, q_from: np.ndarray, seed: int) -> tuple[list, str]:
-        """Items that open the gripper and go home; or ([], why)."""
+    def _retreat(self, q_from: np.ndarray) -> tuple[object, np.ndarray] | None:
+        """A slow straight move of the TCP ``RETREAT_HEIGHT`` up (unchecked: away from what
+        it touches), as (timing, end q), or None without an IK solution near ``q_from``."""
+        X = self.arm.fk(q_from)
+        X[2, 3] += RETREAT_HEIGHT
+        sols = self.arm.ik(X)
+        n = int(sols.n_solutions[0])
+        if n == 0:
+            return None
+        Q = sols.q[0, :n]
+        q_up = Q[int(np.argmin(np.abs(Q - q_from).max(axis=1)))]
+        if np.abs(q_up - q_from).max() > 0.5:  # another branch: not a small move
+            return None
+        path = np.linspace(q_from, q_up, 6)
+        timing = self.parameterizer(
+            path, 0.5, 1.0, joint_limits=(self.checker.lower, self.checker.upper),
+            interpolation="polyline",
+        )  # fmt: skip
+        return timing, q_up
+
+    def home(self, q_from: np.ndarray, seed: int, *, recover: bool = False) -> tuple[list, str]:
+        """Items that open the gripper and go home; or ([], why). ``recover`` (after a
+        collision, or whenever the start is in collision): forget the perceived obstacles
+        (the scene has changed), retreat straight up first when still in collision."""
         opening = self.gripper.max_opening
+        items: list = [GripperCommand(opening, 0.3)]
         if np.allclose(q_from, self.q_home, atol=1e-3):
-            return [GripperCommand(opening, 0.3)], ""
+            return items, ""
         with self.checker.fingers_at(opening):
+            if recover or not self.checker.config_free(q_from):
+                self.checker.clear_perceived()
+                if not self.checker.config_free(q_from):
+                    up = self._retreat(q_from)
+                    if up is not None:
+                        items.append(up[0])
+                        q_from = up[1]
             home, why = self._timed_transit(q_from, self.q_home, seed)
         if home is None:
             return [], why
-        return [GripperCommand(opening, 0.3), home], ""
+        return items + [home], ""

@@ -34,7 +34,8 @@ STAGES = ("capture", "detect", "select", "plan", "parameterize", "execute")
 class AttemptRecord:
     """One attempt: its number, outcome, a message for a person, the grasp tried (graspnetAPI
     row in W, or None), the object it lifted (station object name, or None), the objects
-    knocked off the table during it, wall-time per stage [ms] and simulated time [s]."""
+    knocked off the table during it, wall-time per stage [ms], simulated time [s] and the
+    largest joint tracking error of its pick motion [rad]."""
 
     attempt: int
     outcome: Outcome
@@ -44,6 +45,7 @@ class AttemptRecord:
     knocked_off: list[str] = dataclasses.field(default_factory=list)
     stage_ms: dict[str, float] = dataclasses.field(default_factory=dict)
     sim_time: float = 0.0
+    max_tracking_error: float = 0.0
 
     @property
     def success(self) -> bool:

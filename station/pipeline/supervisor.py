@@ -67,6 +67,7 @@ class Phase(enum.Enum):
     TRANSPORT = 3
     RETURN = 4
     DONE = 5
+    STOPPING = 6
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,6 +84,9 @@ class SupervisorState:
     start_z: tuple[float, ...] = ()
     on_table_at_capture: tuple[str, ...] = ()
     motion_wall: float = 0.0
+    item_names: tuple[str, ...] = ()
+    item_offset: int = 0
+    carried_G: np.ndarray | None = None
     records: tuple[AttemptRecord, ...] = ()
     ended: str = ""
     initial_on_table: tuple[str, ...] = ()
@@ -123,6 +127,7 @@ class PickSupervisor(LeafSystem):
         self.DeclareVectorInputPort("arm_measured_state", 12)
         self.DeclareVectorInputPort("arm_desired_state", 12)
         self.DeclareVectorInputPort("executor_done", 1)
+        self.DeclareVectorInputPort("executor_progress", 2)
         self.DeclareVectorInputPort("gripper_width", 1)
         self.DeclareVectorInputPort("gripper_force", 1)
         self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U()))
@@ -209,8 +214,17 @@ class PickSupervisor(LeafSystem):
         return self._on_table(self._poses(context))
 
     # ----------------------------------------------------------------- commands
-    def _send(self, s: SupervisorState, kind: CommandKind, items: list, t: float, phase: Phase):
+    def _send(
+        self,
+        s: SupervisorState,
+        kind: CommandKind,
+        items: list,
+        t: float,
+        phase: Phase,
+        names: tuple[str, ...] = (),
+    ):
         seq = s.seq + 1
+        offset = int(self._progress[0]) if kind is CommandKind.APPEND else 0
         duration = sum(getattr(i, "duration", 0.0) for i in items) + sum(
             i.dwell for i in items if isinstance(i, GripperCommand)
         )
@@ -222,6 +236,8 @@ class PickSupervisor(LeafSystem):
             deadline=t + duration + self.config.control_period * 4 + self.config.motion_timeout,
             max_error=0.0,
             motion_wall=time.perf_counter(),
+            item_names=names,
+            item_offset=offset,
         )
 
     def _finish(self, s: SupervisorState, outcome: Outcome, message: str, t: float, **kw):
@@ -239,6 +255,7 @@ class PickSupervisor(LeafSystem):
         if s.phase in (Phase.IDLE, Phase.DONE):
             return EventStatus.DidNothing()
         t = context.get_time()
+        self._progress = self._vec(context, "executor_progress")
         if s.phase is Phase.CAPTURE:
             new = self._capture(context, s, t)
         else:
@@ -253,15 +270,26 @@ class PickSupervisor(LeafSystem):
         des = self._vec(context, "arm_desired_state")[:6]
         err = max(s.max_error, float(np.abs(meas - des).max()))
         done = self._vec(context, "executor_done")[0] > 0.5
-        if s.phase is not Phase.RETURN or s.current is not None:
+        if s.phase not in (Phase.RETURN, Phase.STOPPING) or s.current is not None:
             if err > self.config.max_tracking_error or t > s.deadline:
                 why = (
                     f"tracking error {err:.3f} rad"
                     if err > self.config.max_tracking_error
                     else "the motion did not finish in time"
                 )
-                s = self._finish(s, Outcome.COLLISION, f"{s.phase.name.lower()}: {why}", t)
-                return self._go_home(context, s, t, cancel=True)
+                k = int(self._progress[0]) - s.item_offset
+                where = s.item_names[k] if 0 <= k < len(s.item_names) else f"item {k}"
+                msg = f"{s.phase.name.lower()} ({where}): {why}"
+                cur = s.current or AttemptRecord(s.attempt, Outcome.COLLISION)
+                cur = dataclasses.replace(cur, max_tracking_error=err)
+                s = self._finish(dataclasses.replace(s, current=cur), Outcome.COLLISION, msg, t)
+                # stop where the arm is (the executor blends to rest), then go home
+                return self._send(s, CommandKind.CANCEL, [], t, Phase.STOPPING)
+        if s.phase is Phase.STOPPING:
+            v = np.abs(self._vec(context, "arm_desired_state")[6:]).max()
+            if not done or v > 1e-9:  # the cancel's blend still runs
+                return s
+            return self._go_home(context, s, t, recover=True)
         if not done:
             return dataclasses.replace(s, max_error=err) if err != s.max_error else s
         if s.phase is Phase.PICKING:
@@ -277,13 +305,12 @@ class PickSupervisor(LeafSystem):
         """Where the executor holds the arm (plans start there, not at the measured q)."""
         return self._vec(context, "arm_desired_state")[:6]
 
-    def _go_home(self, context: Context, s: SupervisorState, t: float, cancel: bool):
+    def _go_home(self, context: Context, s: SupervisorState, t: float, recover: bool = False):
         q = self._commanded_q(context)
-        items, why = self.planner.home(q, self.config.seed + 7919 * s.attempt)
+        items, why = self.planner.home(q, self.config.seed + 7919 * s.attempt, recover=recover)
         if not items:
             return dataclasses.replace(s, phase=Phase.DONE, ended=f"cannot return home: {why}")
-        kind = CommandKind.REPLACE if cancel else CommandKind.APPEND
-        return self._send(s, kind, items, t, Phase.RETURN)
+        return self._send(s, CommandKind.APPEND, items, t, Phase.RETURN, ("open", "home"))
 
     def _capture(self, context: Context, s: SupervisorState, t: float) -> SupervisorState:
         cfg = self.config
@@ -344,8 +371,12 @@ class PickSupervisor(LeafSystem):
         target = planned.target
         g = grasps_W[int(target.indices[planned.plan.grasp_index])]
         rec = dataclasses.replace(rec, stage_ms=ms, grasp_W=g.to_graspnet_array()[0].tolist())
-        s = dataclasses.replace(s, current=rec)
-        return self._send(s, CommandKind.APPEND, list(planned.plan.items), t, Phase.PICKING)
+        carried = None
+        if planned.grasped is not None:
+            carried = planned.grasped.in_grasp_frame(target.X_WT[planned.plan.grasp_index])
+        s = dataclasses.replace(s, current=rec, carried_G=carried)
+        names = ("open", "transit", "approach", "close", "lift")
+        return self._send(s, CommandKind.APPEND, list(planned.plan.items), t, Phase.PICKING, names)
 
     def _lifted(self, context: Context, s: SupervisorState) -> str | None:
         pos = self._poses(context)
@@ -361,7 +392,7 @@ class PickSupervisor(LeafSystem):
         force = self._vec(context, "gripper_force")[0]
         held = width > cfg.hold_min_width and force >= cfg.hold_min_force
         lifted = self._lifted(context, s)
-        cur = dataclasses.replace(s.current, lifted=lifted)
+        cur = dataclasses.replace(s.current, lifted=lifted, max_tracking_error=s.max_error)
         ms = dict(cur.stage_ms)
         ms["execute"] = ms.get("execute", 0.0) + 1e3 * (time.perf_counter() - s.motion_wall)
         s = dataclasses.replace(s, current=dataclasses.replace(cur, stage_ms=ms))
@@ -371,15 +402,16 @@ class PickSupervisor(LeafSystem):
             s = dataclasses.replace(
                 s, current=dataclasses.replace(s.current, outcome=outcome, message=why)
             )
-            return self._go_home(context, s, t, cancel=False)
+            return self._go_home(context, s, t)
         q = self._commanded_q(context)
-        items, why = self.planner.transport(q, cfg.seed + 7919 * s.attempt + 1)
+        items, why = self.planner.transport(q, cfg.seed + 7919 * s.attempt + 1, s.carried_G)
         if not items:
             s = dataclasses.replace(
                 s, current=dataclasses.replace(s.current, outcome=Outcome.NO_PATH, message=why)
             )
-            return self._go_home(context, s, t, cancel=False)
-        return self._send(s, CommandKind.APPEND, items, t, Phase.TRANSPORT)
+            return self._go_home(context, s, t)
+        names = ("to the bin", "open over the bin", "home")
+        return self._send(s, CommandKind.APPEND, items, t, Phase.TRANSPORT, names)
 
     def _after_transport(self, context: Context, s: SupervisorState, t: float) -> SupervisorState:
         pos = dict(zip(self.object_names, self._poses(context), strict=True))
