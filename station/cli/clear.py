@@ -1,0 +1,133 @@
+"""``pickstation clear``: clutter clearance with the pick pipeline.
+
+```
+pickstation clear [--scenario-...] [--detector NAME | --grasps PATH [--grasps-frame F]]
+                  [--detector-config-text YAML] [--scenes N] [--seed S] [--max-attempts K]
+                  [--json PATH] [--out DIR] [--no-replay] [--quiet]
+```
+Runs ``--scenes`` episodes on the scenario with seeds ``--seed``, ``--seed + 1``, ...; prints
+a summary table; ``--json`` gets per scene and per attempt the outcome, reason, chosen grasp
+and timings, and the totals; ``--out`` gets ``clear.json`` and the first scene's
+``replay.html`` (a Meshcat animation of the episode).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import sys
+from pathlib import Path
+
+from station.cli.args import add_scenario_args, load_scenario_args
+
+
+def summary_table(episodes, totals: dict) -> str:
+    """The run as a small text table: one row per scene, then the totals."""
+    rows = [f"{'seed':>6} {'objects':>7} {'in bin':>6} {'attempts':>8} {'cleared':>7}  ended"]
+    for e in episodes:
+        rows.append(
+            f"{e.seed:>6} {e.objects:>7} {len(e.in_bin):>6} {len(e.attempts):>8} "
+            f"{'yes' if e.cleared else 'no':>7}  {e.ended}"
+        )
+    rate = totals["attempt_success_rate"]
+    rows.append(
+        f"attempt success {rate if rate is None else f'{rate:.2f}'}, completion "
+        f"{totals['completion_rate']:.2f} over {totals['scenes']} scenes, "
+        f"{totals['attempts']} attempts; failures: "
+        + (", ".join(f"{k} {v}" for k, v in totals["failures"].items()) or "none")
+    )
+    return "\n".join(rows)
+
+
+def _cmd_clear(args: argparse.Namespace) -> int:
+    from station.errors import StationError
+    from station.output_paths import check_output_dir, check_output_file
+    from station.pipeline import FileSource, PipelineConfig, run_episode, summarize
+
+    if args.json is not None:
+        check_output_file(args.json, "--json")
+    if args.out is not None:
+        check_output_dir(
+            args.out,
+            "--out",
+            replaceable=lambda p: (Path(p) / "clear.json").is_file(),
+            what="a previous clear output (with clear.json)",
+        )
+    if args.scenes < 1:
+        raise StationError(f"--scenes must be >= 1, got {args.scenes}")
+    if args.seed is not None and args.seed < 0:
+        raise StationError(f"--seed must be >= 0, got {args.seed}")
+    if args.grasps is not None and args.detector is not None:
+        raise StationError("give either --detector NAME or --grasps PATH, not both")
+    source = FileSource(args.grasps, args.grasps_frame) if args.grasps is not None else None
+    if args.detector is not None:
+        from perception.detectors import detector_entry
+
+        detector_entry(args.detector)  # an unknown name: one line with the valid ones
+    config = PipelineConfig(
+        detector=args.detector or "antipodal",
+        detector_config=args.detector_config_text or "",
+        max_attempts=args.max_attempts,
+    )
+    base = load_scenario_args(args)
+    first = base.random_seed if args.seed is None else args.seed
+    episodes = []
+    for k in range(args.scenes):
+        scenario = copy.deepcopy(base)
+        scenario.random_seed = first + k
+        replay = None
+        if args.out is not None and k == 0 and not args.no_replay:
+            args.out.mkdir(parents=True, exist_ok=True)
+            replay = args.out / "replay.html"
+        if not args.quiet:
+            print(f"[{k + 1}/{args.scenes}] seed {scenario.random_seed} ...", file=sys.stderr)
+        e = run_episode(scenario, config, source=source, replay=replay)
+        episodes.append(e)
+        if not args.quiet:
+            print(
+                f"    {len(e.in_bin)} of {e.objects} in the bin after {len(e.attempts)} "
+                f"attempts ({e.ended}; {e.wall_s:.0f} s)",
+                file=sys.stderr,
+            )
+    totals = summarize(episodes)
+    report = {"totals": totals, "scenes": [e.to_json() for e in episodes]}
+    text = json.dumps(report, indent=2)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(text + "\n")
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "clear.json").write_text(text + "\n")
+    print(summary_table(episodes, totals))
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``pickstation clear`` to the sub-command parsers."""
+    p = sub.add_parser(
+        "clear",
+        help="clear a cluttered table into the bin with the pick pipeline",
+        description="Clutter clearance: capture, detect, select, plan, pick, drop in the bin.",
+    )
+    add_scenario_args(p)
+    p.add_argument("--detector", default=None, help="registered detector (default: antipodal)")
+    p.add_argument("--detector-config-text", default=None, help="YAML over its defaults")
+    p.add_argument(
+        "--grasps",
+        type=Path,
+        default=None,
+        help="graspnetAPI .npy for every attempt, or a folder of attempt_000.npy, ...",
+    )
+    p.add_argument(
+        "--grasps-frame", default="camera", choices=["camera", "world"], help="their frame"
+    )
+    p.add_argument("--scenes", type=int, default=1, help="episodes (seeds seed, seed + 1, ...)")
+    p.add_argument("--seed", type=int, default=None, help="first seed (default: the scenario's)")
+    p.add_argument("--max-attempts", type=int, default=15, help="attempts per scene")
+    p.add_argument("--json", type=Path, default=None, help="write the report here")
+    p.add_argument("--out", type=Path, default=None, help="clear.json and replay.html here")
+    p.add_argument("--no-replay", action="store_true", help="no replay.html")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=_cmd_clear)
+    return p

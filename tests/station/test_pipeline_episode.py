@@ -1,0 +1,81 @@
+"""Episodes of the pick pipeline: failures are recorded with their reasons, never raised; a
+grasp file drives it; a two-object table is cleared with the antipodal detector; the same
+seed gives the same episode."""
+
+import json
+
+import numpy as np
+import pytest
+
+from perception.grasps.grasp_set import GraspSet
+from station.cli.main import main
+from station.pipeline import CallableSource, FileSource, Outcome, PipelineConfig, run_episode
+from station.scenario import load_scenario
+
+TWO = "{objects: [{category: cuboid}, {category: soda_can}], clutter: {settle_time: 2.0}}"
+
+
+def _far_away(frame, attempt):
+    """One grasp 3 m from the robot, in W: no IK solution reaches it."""
+    R = np.array([[0, 0, 1.0], [0, 1.0, 0], [-1.0, 0, 0]])  # approach straight down
+    return GraspSet(
+        R[None], np.array([[3.0, 0.0, 0.1]]), np.array([0.04]), np.array([0.02]),
+        np.array([0.02]), np.array([1.0]), np.array([-1]), "world",
+    )  # fmt: skip
+
+
+def test_no_grasps_from_a_file_folder_end_the_episode_with_that_reason(tmp_path):
+    (tmp_path / "grasps").mkdir()
+    e = run_episode(load_scenario(scenario_text=TWO), source=FileSource(tmp_path / "grasps"))
+    assert e.ended == "no grasp found" and not e.cleared and e.objects == 2
+    assert [a.outcome for a in e.attempts] == [Outcome.NO_GRASP]
+    assert "found no grasp" in e.attempts[0].message
+    assert e.attempts[0].stage_ms["capture"] > 0
+
+
+def test_unreachable_grasps_are_recorded_and_the_episode_goes_on():
+    e = run_episode(
+        load_scenario(scenario_text=TWO),
+        PipelineConfig(max_attempts=2),
+        source=CallableSource(_far_away, frame="world"),
+    )
+    assert e.ended == "attempt limit reached"
+    assert [a.outcome for a in e.attempts] == [Outcome.NO_IK, Outcome.NO_IK]
+    assert len(e.on_table) == 2 and e.in_bin == []
+
+
+def test_the_clear_cli_writes_its_report(tmp_path):
+    (tmp_path / "g").mkdir()
+    out = tmp_path / "r.json"
+    code = main(
+        [
+            "clear",
+            "--scenario-text",
+            TWO,
+            "--grasps",
+            str(tmp_path / "g"),
+            "--json",
+            str(out),
+            "--quiet",
+        ]  # fmt: skip
+    )
+    assert code == 0
+    r = json.loads(out.read_text())
+    assert r["totals"]["scenes"] == 1 and r["totals"]["attempts"] == 1
+    assert r["totals"]["failures"] == {"no grasp": 1}
+    assert r["scenes"][0]["attempts"][0]["outcome"] == "no grasp"
+
+
+@pytest.mark.slow
+def test_a_two_object_table_is_cleared_with_antipodal_the_same_way_twice():
+    runs = [run_episode(load_scenario(scenario_text=TWO)) for _ in range(2)]
+    e = runs[0]
+    assert e.cleared, [(a.outcome, a.message) for a in e.attempts]
+    assert sorted(e.in_bin) == ["cuboid_0", "soda_can_0"]
+    assert e.successes == 2 and all(a.max_tracking_error < 0.05 for a in e.attempts)
+    a, b = (r.to_json() for r in runs)
+    for x in (a, b):
+        x.pop("wall_s")
+        for att in x["attempts"]:
+            att.pop("stage_ms")
+    assert a == b  # bit for bit: outcomes, grasps, simulated times

@@ -1,0 +1,150 @@
+"""The pick pipeline's parts alone: config checks, the bin's drop point, grasp sources, the
+selector's grouping and order, the robot self-filter, the records' totals."""
+
+import numpy as np
+import pytest
+
+from perception.frames import RgbdFrame
+from perception.grasps.grasp_set import GraspSet
+from perception.grasps.gripper import robotiq_2f85
+from station.errors import StationError
+from station.pipeline import (
+    AttemptRecord,
+    CallableSource,
+    EpisodeResult,
+    FileSource,
+    Outcome,
+    PerceivedScene,
+    PipelineConfig,
+    PipelineConfigError,
+    ScoreSelector,
+    bin_drop_position,
+    grasps_in_world,
+    summarize,
+)
+from station.pipeline.capture import filtered
+from station.scenario import load_scenario
+
+
+def _grasps(t, approach=(0.0, 0.0, -1.0), scores=None, frame="world"):
+    """Grasps at points t (N, 3), approaching along ``approach``, closing along W's y."""
+    t = np.asarray(t, float).reshape(-1, 3)
+    x = np.asarray(approach, float) / np.linalg.norm(approach)
+    y = np.array([0.0, 1.0, 0.0])
+    y = y - (y @ x) * x
+    y /= np.linalg.norm(y)
+    R = np.c_[x, y, np.cross(x, y)]
+    n = len(t)
+    return GraspSet(
+        np.repeat(R[None], n, axis=0), t, np.full(n, 0.04), np.full(n, 0.02),
+        np.full(n, 0.02), np.linspace(1.0, 0.5, n) if scores is None else np.asarray(scores),
+        np.full(n, -1), frame,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "fragment"),
+    [
+        ("max_attempts", 0, "max_attempts must be an integer >= 1"),
+        ("lift_height", -0.1, "lift_height must be a finite number > 0"),
+        ("drop_position", [0.0, 1.0], "drop_position must be [x, y, z]"),
+        ("hold_min_force", float("nan"), "hold_min_force must be a finite number >= 0"),
+        ("seed", -1, "seed must be an integer >= 0"),
+    ],
+)
+def test_bad_pipeline_config_is_refused(field, value, fragment):
+    with pytest.raises(PipelineConfigError, match=fragment.replace("[", r"\[")):
+        PipelineConfig(**{field: value})
+
+
+def test_the_drop_point_is_over_the_scenarios_bin():
+    np.testing.assert_allclose(bin_drop_position(load_scenario(), 0.3), [0.05, -0.52, 0.3])
+    bare = load_scenario(scenario_text="{directives: []}")
+    with pytest.raises(StationError, match="no welded 'bin'"):
+        bin_drop_position(bare, 0.3)
+
+
+def test_file_sources_give_one_file_per_attempt_or_one_for_all(tmp_path):
+    frame = RgbdFrame(
+        rgb=np.zeros((4, 4, 3), np.uint8), depth=np.ones((4, 4), np.float32),
+        K=np.eye(3), X_WC=np.eye(4),
+    )  # fmt: skip
+    g = _grasps([[0.5, 0, 0.1], [0.6, 0, 0.1]], frame="camera")
+    (tmp_path / "per").mkdir()
+    g.save_npy(tmp_path / "per" / "attempt_001.npy")
+    src = FileSource(tmp_path / "per")
+    rng = np.random.default_rng(0)
+    assert len(src.grasps(frame, 0, rng)) == 0  # no file for attempt 0: no grasps
+    assert src.grasps(frame, 1, rng).allclose(g)
+    g.save_npy(tmp_path / "all.npy")
+    assert len(FileSource(tmp_path / "all.npy").grasps(frame, 7, rng)) == 2
+    with pytest.raises(StationError, match="does not exist"):
+        FileSource(tmp_path / "none")
+    with pytest.raises(StationError, match="frame must be camera or world"):
+        FileSource(tmp_path / "all.npy", frame="base")
+    arr = CallableSource(lambda f, k: g.to_graspnet_array()).grasps(frame, 0, rng)
+    assert arr.allclose(g)
+
+
+def test_camera_grasps_go_to_the_world_through_x_wc():
+    X = np.eye(4)
+    X[:3, 3] = [1.0, 2.0, 3.0]
+    frame = RgbdFrame(
+        rgb=np.zeros((4, 4, 3), np.uint8), depth=np.ones((4, 4), np.float32), K=np.eye(3), X_WC=X
+    )
+    g = grasps_in_world(_grasps([[0.1, 0.0, 0.5]], frame="camera"), frame)
+    assert g.frame == "world"
+    np.testing.assert_allclose(g.translations, [[1.1, 2.0, 3.5]])
+    with pytest.raises(StationError, match="valid: camera, world"):
+        grasps_in_world(_grasps([[0, 0, 0]], frame="object"), frame)
+
+
+def test_the_selector_groups_by_object_best_first_and_drops_grasps_from_below():
+    a = np.array([0.5, 0.0, 0.05])
+    b = np.array([0.5, 0.2, 0.05])
+    pts = np.r_[a + 0.01 * np.random.default_rng(0).normal(size=(50, 3)),
+                b + 0.01 * np.random.default_rng(1).normal(size=(50, 3))]  # fmt: skip
+    scene = PerceivedScene(pts, np.r_[np.zeros(50, int), np.ones(50, int)], None)
+    # scores: b's best (0.9) beats a's (0.8); one grasp on b comes from below
+    t = np.array([a, b, a, b]) - [0, 0, 0.02]  # closing centres t + depth x at the objects
+    g = GraspSet.concatenate([
+        _grasps(t[:3], scores=[0.8, 0.9, 0.7]), _grasps(t[3:], approach=(0, 0, 1), scores=[0.95])
+    ])  # fmt: skip
+    groups = ScoreSelector(max_objects=3, per_object=10).select(g, scene, robotiq_2f85())
+    assert [gr.key for gr in groups] == [1, 0]
+    assert groups[0].indices.tolist() == [1] and groups[1].indices.tolist() == [0, 2]
+    X = groups[1].X_WT
+    np.testing.assert_allclose(X[:, :3, 0], [[0, 0, -1.0]] * 2, atol=1e-12)  # TCP poses
+    assert ScoreSelector(max_objects=1).select(g, scene, robotiq_2f85())[0].key == 1
+    assert ScoreSelector().select(g[:0], scene, robotiq_2f85()) == []
+
+
+def test_the_robot_filter_blanks_the_robots_pixels_and_maps_objects():
+    labels = np.array([[1, 1, 5], [7, 5, 0]], np.int16)
+    frame = RgbdFrame(
+        rgb=np.zeros((2, 3, 3), np.uint8), depth=np.full((2, 3), 0.7, np.float32),
+        K=np.eye(3), X_WC=np.eye(4), labels=labels,
+    )  # fmt: skip
+    cap = filtered(frame, {1}, [{5}, {7}])
+    np.testing.assert_array_equal(cap.robot_mask, labels == 1)
+    np.testing.assert_array_equal(cap.frame.depth, np.where(labels == 1, 0.0, frame.depth))
+    np.testing.assert_array_equal(cap.object_ids, [[-1, -1, 0], [1, 0, -1]])
+    assert cap.frame.labels is None
+    with pytest.raises(StationError, match="no label image"):
+        filtered(frame.replace(labels=None), {1}, [])
+
+
+def test_totals_count_attempts_scenes_and_reasons():
+    def ep(outcomes, cleared):
+        recs = [
+            AttemptRecord(k, o, stage_ms={"plan": 10.0 * (k + 1)}) for k, o in enumerate(outcomes)
+        ]
+        return EpisodeResult(0, recs, "x", cleared, 2, [], [], 4.0, 10.0)
+
+    t = summarize([ep([Outcome.SUCCESS, Outcome.MISSED], True), ep([Outcome.NO_PATH], False)])
+    assert t["attempts"] == 3 and t["scenes"] == 2
+    assert t["attempt_success_rate"] == pytest.approx(1 / 3)
+    assert t["completion_rate"] == 0.5
+    assert t["failures"] == {"missed": 1, "no path": 1}
+    assert t["stage_ms"]["plan"] == 10.0 and t["stage_ms"]["detect"] is None
+    assert t["wall_s_per_attempt"] == pytest.approx(8.0 / 3)
