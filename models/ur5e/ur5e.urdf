@@ -4,7 +4,14 @@
      d4 0.1333, d5 0.0997, d6 0.0996; link masses 3.761, 8.058, 2.846, 1.37, 1.3, 0.365 kg;
      limits +-2pi (elbow +-pi), pi rad/s, 150/150/150/28/28/28 Nm. Geometry is primitive
      cylinders sized like the real links; inertias are those of the dominant cylinder.
-     base_link is the DH base frame rotated by pi about z; tool0 coincides with DH frame 6. -->
+     base_link is the DH base frame rotated by pi about z; tool0 coincides with DH frame 6.
+     Each joint's motor reflects its rotor's inertia through a 101:1 strain-wave gear
+     (drake:rotor_inertia x drake:gear_ratio^2 joins the mass matrix): 1.0e-4 kg m^2 rotors
+     on the shoulder and elbow, 2.0e-5 on the wrists, i.e. 1.02 and 0.20 kg m^2 at the
+     joint. These are order-of-magnitude estimates for motors of this size, not published
+     values. Without them the inverse-dynamics controller's stiffness (its kp times the
+     joint's inertia) is about 0.4 N m/rad at wrist 3, and a gripper closing on a slightly
+     misaligned object turned the wrist by 0.12 rad; with them 0.013 rad. -->
 <robot name="ur5e" xmlns:drake="http://drake.mit.edu">
   <material name="ur_cap"><color rgba="0.62 0.70 0.80 1"/></material>
   <material name="ur_tube"><color rgba="0.80 0.81 0.83 1"/></material>
@@ -232,32 +239,32 @@
   <transmission name="shoulder_pan_joint_trans">
     <type>transmission_interface/SimpleTransmission</type>
     <joint name="shoulder_pan_joint"><hardwareInterface>hardware_interface/EffortJointInterface</hardwareInterface></joint>
-    <actuator name="shoulder_pan_joint_motor"><mechanicalReduction>1</mechanicalReduction></actuator>
+    <actuator name="shoulder_pan_joint_motor"><mechanicalReduction>1</mechanicalReduction><drake:rotor_inertia value="1.0e-4"/><drake:gear_ratio value="101"/></actuator>
   </transmission>
   <transmission name="shoulder_lift_joint_trans">
     <type>transmission_interface/SimpleTransmission</type>
     <joint name="shoulder_lift_joint"><hardwareInterface>hardware_interface/EffortJointInterface</hardwareInterface></joint>
-    <actuator name="shoulder_lift_joint_motor"><mechanicalReduction>1</mechanicalReduction></actuator>
+    <actuator name="shoulder_lift_joint_motor"><mechanicalReduction>1</mechanicalReduction><drake:rotor_inertia value="1.0e-4"/><drake:gear_ratio value="101"/></actuator>
   </transmission>
   <transmission name="elbow_joint_trans">
     <type>transmission_interface/SimpleTransmission</type>
     <joint name="elbow_joint"><hardwareInterface>hardware_interface/EffortJointInterface</hardwareInterface></joint>
-    <actuator name="elbow_joint_motor"><mechanicalReduction>1</mechanicalReduction></actuator>
+    <actuator name="elbow_joint_motor"><mechanicalReduction>1</mechanicalReduction><drake:rotor_inertia value="1.0e-4"/><drake:gear_ratio value="101"/></actuator>
   </transmission>
   <transmission name="wrist_1_joint_trans">
     <type>transmission_interface/SimpleTransmission</type>
     <joint name="wrist_1_joint"><hardwareInterface>hardware_interface/EffortJointInterface</hardwareInterface></joint>
-    <actuator name="wrist_1_joint_motor"><mechanicalReduction>1</mechanicalReduction></actuator>
+    <actuator name="wrist_1_joint_motor"><mechanicalReduction>1</mechanicalReduction><drake:rotor_inertia value="2.0e-5"/><drake:gear_ratio value="101"/></actuator>
   </transmission>
   <transmission name="wrist_2_joint_trans">
     <type>transmission_interface/SimpleTransmission</type>
     <joint name="wrist_2_joint"><hardwareInterface>hardware_interface/EffortJointInterface</hardwareInterface></joint>
-    <actuator name="wrist_2_joint_motor"><mechanicalReduction>1</mechanicalReduction></actuator>
+    <actuator name="wrist_2_joint_motor"><mechanicalReduction>1</mechanicalReduction><drake:rotor_inertia value="2.0e-5"/><drake:gear_ratio value="101"/></actuator>
   </transmission>
   <transmission name="wrist_3_joint_trans">
     <type>transmission_interface/SimpleTransmission</type>
     <joint name="wrist_3_joint"><hardwareInterface>hardware_interface/EffortJointInterface</hardwareInterface></joint>
-    <actuator name="wrist_3_joint_motor"><mechanicalReduction>1</mechanicalReduction></actuator>
+    <actuator name="wrist_3_joint_motor"><mechanicalReduction>1</mechanicalReduction><drake:rotor_inertia value="2.0e-5"/><drake:gear_ratio value="101"/></actuator>
   </transmission>
   <!-- base_link and shoulder_link meet through the welded base_link_inertia: never a collision. -->
   <drake:collision_filter_group name="base_and_shoulder">

@@ -13,8 +13,9 @@ Each ``control_period`` it looks at its inputs and, by phase:
   attempt missed.
 * ``TRANSPORT`` / ``RETURN``: when done, record the outcome and capture again.
 * In any motion, a tracking error over ``max_tracking_error`` or a motion running
-  ``motion_timeout`` past its plan means the arm hit something: cancel, go home, record a
-  collision.
+  ``motion_timeout`` past its plan means the arm hit something: cancel (``STOPPING``: the
+  executor blends to rest), then go home (retreating up first if the arm is in collision),
+  and record a collision.
 
 Outcomes are judged from the simulation's body poses (``body_poses``, ground truth for the
 record only; no decision of the pipeline's uses it except ending the episode when the table
@@ -22,7 +23,8 @@ is clear): the lifted object is the one that rose with the lift; it succeeded wh
 the bin after the transport.
 
 Ports: inputs ``arm_measured_state`` (12), ``arm_desired_state`` (12, the executor's),
-``executor_done`` (1), ``gripper_width`` (1) [m], ``gripper_force`` (1) [N],
+``executor_done`` (1), ``executor_progress`` (2, the executor's), ``gripper_width`` (1)
+[m], ``gripper_force`` (1) [N],
 ``color_image``, ``depth_image``, ``label_image``, ``X_WC`` (the camera's, abstract) and
 ``body_poses`` (abstract); outputs ``executor_command`` (abstract ``ExecutorCommand``) and
 ``phase`` (1: the :class:`Phase` index).
