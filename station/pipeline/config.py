@@ -59,7 +59,7 @@ class PipelineConfig:
     lift_height: float = 0.15
     drop_position: Optional[list[float]] = None  # noqa: UP045 - pydrake's YAML reads typing.Optional
     drop_height: float = 0.30
-    hold_min_width: float = 0.002
+    hold_min_width: float = 0.001
     hold_min_force: float = 1.0
     control_period: float = 0.05
     settle_after_drop: float = 0.6

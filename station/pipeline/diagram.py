@@ -14,6 +14,7 @@ from perception.detectors import Detector
 from planning import TimeParameterizer, TrajectoryExecutor, TransitPlanner
 from station.camera_frames import camera_spec
 from station.cameras import intrinsics_matrix
+from station.detection import detection_workspace, scenario_detector
 from station.errors import StationError
 from station.pipeline.capture import object_render_labels, robot_render_labels
 from station.pipeline.config import PipelineConfig
@@ -64,8 +65,6 @@ def make_pick_diagram(
         raise StationError("the pick pipeline needs a camera; add one under 'cameras'")
     if source is None:
         if detector is None:
-            from station.detection import scenario_detector
-
             detector = scenario_detector(
                 scenario, cfg.detector, config_text=cfg.detector_config or None
             )
@@ -102,6 +101,7 @@ def make_pick_diagram(
             object_body_indices=[int(o.body.index()) for o in station.objects],
             robot_labels=robot_render_labels(station),
             object_labels=object_render_labels(station),
+            workspace=detection_workspace(scenario),
         )
     )
     sup.set_name("supervisor")

@@ -43,6 +43,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSystem, State
 from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U
 
+from perception.cloud import CloudConfig
 from perception.frames import RgbdFrame
 from planning import CommandKind, ExecutorCommand, GripperCommand
 from planning.system_lifetime import weak_callback
@@ -113,6 +114,7 @@ class PickSupervisor(LeafSystem):
         object_body_indices: list[int],
         robot_labels: set[int],
         object_labels: list[set[int]],
+        workspace: list[float] | None = None,
     ) -> None:
         super().__init__()
         self.planner = planner
@@ -125,6 +127,9 @@ class PickSupervisor(LeafSystem):
         self.object_bodies = list(object_body_indices)
         self.robot_labels = set(robot_labels)
         self.object_labels = [set(x) for x in object_labels]
+        self.cloud_config = CloudConfig(
+            voxel_size=0.005, cluster=True, normals=False, pixel_stride=2, workspace=workspace
+        )
         self._state = self.DeclareAbstractState(AbstractValue.Make(SupervisorState()))
         self.DeclareVectorInputPort("arm_measured_state", 12)
         self.DeclareVectorInputPort("arm_desired_state", 12)
@@ -353,7 +358,7 @@ class PickSupervisor(LeafSystem):
             s = self._finish(s, Outcome.NO_GRASP, f"{self.source.name} found no grasp", t)
             return dataclasses.replace(s, phase=Phase.DONE, ended="no grasp found")
         t0 = time.perf_counter()
-        scene = perceive(cap.frame)
+        scene = perceive(cap.frame, self.cloud_config)
         objects = self.selector.select(grasps_W, scene, self.planner.gripper)
         ms["select"] = 1e3 * (time.perf_counter() - t0)
         if not objects:
