@@ -334,6 +334,37 @@ class ArmCollisionChecker:
             P = P[~ex]
         return self.set_perceived_boxes(*voxelize(P, voxel, min_points))
 
+    def set_perceived_hulls(
+        self,
+        point_sets: Sequence[np.ndarray],
+        loose_points: np.ndarray | None = None,
+        voxel: float = 0.02,
+        min_points: int = 2,
+    ) -> int:
+        """Replace the perceived obstacles by the convex hull of each point set (N_i, 3) in W
+        (one per perceived object: a few shapes instead of hundreds of voxels; a set that
+        spans no volume becomes voxels) plus ``loose_points`` (M, 3) as voxels of ``voxel``
+        [m]. Returns the number of shapes."""
+        self._checker.RemoveAllAddedCollisionShapes(PERCEIVED)
+        world = self._plant.world_body()
+        loose = [np.asarray(loose_points, float).reshape(-1, 3)] if loose_points is not None else []
+        n = 0
+        for k, P in enumerate(point_sets):
+            P = np.asarray(P, dtype=float).reshape(-1, 3)
+            try:
+                shape = convex_from_points(P, f"perceived_{k}")
+            except CollisionSetupError:
+                loose.append(P)
+                continue
+            self._checker.AddCollisionShapeToBody(PERCEIVED, world, shape, RigidTransform())
+            n += 1
+        if loose:
+            centres, sizes = voxelize(np.concatenate(loose), voxel, min_points)
+            for c, sz in zip(centres, sizes, strict=True):
+                self._checker.AddCollisionShapeToBody(PERCEIVED, world, Box(*sz), RigidTransform(c))
+            n += len(centres)
+        return n
+
     def clear_perceived(self) -> None:
         self._checker.RemoveAllAddedCollisionShapes(PERCEIVED)
 

@@ -149,12 +149,12 @@ class PipelinePlanner:
 
     # ------------------------------------------------------------------ planning
     def set_obstacles(self, scene: PerceivedScene, exclude: np.ndarray | None = None) -> None:
-        """The perceived obstacles: the scene's points (less ``exclude``) as voxels."""
-        self.checker.clear_perceived()
-        if len(scene.points):
-            self.checker.set_perceived_points(
-                scene.points, self.config.obstacle_voxel, exclude=exclude
-            )
+        """The perceived obstacles: the convex hull of each perceived object (cluster) and
+        the points of no cluster as voxels, less the points in ``exclude`` (N,) bool."""
+        keep = np.ones(len(scene.points), bool) if exclude is None else ~np.asarray(exclude)
+        pts, lab = scene.points[keep], scene.clusters[keep]
+        sets = [pts[lab == k] for k in np.unique(lab[lab >= 0])]
+        self.checker.set_perceived_hulls(sets, pts[lab < 0], self.config.obstacle_voxel)
 
     def pick(
         self, q: np.ndarray, objects: list[ObjectCandidates], scene: PerceivedScene, seed: int

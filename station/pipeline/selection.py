@@ -29,6 +29,9 @@ from perception.grasps.gripper import GripperSpec
 #: Points within this of a grasp's closing centre belong to its object when it has no
 #: cluster (a noise point was nearest) [m].
 NEAR_RADIUS = 0.05
+#: An object's points are its cluster's within this of the grasp's closing centre [m]:
+#: touching objects can merge into one cluster, and the fingers hold only what they reach.
+OBJECT_RADIUS = 0.12
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,11 +44,12 @@ class PerceivedScene:
     plane: np.ndarray | None
 
     def object_mask(self, key: int, centre_W: np.ndarray) -> np.ndarray:
-        """(N,) bool: the points of object ``key`` (a cluster), or for key -1 those within
-        ``NEAR_RADIUS`` of ``centre_W``."""
+        """(N,) bool: the points of object ``key`` (a cluster) within ``OBJECT_RADIUS`` of
+        ``centre_W``, or for key -1 those within ``NEAR_RADIUS`` of it."""
+        d = np.linalg.norm(self.points - centre_W, axis=1)
         if key >= 0:
-            return self.clusters == key
-        return np.linalg.norm(self.points - centre_W, axis=1) < NEAR_RADIUS
+            return (self.clusters == key) & (d < OBJECT_RADIUS)
+        return d < NEAR_RADIUS
 
 
 def perceive(frame: RgbdFrame, config: CloudConfig | None = None) -> PerceivedScene:

@@ -148,3 +148,21 @@ def test_totals_count_attempts_scenes_and_reasons():
     assert t["failures"] == {"missed": 1, "no path": 1}
     assert t["stage_ms"]["plan"] == 10.0 and t["stage_ms"]["detect"] is None
     assert t["wall_s_per_attempt"] == pytest.approx(8.0 / 3)
+
+
+def test_perceived_hulls_block_the_arm_where_the_points_are():
+    from station.planning_model import make_planning_model
+
+    sc = load_scenario()
+    model = make_planning_model(sc)
+    checker, arm = model.collision_checker(), model.ur5e_arm()
+    q = np.asarray(sc.arm.initial_q)
+    assert checker.config_free(q)
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+    cube = arm.fk(q)[:3, 3] + 0.03 * corners  # around the TCP, between the fingers
+    assert checker.set_perceived_hulls([cube]) == 1
+    assert not checker.config_free(q)
+    flat = cube[corners[:, 2] < 0]  # coplanar: no hull, voxels instead
+    assert checker.set_perceived_hulls([flat], voxel=0.02, min_points=1) >= 1
+    checker.clear_perceived()
+    assert checker.config_free(q)
