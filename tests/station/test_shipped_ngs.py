@@ -1,0 +1,54 @@
+"""The shipped ngs checkpoints: safetensors with full cards, small, loadable by default, and
+a tiny fixed set (held-out clutter seed 1000's frame) reproduces the card's figures."""
+
+import json
+import tempfile
+from pathlib import Path
+
+import pytest
+
+from perception.detectors.checkpoints import load_checkpoint
+from perception.detectors.ngs.config import SHIPPED_HEATMAP, shipped_checkpoint
+from station.bench.detect import REPRODUCE_KEYS, reproduce
+from station.detection import scenario_detector
+from station.scenario import load_scenario
+
+NGS = shipped_checkpoint()
+GHM = shipped_checkpoint(SHIPPED_HEATMAP)
+
+
+@pytest.mark.parametrize(("path", "kind"), [(NGS, "ngs"), (GHM, "ghm")])
+def test_the_shipped_checkpoints_are_small_safetensors_with_cards(path, kind):
+    assert path.is_file() and path.stat().st_size < 20 * 2**20
+    tensors, card = load_checkpoint(path, kind)
+    assert tensors
+    for key in ("architecture", "training", "data", "git_commit", "metrics", "torch"):
+        assert card.get(key) is not None, f"{path.name}'s card has no {key}"
+    assert card["data"]["seed"] is not None and card["training"]["seed"] is not None
+    assert card["data"]["num_scenes"] > 0
+
+
+def test_the_ngs_card_holds_held_out_figures_against_the_baseline():
+    card = json.loads(NGS.with_suffix(".json").read_text())
+    held = card["held_out"]["detectors"]
+    assert {"ngs", "antipodal"} <= set(held)
+    for kind in ("clutter", "clutter_2f140", "singulated"):
+        for key in ("success_at_10", "fc_ap", "collision_rate", "success_at_10_noise_2cm"):
+            assert key in held["ngs"][kind], (kind, key)
+    assert (
+        card["heatmap"]["metrics"]["peak_precision"] > card["heatmap"]["metrics"]["fps_precision"]
+    )
+
+
+def test_a_tiny_fixed_set_reproduces_the_cards_figures():
+    card = json.loads(NGS.with_suffix(".json").read_text())
+    want = card["reproduce"]
+    base = load_scenario()
+    detector = scenario_detector(base, "ngs")  # the shipped weights, the default config
+    with tempfile.TemporaryDirectory() as tmp:
+        got = reproduce(base, detector, Path(tmp))
+    assert got["scene"] == want["scene"]
+    assert set(REPRODUCE_KEYS) <= set(got)
+    assert got["grasps"] == pytest.approx(want["grasps"], abs=2)
+    assert got["fc_ap"] == pytest.approx(want["fc_ap"], abs=0.02)
+    assert got["collision_rate"] == pytest.approx(want["collision_rate"], abs=0.05)
