@@ -24,13 +24,12 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
 from perception.dataset import SceneDataset
-from perception.detectors.checkpoints import jsonable, load_checkpoint, save_checkpoint
+from perception.detectors.checkpoints import jsonable, save_checkpoint
 from perception.detectors.ngs.heatmap import (
     DEPTH_SCALE,
     GHMNet,
@@ -44,12 +43,7 @@ from perception.detectors.ngs.targets import LABEL_RADIUS
 from perception.errors import InvalidParameterError
 from perception.grasps.gripper import GRIPPER_PRESETS
 from perception.training.ngs_data import visible_label_pixels
-from perception.training.optim_state import (
-    load_optimizer_state,
-    optimizer_tensors,
-    resolve_device,
-)
-from perception.training.plots import line_plot
+from perception.training.optim_state import resolve_device, resume, save_epoch
 
 DETECTOR = "ghm"
 
@@ -265,21 +259,7 @@ def train_ghm(
     torch.manual_seed(config.seed)
     model = GHMNet(config.net).to(device)
     opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-    history: list[dict] = []
-    start_epoch, step = 0, 0
-    last = out / "last.safetensors"
-    if last.is_file():
-        tensors, card = load_checkpoint(last, DETECTOR)
-        if card.get("training") != cfg_json:
-            raise InvalidParameterError(
-                f"{out} holds a run with another config; use a new --out or the same config"
-            )
-        model.load_state_dict(tensors)
-        opt_t, _ = load_checkpoint(out / "last_optimizer.safetensors", DETECTOR)
-        load_optimizer_state(opt, model, opt_t)
-        start_epoch, step = card["resume"]["epoch"] + 1, card["resume"]["step"]
-        history = card["resume"]["history"]
-        log(f"resuming {out} after epoch {start_epoch} of {config.epochs}")
+    start_epoch, step, history = resume(out, DETECTOR, cfg_json, model, opt, log)
     if start_epoch < config.epochs:
         train = load_views(data, range(n - n_val), config, keep_geometry=False, progress=progress)
         val = load_views(data, range(n - n_val, n), config, keep_geometry=True, progress=progress)
@@ -356,25 +336,12 @@ def train_ghm(
             f"precision {metrics['peak_precision']:.3f} (fps {metrics['fps_precision']:.3f}), "
             f"{row['seconds']:.0f} s"
         )
-        save_checkpoint(
-            out / "last_optimizer.safetensors",
-            optimizer_tensors(opt, model),
-            {"detector": DETECTOR},
-        )
-        save_checkpoint(
-            last,
-            model.state_dict(),
-            {**base_card, "resume": {"epoch": epoch, "step": step, "history": history}},
-        )
-        (out / "metrics.json").write_text(json.dumps(history, indent=2) + "\n")
-        img = line_plot(
-            {
-                "train": [h["train_loss"] for h in history],
-                "val": [h["val_loss"] for h in history],
-            },
-            title="GHM loss",
-        )
-        cv2.imwrite(str(out / "loss.png"), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+        curves = {
+            "train": [h["train_loss"] for h in history],
+            "val": [h["val_loss"] for h in history],
+        }
+        save_epoch(out, DETECTOR, model, opt, base_card, epoch, step, history, curves,
+                   "GHM loss")  # fmt: skip
     final = history[-1] if history else {}
     card = {
         **base_card,

@@ -23,19 +23,17 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 
-from perception.detectors.checkpoints import jsonable, load_checkpoint, save_checkpoint
+from perception.detectors.checkpoints import jsonable, save_checkpoint
 from perception.detectors.ngs.network import NGSNet, NGSNetConfig
 from perception.detectors.ngs.rotations import shift_anchors
 from perception.detectors.ngs.targets import ngs_loss
 from perception.errors import InvalidParameterError
 from perception.grasps.gripper import GRIPPER_PRESETS
 from perception.training.ngs_data import NGSDataConfig, NGSViewDataset, collate
-from perception.training.optim_state import load_optimizer_state, optimizer_tensors, resolve_device
-from perception.training.plots import line_plot
+from perception.training.optim_state import resolve_device, resume, save_epoch
 
 DETECTOR = "ngs"
 
@@ -178,21 +176,7 @@ def train_ngs(
         c = 0.5 * (1 + math.cos(math.pi * min(step, total) / total))
         return config.lr * (config.final_lr_share + (1 - config.final_lr_share) * c)
 
-    history: list[dict] = []
-    start_epoch, step = 0, 0
-    last = out / "last.safetensors"
-    if last.is_file():
-        tensors, card = load_checkpoint(last, DETECTOR)
-        if card.get("training") != cfg_json:
-            raise InvalidParameterError(
-                f"{out} holds a run with another config; use a new --out or the same config"
-            )
-        model.load_state_dict(tensors)
-        opt_t, _ = load_checkpoint(out / "last_optimizer.safetensors", DETECTOR)
-        load_optimizer_state(opt, model, opt_t)
-        start_epoch, step = card["resume"]["epoch"] + 1, card["resume"]["step"]
-        history = card["resume"]["history"]
-        log(f"resuming {out} after epoch {start_epoch} of {config.epochs}")
+    start_epoch, step, history = resume(out, DETECTOR, cfg_json, model, opt, log)
     dataset_info = json.loads((Path(data_dir) / "dataset.json").read_text())
     base_card = {
         "detector": DETECTOR,
@@ -284,24 +268,12 @@ def train_ngs(
             f"{v.get('total', float('nan')):.3f}, theta acc {v['theta_accuracy']}, anchor "
             f"precision {v['anchor_precision']} ({row['seconds']:.0f} s)"
         )
-        state = model.state_dict()
-        save_checkpoint(
-            out / "last_optimizer.safetensors",
-            optimizer_tensors(opt, model),
-            {"detector": DETECTOR},
-        )
-        save_checkpoint(
-            last, state, {**base_card, "resume": {"epoch": epoch, "step": step, "history": history}}
-        )
-        (out / "metrics.json").write_text(json.dumps(history, indent=2) + "\n")
-        img = line_plot(
-            {
-                "train": [h["train"]["total"] for h in history],
-                "val": [h["val"]["total"] for h in history],
-            },
-            title="NGS loss (total)",
-        )
-        cv2.imwrite(str(out / "loss.png"), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+        curves = {
+            "train": [h["train"]["total"] for h in history],
+            "val": [h["val"]["total"] for h in history],
+        }
+        save_epoch(out, DETECTOR, model, opt, base_card, epoch, step, history, curves,
+                   "NGS loss (total)")  # fmt: skip
     final = history[-1] if history else {}
     card = {
         **base_card,

@@ -1,6 +1,8 @@
 """Training state shared by the training loops: the device and the optimizer's moments as
 named tensors (so a resume needs no pickle)."""
 
+from pathlib import Path
+
 import torch
 
 from perception.errors import InvalidParameterError
@@ -35,3 +37,60 @@ def load_optimizer_state(opt: torch.optim.Optimizer, model: torch.nn.Module, t: 
     for key, v in t.items():
         name, field = key.split("::")
         opt.state[params[name]][field] = v.clone()
+
+
+def resume(
+    out: Path, detector: str, config_json: dict, model: torch.nn.Module, opt, log
+) -> tuple[int, int, list]:
+    """(first epoch to run, step, history) of a run in ``out``: (0, 0, []) for a new one;
+    a run there with another config is refused."""
+    from perception.detectors.checkpoints import load_checkpoint
+
+    last = out / "last.safetensors"
+    if not last.is_file():
+        return 0, 0, []
+    tensors, card = load_checkpoint(last, detector)
+    if card.get("training") != config_json:
+        raise InvalidParameterError(
+            f"{out} holds a run with another config; use a new --out or the same config"
+        )
+    model.load_state_dict(tensors)
+    opt_t, _ = load_checkpoint(out / "last_optimizer.safetensors", detector)
+    load_optimizer_state(opt, model, opt_t)
+    start, step = card["resume"]["epoch"] + 1, card["resume"]["step"]
+    log(f"resuming {out} after epoch {start} of {config_json.get('epochs')}")
+    return start, step, card["resume"]["history"]
+
+
+def save_epoch(
+    out: Path,
+    detector: str,
+    model: torch.nn.Module,
+    opt,
+    card: dict,
+    epoch: int,
+    step: int,
+    history: list,
+    curves: dict,
+    title: str,
+) -> None:
+    """After an epoch: the optimizer's and the model's state to resume from, ``metrics.json``
+    (``history``) and ``loss.png`` (``curves``: name -> values per epoch)."""
+    import json
+
+    import cv2
+
+    from perception.detectors.checkpoints import save_checkpoint
+    from perception.training.plots import line_plot
+
+    save_checkpoint(
+        out / "last_optimizer.safetensors", optimizer_tensors(opt, model), {"detector": detector}
+    )
+    save_checkpoint(
+        out / "last.safetensors",
+        model.state_dict(),
+        {**card, "resume": {"epoch": epoch, "step": step, "history": history}},
+    )
+    (out / "metrics.json").write_text(json.dumps(history, indent=2) + "\n")
+    img = line_plot(curves, title=title)
+    cv2.imwrite(str(out / "loss.png"), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))

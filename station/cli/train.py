@@ -73,26 +73,23 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add ``pickstation train`` to the sub-command parsers."""
     p = sub.add_parser("train", help="train a learned detector on engine scenes")
     targets = p.add_subparsers(dest="train_target", required=True)
-    ngs = targets.add_parser(
-        "ngs",
-        help="the region-aware Normalized Grasp Space network (RNGNet)",
-        description="Train the ngs network on a datagen output; resumable; CPU by default.",
-    )
-    ngs.add_argument("--data", type=Path, required=True, help="a pickstation datagen output")
-    ngs.add_argument("--out", type=Path, required=True, help="checkpoint and metrics folder")
-    ngs.add_argument("--config", type=Path, default=None, help="training config YAML")
-    ngs.add_argument("--config-text", default=None, help="inline YAML overrides")
-    ngs.add_argument("--quiet", action="store_true", help="no progress bars")
-    ngs.set_defaults(func=_cmd_train)
-    ghm = targets.add_parser(
-        "ghm",
-        help="the ngs detector's grasp heatmap model (patch centres)",
-        description="Train the grasp heatmap model on a datagen output; resumable; CPU by default.",
-    )
-    ghm.add_argument("--data", type=Path, required=True, help="a pickstation datagen output")
-    ghm.add_argument("--out", type=Path, required=True, help="checkpoint and metrics folder")
-    ghm.add_argument("--config", type=Path, default=None, help="training config YAML")
-    ghm.add_argument("--config-text", default=None, help="inline YAML overrides")
-    ghm.add_argument("--quiet", action="store_true", help="no progress bars")
-    ghm.set_defaults(func=_cmd_train)
+    for name, what, description in (
+        (
+            "ngs",
+            "the region-aware Normalized Grasp Space network (RNGNet)",
+            "Train the ngs network on a datagen output; resumable; CPU by default.",
+        ),
+        (
+            "ghm",
+            "the ngs detector's grasp heatmap model (patch centres)",
+            "Train the grasp heatmap model on a datagen output; resumable; CPU by default.",
+        ),
+    ):
+        t = targets.add_parser(name, help=what, description=description)
+        t.add_argument("--data", type=Path, required=True, help="a pickstation datagen output")
+        t.add_argument("--out", type=Path, required=True, help="checkpoint and metrics folder")
+        t.add_argument("--config", type=Path, default=None, help="training config YAML")
+        t.add_argument("--config-text", default=None, help="inline YAML overrides")
+        t.add_argument("--quiet", action="store_true", help="no progress bars")
+        t.set_defaults(func=_cmd_train)
     return p

@@ -82,26 +82,34 @@ def test_a_run_writes_its_outputs_and_refuses_another_config(data, tmp_path):
         train_ngs(_config(3), data, tmp_path / "whole", progress=False, log=lambda m: None)
 
 
-def test_an_interrupted_run_resumes_to_the_same_weights(data, tmp_path, monkeypatch):
-    whole = train_ngs(_config(2), data, tmp_path / "a", progress=False, log=lambda m: None)
-    import perception.training.ngs_train as nt
+def _interrupted_then_resumed(train, config, out, monkeypatch):
+    """Run ``train`` into ``out``, stopped (KeyboardInterrupt) right after its first epoch's
+    state is saved, then rerun it: the resumed run's final checkpoint."""
+    import perception.detectors.checkpoints as module
 
     calls = {"n": 0}
-    real = nt.save_checkpoint
+    real = module.save_checkpoint
 
     def stop_after_first_epoch(path, tensors, card):
-        out = real(path, tensors, card)
+        written = real(path, tensors, card)
         if path.name == "last.safetensors":
             calls["n"] += 1
             if calls["n"] == 1:
                 raise KeyboardInterrupt
-        return out
+        return written
 
-    monkeypatch.setattr(nt, "save_checkpoint", stop_after_first_epoch)
+    monkeypatch.setattr(module, "save_checkpoint", stop_after_first_epoch)
     with pytest.raises(KeyboardInterrupt):
-        train_ngs(_config(2), data, tmp_path / "b", progress=False, log=lambda m: None)
-    monkeypatch.setattr(nt, "save_checkpoint", real)
-    resumed = train_ngs(_config(2), data, tmp_path / "b", progress=False, log=lambda m: None)
+        train(config, out, progress=False, log=lambda m: None)
+    monkeypatch.setattr(module, "save_checkpoint", real)
+    return train(config, out, progress=False, log=lambda m: None)
+
+
+def test_an_interrupted_run_resumes_to_the_same_weights(data, tmp_path, monkeypatch):
+    whole = train_ngs(_config(2), data, tmp_path / "a", progress=False, log=lambda m: None)
+    resumed = _interrupted_then_resumed(
+        lambda c, o, **kw: train_ngs(c, data, o, **kw), _config(2), tmp_path / "b", monkeypatch
+    )
     a, _ = load_checkpoint(whole, "ngs")
     b, _ = load_checkpoint(resumed, "ngs")
     assert all(torch.equal(a[k], b[k]) for k in a)
@@ -120,24 +128,9 @@ def test_a_ghm_run_resumes_to_the_same_weights_and_writes_its_outputs(data, tmp_
     history = json.loads((tmp_path / "a" / "metrics.json").read_text())
     assert [h["epoch"] for h in history] == [1, 2]
     assert all(0 <= h["peak_precision"] <= 1 and np.isfinite(h["val_loss"]) for h in history)
-    import perception.training.ghm_train as gt
-
-    calls = {"n": 0}
-    real = gt.save_checkpoint
-
-    def stop_after_first_epoch(path, tensors, card):
-        out = real(path, tensors, card)
-        if path.name == "last.safetensors":
-            calls["n"] += 1
-            if calls["n"] == 1:
-                raise KeyboardInterrupt
-        return out
-
-    monkeypatch.setattr(gt, "save_checkpoint", stop_after_first_epoch)
-    with pytest.raises(KeyboardInterrupt):
-        train_ghm(_ghm_config(2), data, tmp_path / "b", progress=False, log=lambda m: None)
-    monkeypatch.setattr(gt, "save_checkpoint", real)
-    resumed = train_ghm(_ghm_config(2), data, tmp_path / "b", progress=False, log=lambda m: None)
+    resumed = _interrupted_then_resumed(
+        lambda c, o, **kw: train_ghm(c, data, o, **kw), _ghm_config(2), tmp_path / "b", monkeypatch
+    )
     a, _ = load_checkpoint(whole, "ghm")
     b, _ = load_checkpoint(resumed, "ghm")
     assert all(torch.equal(a[k], b[k]) for k in a)
