@@ -117,3 +117,12 @@ def test_bench_detect_quick_reports_speed_quality_and_what_is_unavailable(tmp_pa
     assert a["reproduce"]["scene"] == "clutter seed 1000" and a["reproduce"]["grasps"] > 0
     if "ngs" not in r["detectors"]:  # no checkpoint shipped yet: said, not crashed
         assert "no ngs checkpoint" in r["unavailable"]["ngs"]
+
+
+def test_detect_with_the_shipped_ngs_writes_its_heatmap(tmp_path):
+    out = tmp_path / "d"
+    assert main(["detect", "--detector", "ngs", "--out", str(out), "--no-html"]) == 0
+    assert (out / "heatmap.png").is_file() and (out / "detection.png").is_file()
+    report = json.loads((out / "detection.json").read_text())
+    assert report["detector"] == "ngs" and report["num_grasps"] > 0
+    assert "heatmap" in report["timings_ms"]
