@@ -39,6 +39,7 @@ import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
+from perception.cloud import project_points
 from perception.dataset import SceneDataset
 from perception.detectors.ngs.patches import NormalizedGrasps, extract_patches, xyz_map
 from perception.detectors.ngs.rotations import matrix_to_euler
@@ -170,9 +171,8 @@ def visible_label_pixels(
     R = np.asarray(labels_C.rotations, float).reshape(-1, 3, 3)
     keep = (R[:, 2, 0] > 0) & (t[:, 2] > 1e-6)
     t = t[keep]
-    zs = np.where(t[:, 2] > 1e-6, t[:, 2], 1.0)
-    col = np.rint(K[0, 0] * t[:, 0] / zs + K[0, 2]).astype(np.int64)
-    row = np.rint(K[1, 1] * t[:, 1] / zs + K[1, 2]).astype(np.int64)
+    px = project_points(t, K)
+    row, col = px[:, 0], px[:, 1]
     h, w = depth.shape
     inside = (row >= 0) & (row < h) & (col >= 0) & (col < w)
     row, col, z = row[inside], col[inside], t[inside, 2]

@@ -223,6 +223,7 @@ class PickSupervisor(LeafSystem):
     # ----------------------------------------------------------------- commands
     def _send(
         self,
+        context: Context,
         s: SupervisorState,
         kind: CommandKind,
         items: list,
@@ -231,7 +232,8 @@ class PickSupervisor(LeafSystem):
         names: tuple[str, ...] = (),
     ):
         seq = s.seq + 1
-        offset = int(self._progress[0]) if kind is CommandKind.APPEND else 0
+        progress = self._vec(context, "executor_progress")
+        offset = int(progress[0]) if kind is CommandKind.APPEND else 0
         duration = sum(getattr(i, "duration", 0.0) for i in items) + sum(
             i.dwell for i in items if isinstance(i, GripperCommand)
         )
@@ -262,7 +264,6 @@ class PickSupervisor(LeafSystem):
         if s.phase in (Phase.IDLE, Phase.DONE):
             return EventStatus.DidNothing()
         t = context.get_time()
-        self._progress = self._vec(context, "executor_progress")
         if s.phase is Phase.CAPTURE:
             new = self._capture(context, s, t)
         else:
@@ -284,14 +285,14 @@ class PickSupervisor(LeafSystem):
                     if err > self.config.max_tracking_error
                     else "the motion did not finish in time"
                 )
-                k = int(self._progress[0]) - s.item_offset
+                k = int(self._vec(context, "executor_progress")[0]) - s.item_offset
                 where = s.item_names[k] if 0 <= k < len(s.item_names) else f"item {k}"
                 msg = f"{s.phase.name.lower()} ({where}): {why}"
                 cur = s.current or AttemptRecord(s.attempt, Outcome.COLLISION)
                 cur = dataclasses.replace(cur, max_tracking_error=err)
                 s = self._finish(dataclasses.replace(s, current=cur), Outcome.COLLISION, msg, t)
                 # stop where the arm is (the executor blends to rest), then go home
-                return self._send(s, CommandKind.CANCEL, [], t, Phase.STOPPING)
+                return self._send(context, s, CommandKind.CANCEL, [], t, Phase.STOPPING)
         if s.phase is Phase.STOPPING:
             v = np.abs(self._vec(context, "arm_desired_state")[6:]).max()
             if not done or v > 1e-9:  # the cancel's blend still runs
@@ -317,7 +318,7 @@ class PickSupervisor(LeafSystem):
         items, why = self.planner.home(q, self.config.seed + 7919 * s.attempt, recover=recover)
         if not items:
             return dataclasses.replace(s, phase=Phase.DONE, ended=f"cannot return home: {why}")
-        return self._send(s, CommandKind.APPEND, items, t, Phase.RETURN, ("open", "home"))
+        return self._send(context, s, CommandKind.APPEND, items, t, Phase.RETURN, ("open", "home"))
 
     def _capture(self, context: Context, s: SupervisorState, t: float) -> SupervisorState:
         cfg = self.config
@@ -383,7 +384,9 @@ class PickSupervisor(LeafSystem):
             carried = planned.grasped.in_grasp_frame(target.X_WT[planned.plan.grasp_index])
         s = dataclasses.replace(s, current=rec, carried_G=carried)
         names = ("open", "transit", "approach", "close", "lift")
-        return self._send(s, CommandKind.APPEND, list(planned.plan.items), t, Phase.PICKING, names)
+        return self._send(
+            context, s, CommandKind.APPEND, list(planned.plan.items), t, Phase.PICKING, names
+        )
 
     def _lifted(self, context: Context, s: SupervisorState) -> str | None:
         pos = self._poses(context)
@@ -418,7 +421,7 @@ class PickSupervisor(LeafSystem):
             )
             return self._go_home(context, s, t)
         names = ("to the bin", "open over the bin", "home")
-        return self._send(s, CommandKind.APPEND, items, t, Phase.TRANSPORT, names)
+        return self._send(context, s, CommandKind.APPEND, items, t, Phase.TRANSPORT, names)
 
     def _after_transport(self, context: Context, s: SupervisorState, t: float) -> SupervisorState:
         pos = dict(zip(self.object_names, self._poses(context), strict=True))
