@@ -11,7 +11,7 @@ from station.cli.args import add_scenario_args, load_scenario_args
 from station.errors import StationError
 from station.output_paths import check_output_file
 
-TARGETS = ("station", "planning", "data", "trials", "detect")
+TARGETS = ("station", "planning", "data", "trials", "detect", "pick")
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -50,6 +50,24 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
             write_card(args.card, result)
             print(f"card: held-out figures written into {args.card}", file=sys.stderr)
+    elif args.target == "pick":
+        from perception.detectors import detector_entry
+        from station.bench.pick import bench_pick
+
+        for name in args.detector or []:
+            detector_entry(name)
+        if args.scenes is not None and args.scenes < 1:
+            raise StationError(f"--scenes must be >= 1, got {args.scenes}")
+        if args.workers < 1:
+            raise StationError(f"--workers must be >= 1, got {args.workers}")
+        result = bench_pick(
+            load_scenario_args(args),
+            args.detector,
+            scenes=args.scenes,
+            quick=args.quick,
+            workers=args.workers,
+            log=lambda m: print(m, file=sys.stderr),
+        )
     elif args.target == "planning":
         from station.bench.planning import bench_planning
 
@@ -80,7 +98,8 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         "--detector",
         action="append",
         default=None,
-        help="detect: a registered detector to measure (repeatable; default: all)",
+        help="detect, pick: a registered detector to measure (repeatable; default: all for "
+        "detect, ngs and antipodal for pick)",
     )
     bench.add_argument(
         "--card",
@@ -88,5 +107,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         default=None,
         help="detect: write the held-out figures into this checkpoint card (its .json)",
     )
+    bench.add_argument("--scenes", type=int, default=None, help="pick: scenes (default 10)")
+    bench.add_argument("--workers", type=int, default=1, help="pick: episodes at once")
     bench.set_defaults(func=_cmd_bench)
     return bench

@@ -3,18 +3,20 @@
 ```
 pickstation clear [--scenario-...] [--detector NAME | --grasps PATH [--grasps-frame F]]
                   [--detector-config-text YAML] [--scenes N] [--seed S] [--max-attempts K]
-                  [--json PATH] [--out DIR] [--no-replay] [--quiet]
+                  [--workers N] [--backend local|ray] [--json PATH] [--out DIR]
+                  [--no-replay] [--quiet]
 ```
-Runs ``--scenes`` episodes on the scenario with seeds ``--seed``, ``--seed + 1``, ...; prints
-a summary table; ``--json`` gets per scene and per attempt the outcome, reason, chosen grasp
-and timings, and the totals; ``--out`` gets ``clear.json`` and the first scene's
+Runs ``--scenes`` episodes on the scenario with seeds ``--seed``, ``--seed + 1``, ...
+(``--workers`` processes through the batch runner: the same episodes for the same seeds);
+prints a summary table; ``--json`` gets per scene and per attempt the outcome, reason,
+chosen grasp and timings, and the totals; ``--out`` gets ``clear.json``, ``outcomes.png``
+(every attempt's outcome per scene and the median stage times) and the first scene's
 ``replay.html`` (a Meshcat animation of the episode).
 """
 
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import sys
 from pathlib import Path
@@ -43,7 +45,7 @@ def summary_table(episodes, totals: dict) -> str:
 def _cmd_clear(args: argparse.Namespace) -> int:
     from station.errors import StationError
     from station.output_paths import check_output_dir, check_output_file
-    from station.pipeline import FileSource, PipelineConfig, run_episode, summarize
+    from station.pipeline import FileSource, PipelineConfig, run_episodes, summarize
 
     if args.json is not None:
         check_output_file(args.json, "--json")
@@ -60,7 +62,10 @@ def _cmd_clear(args: argparse.Namespace) -> int:
         raise StationError(f"--seed must be >= 0, got {args.seed}")
     if args.grasps is not None and args.detector is not None:
         raise StationError("give either --detector NAME or --grasps PATH, not both")
-    source = FileSource(args.grasps, args.grasps_frame) if args.grasps is not None else None
+    if args.workers is not None and args.workers < 1:
+        raise StationError(f"--workers must be >= 1, got {args.workers}")
+    if args.grasps is not None:
+        FileSource(args.grasps, args.grasps_frame)  # a missing or non-.npy path: one line
     if args.detector is not None:
         from perception.detectors import detector_entry
 
@@ -72,24 +77,28 @@ def _cmd_clear(args: argparse.Namespace) -> int:
     )
     base = load_scenario_args(args)
     first = base.random_seed if args.seed is None else args.seed
-    episodes = []
-    for k in range(args.scenes):
-        scenario = copy.deepcopy(base)
-        scenario.random_seed = first + k
-        replay = None
-        if args.out is not None and k == 0 and not args.no_replay:
-            args.out.mkdir(parents=True, exist_ok=True)
+    seeds = list(range(first, first + args.scenes))
+    replay = None
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        if not args.no_replay:
             replay = args.out / "replay.html"
-        if not args.quiet:
-            print(f"[{k + 1}/{args.scenes}] seed {scenario.random_seed} ...", file=sys.stderr)
-        e = run_episode(scenario, config, source=source, replay=replay)
-        episodes.append(e)
-        if not args.quiet:
-            print(
-                f"    {len(e.in_bin)} of {e.objects} in the bin after {len(e.attempts)} "
-                f"attempts ({e.ended}; {e.wall_s:.0f} s)",
-                file=sys.stderr,
-            )
+    if not args.quiet:
+        print(
+            f"clearing {args.scenes} scene(s), seeds {seeds[0]}..{seeds[-1]}, detector "
+            f"{'grasp files' if args.grasps else config.detector}",
+            file=sys.stderr,
+        )
+    episodes = run_episodes(
+        base,
+        config,
+        seeds,
+        grasps=(args.grasps, args.grasps_frame) if args.grasps is not None else None,
+        replay_first=replay,
+        workers=args.workers or 1,
+        backend=args.backend,
+        progress=not args.quiet,
+    )
     totals = summarize(episodes)
     report = {"totals": totals, "scenes": [e.to_json() for e in episodes]}
     text = json.dumps(report, indent=2)
@@ -99,6 +108,10 @@ def _cmd_clear(args: argparse.Namespace) -> int:
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / "clear.json").write_text(text + "\n")
+        from station.images import write_png
+        from station.pipeline.picture import outcomes_picture
+
+        write_png(args.out / "outcomes.png", outcomes_picture(episodes))
     print(summary_table(episodes, totals))
     return 0
 
@@ -125,8 +138,14 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--scenes", type=int, default=1, help="episodes (seeds seed, seed + 1, ...)")
     p.add_argument("--seed", type=int, default=None, help="first seed (default: the scenario's)")
     p.add_argument("--max-attempts", type=int, default=15, help="attempts per scene")
+    p.add_argument(
+        "--workers", type=int, default=None, help="episodes at once, one process each (default 1)"
+    )
+    p.add_argument("--backend", default="local", choices=["local", "ray"], help="batch backend")
     p.add_argument("--json", type=Path, default=None, help="write the report here")
-    p.add_argument("--out", type=Path, default=None, help="clear.json and replay.html here")
+    p.add_argument(
+        "--out", type=Path, default=None, help="clear.json, outcomes.png, replay.html here"
+    )
     p.add_argument("--no-replay", action="store_true", help="no replay.html")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=_cmd_clear)

@@ -1,9 +1,11 @@
 """The pick pipeline: one Drake diagram from camera to lifted object (clutter clearance)."""
 
+from station.pipeline.batch import EpisodeJob, episode_task, run_episodes
 from station.pipeline.capture import Capture, capture, object_render_labels, robot_render_labels
 from station.pipeline.config import PipelineConfig, PipelineConfigError
 from station.pipeline.diagram import PickDiagram, make_pick_diagram
 from station.pipeline.episode import run_episode
+from station.pipeline.picture import outcomes_picture
 from station.pipeline.planner import PipelinePlanner, PlannedPick, bin_drop_position
 from station.pipeline.records import STAGES, AttemptRecord, EpisodeResult, Outcome, summarize
 from station.pipeline.selection import (
@@ -21,7 +23,7 @@ from station.pipeline.sources import (
     GraspSource,
     grasps_in_world,
 )
-from station.pipeline.supervisor import Phase, PickSupervisor
+from station.pipeline.supervisor import Phase, PickSupervisor, SupervisorState
 
 __all__ = [
     "STAGES",
@@ -29,6 +31,7 @@ __all__ = [
     "CallableSource",
     "Capture",
     "DetectorSource",
+    "EpisodeJob",
     "EpisodeResult",
     "FileSource",
     "GraspSelector",
@@ -44,14 +47,18 @@ __all__ = [
     "PipelinePlanner",
     "PlannedPick",
     "ScoreSelector",
+    "SupervisorState",
     "bin_drop_position",
     "capture",
     "closing_centres",
+    "episode_task",
     "grasps_in_world",
     "make_pick_diagram",
     "object_render_labels",
+    "outcomes_picture",
     "perceive",
     "robot_render_labels",
     "run_episode",
+    "run_episodes",
     "summarize",
 ]

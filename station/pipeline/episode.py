@@ -15,10 +15,11 @@ from planning import ExecutorError, TimeParameterizer, TransitPlanner
 from station.clutter import place_clutter, settle
 from station.errors import SimulationError
 from station.pipeline.config import PipelineConfig
-from station.pipeline.diagram import PickDiagram, make_pick_diagram
+from station.pipeline.diagram import make_pick_diagram
 from station.pipeline.records import EpisodeResult
 from station.pipeline.selection import GraspSelector
 from station.pipeline.sources import GraspSource
+from station.pipeline.supervisor import SupervisorState
 from station.scenario import Scenario
 
 #: Simulated seconds per AdvanceTo between checks of the supervisor.
@@ -36,10 +37,11 @@ def run_episode(
     parameterizer: TimeParameterizer | None = None,
     replay: str | Path | None = None,
     base_dir: Path | None = None,
-    progress: Callable[[EpisodeResult | None, PickDiagram, float], None] | None = None,
+    progress: Callable[[SupervisorState, float], None] | None = None,
 ) -> EpisodeResult:
     """One episode on ``scenario`` (its seed drops the clutter); see ``make_pick_diagram``
-    for the replaceable parts. ``replay``: write a Meshcat HTML replay there. A Drake
+    for the replaceable parts. ``replay``: write a Meshcat HTML replay there. ``progress``:
+    called with the supervisor's state and the simulated seconds after every chunk. A Drake
     simulation error ends the episode with that reason (never raised)."""
     cfg = config or PipelineConfig()
     t_wall = time.perf_counter()
@@ -81,7 +83,7 @@ def run_episode(
                 sup.stop(ctx, f"simulation error: {' '.join(str(e).split())[:300]}")
                 break
             if progress is not None:
-                progress(None, pd, root.get_time() - t0)
+                progress(sup.state(ctx), root.get_time() - t0)
     s = sup.state(ctx)
     initial = list(s.initial_on_table)
     in_bin = [n for n in sup.in_bin(ctx) if n in initial]

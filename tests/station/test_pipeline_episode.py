@@ -79,3 +79,32 @@ def test_a_two_object_table_is_cleared_with_antipodal_the_same_way_twice():
         for att in x["attempts"]:
             att.pop("stage_ms")
     assert a == b  # bit for bit: outcomes, grasps, simulated times
+
+
+def test_two_workers_give_the_scenes_in_seed_order_with_the_outcomes_picture(tmp_path):
+    (tmp_path / "g").mkdir()
+    out = tmp_path / "run"
+    args = ["clear", "--scenario-text", TWO, "--grasps", str(tmp_path / "g"), "--scenes", "2"]
+    code = main([*args, "--seed", "5", "--workers", "2", "--out", str(out), "--quiet"])
+    assert code == 0
+    r = json.loads((out / "clear.json").read_text())
+    assert [s["seed"] for s in r["scenes"]] == [5, 6]
+    assert r["totals"]["scenes"] == 2 and r["totals"]["failures"] == {"no grasp": 2}
+    import cv2
+
+    img = cv2.imread(str(out / "outcomes.png"))
+    assert img is not None and img.shape[0] > 100 and img.shape[1] > 300
+    assert (out / "replay.html").stat().st_size > 10_000
+
+
+def test_a_failing_episode_task_comes_back_with_its_error_and_the_others_run(tmp_path):
+    from station.pipeline import run_episodes
+
+    (tmp_path / "g").mkdir()
+    (tmp_path / "g" / "attempt_000.npy").write_bytes(b"not a numpy file")
+    (tmp_path / "h").mkdir()
+    sc = load_scenario(scenario_text=TWO)
+    bad = run_episodes(sc, PipelineConfig(), [1], grasps=(tmp_path / "g", "camera"))
+    good = run_episodes(sc, PipelineConfig(), [1], grasps=(tmp_path / "h", "camera"))
+    assert bad[0].ended.startswith("task failed") and bad[0].attempts == []
+    assert good[0].ended == "no grasp found"
