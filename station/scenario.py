@@ -18,6 +18,7 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from perception.grasps.gripper import GRIPPER_PRESETS
 from station import validation as check
 from station.errors import ScenarioError
+from station.mover_config import MOVER_KINDS, MoverConfig
 from station.paths import scenarios_file
 
 HOME_Q = [-1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]
@@ -173,6 +174,7 @@ class Scenario:
     clutter: ClutterConfig = dataclasses.field(default_factory=ClutterConfig)
     cameras: list[CameraSpec] = dataclasses.field(default_factory=list)
     visualization_fps: float = 30.0
+    mover: MoverConfig = dataclasses.field(default_factory=MoverConfig)
 
 
 DEFAULT_SCENARIO_NAME = "clutter"
@@ -325,6 +327,7 @@ def validate_scenario(s: Scenario) -> Scenario:
     check.non_negative("gripper.kd", g.kd, "N s/m")
     unplaced = _validate_objects(s)
     _validate_clutter(s.clutter, unplaced)
+    _validate_mover(s)
     names = set()
     for c in s.cameras:
         if c.name in names:
@@ -332,6 +335,31 @@ def validate_scenario(s: Scenario) -> Scenario:
         names.add(c.name)
         _validate_camera(c)
     return s
+
+
+def _validate_mover(s: Scenario) -> None:
+    m = s.mover
+    if m.kind not in MOVER_KINDS:
+        raise ScenarioError(
+            f"mover.kind {m.kind!r} is not known; valid: {', '.join(repr(k) for k in MOVER_KINDS)}"
+        )
+    if not m.kind:
+        return
+    if not s.objects:
+        raise ScenarioError(f"a {m.kind} mover carries the scenario's first object; add one")
+    check.non_negative("mover.speed", m.speed, "m/s")
+    check.non_negative("mover.start_time", m.start_time, "s")
+    check.finite_list("mover.start", m.start, 2 if m.kind == "conveyor" else 3)
+    if m.kind == "conveyor":
+        check.finite_list("mover.direction", m.direction, 2)
+        if float(np.hypot(*m.direction)) < 1e-9:
+            raise ScenarioError("mover.direction must be a non-zero [dx, dy]")
+        check.positive("mover.belt_width", m.belt_width, "m")
+        check.positive("mover.belt_friction", m.belt_friction)
+    else:
+        check.positive("mover.walk_radius", m.walk_radius, "m")
+        check.positive("mover.walk_period", m.walk_period, "s")
+        check.positive("mover.grip_frequency", m.grip_frequency, "rad/s")
 
 
 def _load(**kwargs) -> Scenario:

@@ -39,6 +39,7 @@ from station.gripper_model import (
     GripperSensor,
     add_gripper,
 )
+from station.mover import Mover, MoverDriver, add_mover
 from station.objects.geometry import ObjectGeometry, add_object_to_plant
 from station.objects.library import CATEGORIES, make_object
 from station.objects.mesh_import import mesh_object
@@ -79,6 +80,8 @@ class Station:
     cameras: list[CameraSpec]
     meshcat: Meshcat | None = None
     visualizer: MeshcatVisualizer | None = None
+    mover: Mover | None = None
+    mover_driver: MoverDriver | None = None
 
     def plant_context(self, root: Context) -> Context:
         """The plant's context inside a context of the whole diagram."""
@@ -221,6 +224,7 @@ def make_station(
             instance = plant.AddModelInstance(item.name)
             body = add_object_to_plant(plant, item, instance)
             objects.append(StationObject(item.name, body, item, X))
+    mover = _add_scenario_mover(plant, scenario, objects)
     camera_specs = list(scenario.cameras) if cameras else []
     for c in camera_specs:
         add_camera_housing(plant, c)
@@ -268,6 +272,14 @@ def make_station(
     builder.ExportOutput(sensor.GetOutputPort("measured_force"), "gripper.measured_force")
     builder.ExportOutput(plant.get_state_output_port(gripper), "gripper.state")
 
+    driver = None
+    if mover is not None:
+        driver = builder.AddSystem(MoverDriver(mover.config, scenario.random_seed))
+        driver.set_name("mover_driver")
+        builder.Connect(
+            driver.GetOutputPort("desired_state"),
+            plant.get_desired_state_input_port(mover.instance),
+        )
     for c in camera_specs:
         rgbd = add_camera(builder, plant, scene_graph, c)
         builder.ExportOutput(rgbd.color_image_output_port(), f"{c.name}.rgb_image")
@@ -311,7 +323,22 @@ def make_station(
         camera_specs,
         meshcat,
         visualizer,
+        mover,
+        driver,
     )
+
+
+def _add_scenario_mover(plant, scenario: Scenario, objects: list[StationObject]) -> Mover | None:
+    if not scenario.mover.kind:
+        return None
+    first = objects[0]
+    if first.geometry is None:
+        raise ScenarioError(
+            f"a {scenario.mover.kind} mover carries the scenario's first object, which must be "
+            "a procedural or mesh object (not a model file)"
+        )
+    lo, hi = first.geometry.aabb()
+    return add_mover(plant, scenario.mover, first.body, lo, hi)
 
 
 def _directives(scenario: Scenario):

@@ -7,7 +7,17 @@ import argparse
 import sys
 
 from perception.errors import PerceptionError
-from station.cli import bench, clear, datagen, detect, evaluation, scenarios, scene, train
+from station.cli import (
+    bench,
+    clear,
+    datagen,
+    detect,
+    evaluation,
+    scenarios,
+    scene,
+    track,
+    train,
+)
 from station.cli.args import EXIT_BAD_INPUT, OneLineErrorParser
 from station.errors import StationError
 
@@ -18,7 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="pickstation", description="A simulated UR5e pick cell in Drake."
     )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineErrorParser)
-    for command in (scene, scenarios, detect, clear, bench, datagen, evaluation, train):
+    for command in (scene, scenarios, detect, clear, track, bench, datagen, evaluation, train):
         command.register(sub)
     return parser
 

@@ -1,0 +1,530 @@
+"""Closed-loop grasping of a moving object (the RNGNet paper's Algorithm 1): a supervisor
+``LeafSystem`` that tracks the best grasp at the perception rate and drives the servo.
+
+Phases (:class:`TrackPhase`):
+
+- ``TRACK``: every ``perception_period`` it captures a frame (the robot filtered out),
+  detects, moves the grasps to W and takes the best reachable one (:func:`choose_grasp`);
+  the result is used one period later (the simulated perception latency = the period) and
+  extrapolated with the object's velocity, estimated from the motion of the perceived
+  object points (``velocity_smoothing``). The servo target is the grasp's pre-grasp
+  (``pregrasp_distance`` back along the approach). When the TCP is within
+  ``min_distance`` (and ``min_angle``) of it for a tracked grasp: ``APPROACH``.
+- ``APPROACH``: the target slides from the pre-grasp to the grasp at ``approach_speed``,
+  moving with the estimated velocity; perception goes on (the velocity keeps updating) but
+  only a re-measurement of the tracked grasp (within 3 cm and 0.35 rad of its prediction)
+  replaces it, so the approach does not jump to another grasp.
+- ``CLOSE``: the gripper closes for ``close_time`` while the servo keeps moving with the
+  object; then the supervisor asks the mover to let go (``release_requested``).
+- ``LIFT``: the target rises ``lift_height`` straight up; after ``lift_time`` the outcome
+  is judged from the gripper (width, force) and the object's rise.
+- ``DONE``: with a :class:`TrackOutcome` and a message.
+
+Inputs: the camera's ``color_image``, ``depth_image``, ``label_image``, ``X_WC``;
+``arm_measured_state`` (12); ``gripper_width`` (1), ``gripper_force`` (1); ``body_poses``.
+Outputs: ``servo_target`` (abstract ``ServoTarget``), ``gripper_command`` (1: width m).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+import time
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSystem
+from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U
+
+from perception.detectors import Detector
+from perception.frames import RgbdFrame
+from perception.grasps.grasp_set import GraspSet
+from perception.grasps.gripper import GripperSpec
+from planning import ArmCollisionChecker, UR5eArm
+from planning.system_lifetime import weak_callback
+from station.errors import StationError
+from station.images import depth_array, label_array, rgb_array
+from station.pipeline.capture import filtered
+from station.pipeline.servo import ServoTarget, rotation_error
+from station.pipeline.sources import grasps_in_world
+
+#: R -> R diag(1, -1, -1): the same parallel-jaw grasp turned half a turn about its approach.
+FLIP = np.diag([1.0, -1.0, -1.0])
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackConfig:
+    """How the closed loop tracks and grasps (SI units).
+
+    Attributes:
+      perception_period: simulated seconds between frames; also the simulated latency of a
+        detection (its grasp is used one period after its frame) [s].
+      pregrasp_distance: the tracked target sits this far back along the approach [m].
+      min_distance, min_angle: within these of the pre-grasp target the approach starts
+        (Algorithm 1's distance threshold) [m, rad].
+      approach_speed: the target's speed from pre-grasp to grasp [m/s].
+      close_time: the gripper's closing time before the lift [s].
+      lift_height, lift_time: the lift [m] and the time it is given [s].
+      max_time: simulated seconds after the start before the trial ends unfinished [s].
+      candidates: the best-scored grasps of a frame considered for reachability.
+      max_joint_step: a grasp whose IK configuration is further than this from the arm's
+        (any joint) is not servoed to [rad].
+      switch_margin: a new grasp must beat the tracked one's cost by this to replace it.
+      velocity_window: frames whose perceived object centroids give the velocity (a least-
+        squares line through them).
+      max_approach_up: grasps whose approach rises more than this (z of the unit approach)
+        are skipped (no grasps from below).
+      hold_min_width, hold_min_force: a closed gripper reading more than these holds
+        something [m, N].
+      seed: seeds the detector (with the frame number).
+    """
+
+    perception_period: float = 0.2
+    pregrasp_distance: float = 0.08
+    min_distance: float = 0.02
+    min_angle: float = 0.1
+    approach_speed: float = 0.1
+    close_time: float = 0.8
+    lift_height: float = 0.15
+    lift_time: float = 2.0
+    max_time: float = 25.0
+    candidates: int = 30
+    max_joint_step: float = 2.0
+    switch_margin: float = 0.15
+    velocity_window: int = 6
+    max_approach_up: float = 0.3
+    hold_min_width: float = 0.001
+    hold_min_force: float = 1.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("perception_period", "pregrasp_distance", "min_distance", "min_angle",
+                     "approach_speed", "close_time", "lift_height", "lift_time", "max_time",
+                     "max_joint_step"):  # fmt: skip
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise StationError(f"TrackConfig.{name} must be a finite number > 0, got {v!r}")
+        if not (isinstance(self.candidates, int) and self.candidates >= 1):
+            raise StationError(
+                f"TrackConfig.candidates must be an integer >= 1, got {self.candidates!r}"
+            )
+        if not (isinstance(self.velocity_window, int) and self.velocity_window >= 2):
+            raise StationError(
+                f"TrackConfig.velocity_window must be an integer >= 2, got {self.velocity_window!r}"
+            )
+        for name in ("switch_margin", "hold_min_width", "hold_min_force"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise StationError(f"TrackConfig.{name} must be >= 0, got {getattr(self, name)!r}")
+
+
+class TrackPhase(enum.Enum):
+    IDLE = 0
+    TRACK = 1
+    APPROACH = 2
+    CLOSE = 3
+    LIFT = 4
+    DONE = 5
+
+
+class TrackOutcome(enum.Enum):
+    """A closed-loop trial's outcome; every value but ``SUCCESS`` is a failure reason."""
+
+    SUCCESS = "success"
+    NO_GRASP = "no grasp"
+    NOT_REACHED = "not reached in time"
+    MISSED = "missed"
+    SLIPPED = "slipped in lift"
+    SIMULATION_ERROR = "simulation error"
+
+
+@dataclasses.dataclass(frozen=True)
+class Tracked:
+    """The grasp being tracked: its TCP pose (4, 4) in W at the frame's time ``t_frame``,
+    its score, and its approach direction (unit, W)."""
+
+    X_WT: np.ndarray
+    score: float
+    t_frame: float
+
+    @property
+    def approach(self) -> np.ndarray:
+        return self.X_WT[:3, 0]
+
+    def moved(self, dt_frames: float, v: np.ndarray) -> np.ndarray:
+        X = self.X_WT.copy()
+        X[:3, 3] += v * dt_frames
+        return X
+
+
+@dataclasses.dataclass(frozen=True)
+class TrackState:
+    """The supervisor's state (immutable: replaced, never mutated)."""
+
+    phase: TrackPhase = TrackPhase.IDLE
+    t_start: float = 0.0
+    t_phase: float = 0.0
+    tracked: Tracked | None = None
+    pending: Tracked | None = None
+    velocity: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    centroids: tuple[tuple[float, np.ndarray], ...] = ()
+    frames: int = 0
+    next_frame: float = 0.0
+    frames_with_grasp: int = 0
+    detect_ms: tuple[float, ...] = ()
+    streak: int = 0
+    width_cmd: float = 0.1
+    release_requested: bool = False
+    lift_from: np.ndarray | None = None
+    object_z_at_close: float = 0.0
+    outcome: TrackOutcome | None = None
+    message: str = ""
+    t_grasp: float | None = None
+    max_v_ratio: float = 0.0
+    max_a_ratio: float = 0.0
+
+    def __deepcopy__(self, memo: dict) -> TrackState:
+        return self  # immutable
+
+
+def _near(new: Tracked, old: Tracked, velocity: np.ndarray) -> bool:
+    """Whether ``new`` is ``old`` re-measured: within 3 cm of where ``old`` has moved by
+    then and within 0.35 rad of its orientation."""
+    X_old = old.moved(new.t_frame - old.t_frame, velocity)
+    d = float(np.linalg.norm(new.X_WT[:3, 3] - X_old[:3, 3]))
+    return (
+        d < 0.03 and float(np.linalg.norm(rotation_error(new.X_WT[:3, :3], X_old[:3, :3]))) < 0.35
+    )
+
+
+def velocity_from(
+    history: tuple[tuple[float, np.ndarray], ...], previous: np.ndarray
+) -> np.ndarray:
+    """(3,) velocity [m/s, W]: the slope of a least-squares line through the (time, centroid)
+    samples; ``previous`` when fewer than two samples span time."""
+    if len(history) < 2:
+        return previous
+    t = np.array([h[0] for h in history])
+    P = np.stack([h[1] for h in history])
+    dt = t - t.mean()
+    den = float(dt @ dt)
+    if den <= 1e-12:
+        return previous
+    v = dt @ (P - P.mean(axis=0)) / den
+    return v if np.linalg.norm(v) < 1.0 else previous  # faster: a segmentation change
+
+
+def choose_grasp(
+    grasps_W: GraspSet,
+    gripper: GripperSpec,
+    arm: UR5eArm,
+    q_now: np.ndarray,
+    checker: ArmCollisionChecker | None,
+    config: TrackConfig,
+    previous: np.ndarray | None = None,
+) -> tuple[np.ndarray, float] | None:
+    """The best grasp to servo to: (X_WT (4, 4) TCP pose in W, score) or None.
+
+    Of the ``candidates`` best-scored grasps, each in both turns about its approach (a
+    parallel-jaw grasp is the same half a turn round); skipped when approaching from below, when
+    the grasp or its pre-grasp has no IK solution within ``max_joint_step`` of ``q_now``, or
+    when that configuration collides with the cell. Cost = -score (normalized to the best)
+    + distance to ``previous`` (the tracked TCP pose, extrapolated) / 5 cm + the IK
+    configuration's largest joint step / pi."""
+    if len(grasps_W) == 0:
+        return None
+    g = grasps_W.sorted_by_score()[: config.candidates]
+    X_all = g.tcp_poses(gripper)
+    keep, poses = [], []
+    for i, X in enumerate(X_all):
+        if X[2, 0] > config.max_approach_up:
+            continue
+        flipped = X.copy()
+        flipped[:3, :3] = X[:3, :3] @ FLIP
+        for Xt in (X, flipped):  # both turns; the joint step in the cost picks one
+            pre = Xt.copy()
+            pre[:3, 3] -= config.pregrasp_distance * Xt[:3, 0]
+            keep.append(i)
+            poses += [pre, Xt]
+    if not keep:
+        return None
+    sol = arm.ik(np.stack(poses))
+    top = float(max(g.scores.max(), 1e-9))
+    best = None
+    for k, i in enumerate(keep):
+        steps = []
+        for j in (2 * k, 2 * k + 1):
+            Q = sol.solutions(j)
+            if len(Q) == 0:
+                break
+            d = np.max(np.abs(Q - q_now), axis=1)
+            m = int(np.argmin(d))
+            if d[m] > config.max_joint_step or (
+                checker is not None and not checker.config_free(Q[m])
+            ):
+                break
+            steps.append(float(d[m]))
+        if len(steps) < 2:
+            continue
+        X = poses[2 * k + 1]
+        cost = -float(g.scores[i]) / top + max(steps) / math.pi
+        if previous is not None:
+            cost += float(np.linalg.norm(X[:3, 3] - previous[:3, 3])) / 0.05
+        if best is None or cost < best[2]:
+            best = (X, float(g.scores[i]), cost)
+    return None if best is None else (best[0], best[1])
+
+
+class TrackSupervisor(LeafSystem):
+    """Algorithm 1 as a state machine (module docstring)."""
+
+    __slots__ = ()  # see planning.system_lifetime
+
+    def __init__(
+        self,
+        detector: Detector,
+        arm: UR5eArm,
+        gripper: GripperSpec,
+        config: TrackConfig,
+        *,
+        K: np.ndarray,
+        camera: str,
+        robot_labels: set[int],
+        carried_body_index: int,
+        workspace: list[float],
+        checker: ArmCollisionChecker | None = None,
+        v_max: np.ndarray | None = None,
+        a_max: np.ndarray | None = None,
+        control_period: float = 0.02,
+    ) -> None:
+        super().__init__()
+        self.detector = detector
+        self.arm = arm
+        self.gripper = gripper
+        self.config = config
+        self.K = np.asarray(K, float)
+        self.camera = camera
+        self.robot_labels = set(robot_labels)
+        self.carried = int(carried_body_index)
+        self.workspace = list(workspace)
+        self.checker = checker
+        self.v_max = np.ones(6) if v_max is None else np.asarray(v_max, float)
+        self.a_max = np.ones(6) if a_max is None else np.asarray(a_max, float)
+        self._state = self.DeclareAbstractState(AbstractValue.Make(TrackState()))
+        self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U()))
+        self.DeclareAbstractInputPort("depth_image", AbstractValue.Make(ImageDepth32F()))
+        self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I()))
+        self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
+        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.DeclareVectorInputPort("arm_measured_state", 12)
+        self.DeclareVectorInputPort("arm_desired_state", 12)
+        self.DeclareVectorInputPort("arm_desired_acceleration", 6)
+        self.DeclareVectorInputPort("gripper_width", 1)
+        self.DeclareVectorInputPort("gripper_force", 1)
+        ticket = {self.abstract_state_ticket(self._state), self.time_ticket()}
+        self.DeclareAbstractOutputPort(
+            "servo_target",
+            lambda: AbstractValue.Make(ServoTarget()),
+            weak_callback(self._calc_target),
+            ticket,
+        )
+        self.DeclareVectorOutputPort(
+            "gripper_command", 1, weak_callback(self._calc_gripper), ticket
+        )
+        # One event: two unrestricted updates of one system at the same time would each
+        # write the state from the same old value (the second would undo the first).
+        self._control_period = float(control_period)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(control_period, 0.0, self._update)
+
+    # ------------------------------------------------------------------ public handles
+    def state(self, context: Context) -> TrackState:
+        return context.get_abstract_state(self._state).get_value()
+
+    def start(self, context: Context, open_width: float) -> None:
+        """Begin tracking now (the supervisor's own mutable context)."""
+        t = context.get_time()
+        self._set(
+            context,
+            TrackState(TrackPhase.TRACK, t, t, width_cmd=float(open_width), next_frame=t),
+        )
+
+    def finished(self, context: Context) -> bool:
+        return self.state(context).phase is TrackPhase.DONE
+
+    def stop(self, context: Context, outcome: TrackOutcome, message: str) -> None:
+        s = self.state(context)
+        self._set(context, dataclasses.replace(s, phase=TrackPhase.DONE, outcome=outcome,
+                                               message=message))  # fmt: skip
+
+    def _set(self, context: Context, s: TrackState) -> None:
+        context.get_mutable_abstract_state(self._state).set_value(s)
+
+    # ------------------------------------------------------------------ helpers
+    def _vec(self, context: Context, name: str) -> np.ndarray:
+        return np.asarray(self.GetInputPort(name).Eval(context), float)
+
+    def _object_position(self, context: Context) -> np.ndarray:
+        poses = self.GetInputPort("body_poses").Eval(context)
+        return np.asarray(poses[self.carried].translation(), float)
+
+    def _tool(self, context: Context) -> np.ndarray:
+        return self.arm.fk(self._vec(context, "arm_measured_state")[:6])
+
+    def _frame(self, context: Context) -> RgbdFrame:
+        return RgbdFrame(
+            rgb=rgb_array(self.GetInputPort("color_image").Eval(context)),
+            depth=depth_array(self.GetInputPort("depth_image").Eval(context)),
+            K=self.K,
+            X_WC=self.GetInputPort("X_WC").Eval(context).GetAsMatrix4(),
+            camera=self.camera,
+            labels=label_array(self.GetInputPort("label_image").Eval(context)),
+        )
+
+    def _centroid(self, frame: RgbdFrame) -> np.ndarray | None:
+        """Centroid of the perceived points inside the workspace and over the surface."""
+        p, _ = frame.points_W()
+        x0, x1, y0, y1, z0, z1 = self.workspace
+        m = (p[:, 0] > x0) & (p[:, 0] < x1) & (p[:, 1] > y0) & (p[:, 1] < y1)
+        m &= (p[:, 2] > max(z0, 0.01)) & (p[:, 2] < z1)
+        return p[m].mean(axis=0) if np.count_nonzero(m) >= 30 else None
+
+    # ------------------------------------------------------------------ events
+    def _update(self, context: Context, state) -> EventStatus:
+        s = self.state(context)
+        if s.phase in (TrackPhase.IDLE, TrackPhase.DONE):
+            return EventStatus.DidNothing()
+        t = context.get_time()
+        if s.phase in (TrackPhase.TRACK, TrackPhase.APPROACH) and t >= s.next_frame - 1e-9:
+            s = self._perceive(context, s, t)
+        s = self._control(context, s, t)
+        state.get_mutable_abstract_state(self._state).set_value(s)
+        return EventStatus.Succeeded()
+
+    def _perceive(self, context: Context, s: TrackState, t: float) -> TrackState:
+        cfg = self.config
+        # the detection of the previous frame arrives now (latency = one period)
+        tracked, streak = s.tracked, s.streak
+        if s.pending is not None:
+            near = tracked is not None and _near(s.pending, tracked, s.velocity)
+            if s.phase is TrackPhase.APPROACH:
+                if near:  # on the approach only the same grasp, re-measured, is taken
+                    tracked = s.pending
+            else:
+                streak = streak + 1 if near else 1
+                tracked = s.pending
+        t0 = time.perf_counter()
+        cap = filtered(self._frame(context), self.robot_labels, [])
+        rng = np.random.default_rng([cfg.seed, s.frames])
+        grasps = grasps_in_world(self.detector.detect(cap.frame, rng=rng), cap.frame)
+        q_now = self._vec(context, "arm_measured_state")[:6]
+        previous = None
+        if tracked is not None:
+            previous = tracked.moved(t - tracked.t_frame, s.velocity)
+        choice = choose_grasp(grasps, self.gripper, self.arm, q_now, self.checker, cfg, previous)
+        ms = 1e3 * (time.perf_counter() - t0)
+        history = s.centroids
+        c = self._centroid(cap.frame)
+        if c is not None:
+            history = (*history, (t, c))[-cfg.velocity_window :]
+        pending = None if choice is None else Tracked(choice[0], choice[1], t)
+        return dataclasses.replace(
+            s,
+            tracked=tracked,
+            pending=pending,
+            streak=streak,
+            velocity=velocity_from(history, s.velocity),
+            centroids=history,
+            frames=s.frames + 1,
+            next_frame=s.next_frame + cfg.perception_period,
+            frames_with_grasp=s.frames_with_grasp + (choice is not None),
+            detect_ms=(*s.detect_ms, ms),
+        )
+
+    def _control(self, context: Context, s: TrackState, t: float) -> TrackState:
+        cfg = self.config
+        v = self._vec(context, "arm_desired_state")[6:]
+        a = self._vec(context, "arm_desired_acceleration")
+        s = dataclasses.replace(
+            s,
+            max_v_ratio=max(s.max_v_ratio, float(np.max(np.abs(v) / self.v_max))),
+            max_a_ratio=max(s.max_a_ratio, float(np.max(np.abs(a) / self.a_max))),
+        )
+        new = s
+        if t - s.t_start > cfg.max_time and s.phase in (TrackPhase.TRACK, TrackPhase.APPROACH):
+            if s.frames_with_grasp == 0:
+                outcome, why = TrackOutcome.NO_GRASP, f"no reachable grasp in {s.frames} frames"
+            else:
+                outcome = TrackOutcome.NOT_REACHED
+                why = f"the grasp was not reached in {cfg.max_time:.0f} s ({s.phase.name.lower()})"
+            new = dataclasses.replace(s, phase=TrackPhase.DONE, outcome=outcome, message=why)
+        elif s.phase is TrackPhase.TRACK and s.tracked is not None and s.streak >= 2:
+            goal = self._pregrasp(s, t)
+            X = self._tool(context)
+            d = float(np.linalg.norm(goal[:3, 3] - X[:3, 3]))
+            ang = float(np.linalg.norm(rotation_error(goal[:3, :3], X[:3, :3])))
+            if d < cfg.min_distance and ang < cfg.min_angle:
+                new = dataclasses.replace(s, phase=TrackPhase.APPROACH, t_phase=t)
+        elif s.phase is TrackPhase.APPROACH:
+            if self._approach_offset(s, t) <= 0.0:
+                goal = self._grasp_pose(s, t)
+                X = self._tool(context)
+                if np.linalg.norm(goal[:3, 3] - X[:3, 3]) < 0.006 or t - s.t_phase > 3.0:
+                    z = float(self._object_position(context)[2])
+                    new = dataclasses.replace(
+                        s, phase=TrackPhase.CLOSE, t_phase=t, width_cmd=0.0,
+                        object_z_at_close=z, t_grasp=t - s.t_start,
+                    )  # fmt: skip
+        elif s.phase is TrackPhase.CLOSE and t - s.t_phase >= cfg.close_time:
+            X = self._tool(context)
+            new = dataclasses.replace(
+                s, phase=TrackPhase.LIFT, t_phase=t, release_requested=True, lift_from=X
+            )
+        elif s.phase is TrackPhase.LIFT and t - s.t_phase >= cfg.lift_time:
+            width = self._vec(context, "gripper_width")[0]
+            force = self._vec(context, "gripper_force")[0]
+            rise = float(self._object_position(context)[2]) - s.object_z_at_close
+            held = width > cfg.hold_min_width and force >= cfg.hold_min_force
+            reading = f"{1e3 * width:.1f} mm, {force:.1f} N, object rose {1e3 * rise:.0f} mm"
+            if held and rise > 0.5 * cfg.lift_height:
+                outcome, why = TrackOutcome.SUCCESS, f"lifted ({reading})"
+            elif held:
+                outcome, why = TrackOutcome.SLIPPED, f"held but not lifted ({reading})"
+            else:
+                outcome, why = TrackOutcome.MISSED, f"nothing held ({reading})"
+            new = dataclasses.replace(s, phase=TrackPhase.DONE, outcome=outcome, message=why)
+        return new
+
+    # ------------------------------------------------------------------ targets
+    def _grasp_pose(self, s: TrackState, t: float) -> np.ndarray:
+        return s.tracked.moved(t - s.tracked.t_frame, s.velocity)
+
+    def _approach_offset(self, s: TrackState, t: float) -> float:
+        if s.phase is TrackPhase.TRACK:
+            return self.config.pregrasp_distance
+        if s.phase is TrackPhase.APPROACH:
+            gone = self.config.approach_speed * (t - s.t_phase)
+            return max(0.0, self.config.pregrasp_distance - gone)
+        return 0.0
+
+    def _pregrasp(self, s: TrackState, t: float) -> np.ndarray:
+        X = self._grasp_pose(s, t)
+        X[:3, 3] -= self._approach_offset(s, t) * X[:3, 0]
+        return X
+
+    def _calc_target(self, context: Context, out: AbstractValue) -> None:
+        s = self.state(context)
+        t = context.get_time()
+        if s.phase in (TrackPhase.IDLE, TrackPhase.DONE) or (
+            s.phase is TrackPhase.TRACK and s.tracked is None
+        ):
+            out.set_value(ServoTarget())
+        elif s.phase is TrackPhase.LIFT:
+            X = s.lift_from.copy()
+            X[2, 3] += self.config.lift_height
+            out.set_value(ServoTarget(X, np.zeros(3), t))
+        else:
+            out.set_value(ServoTarget(self._pregrasp(s, t), s.velocity.copy(), t))
+
+    def _calc_gripper(self, context: Context, out: BasicVector) -> None:
+        out.SetFromVector([self.state(context).width_cmd])
