@@ -1,6 +1,7 @@
-"""Episodes of the pick pipeline: failures are recorded with their reasons, never raised; a
-grasp file drives it; a two-object table is cleared with the antipodal detector; the same
-seed gives the same episode."""
+"""Episodes of the pick pipeline, run through ``station.testing`` (its pytest fixtures and
+assertions) exactly as a user's systems tests would: failures are recorded with their
+reasons, never raised; a grasp file drives it; a two-object table is cleared with the
+antipodal detector; the same seed gives the same episode."""
 
 import json
 
@@ -9,8 +10,9 @@ import pytest
 
 from perception.grasps.grasp_set import GraspSet
 from station.cli.main import main
-from station.pipeline import CallableSource, FileSource, Outcome, PipelineConfig, run_episode
+from station.pipeline import Outcome, PipelineConfig
 from station.scenario import load_scenario
+from station.testing import assert_cleared, regression_scene
 
 TWO = "{objects: [{category: cuboid}, {category: soda_can}], clutter: {settle_time: 2.0}}"
 
@@ -24,21 +26,17 @@ def _far_away(frame, attempt):
     )  # fmt: skip
 
 
-def test_no_grasps_from_a_file_folder_end_the_episode_with_that_reason(tmp_path):
+def test_no_grasps_from_a_file_folder_end_the_episode_with_that_reason(tmp_path, pick_episode):
     (tmp_path / "grasps").mkdir()
-    e = run_episode(load_scenario(scenario_text=TWO), source=FileSource(tmp_path / "grasps"))
+    e = pick_episode("two_objects", grasps=tmp_path / "grasps")
     assert e.ended == "no grasp found" and not e.cleared and e.objects == 2
     assert [a.outcome for a in e.attempts] == [Outcome.NO_GRASP]
     assert "found no grasp" in e.attempts[0].message
     assert e.attempts[0].stage_ms["capture"] > 0
 
 
-def test_unreachable_grasps_are_recorded_and_the_episode_goes_on():
-    e = run_episode(
-        load_scenario(scenario_text=TWO),
-        PipelineConfig(max_attempts=2),
-        source=CallableSource(_far_away, frame="world"),
-    )
+def test_unreachable_grasps_are_recorded_and_the_episode_goes_on(pick_episode):
+    e = pick_episode("two_objects", grasps=_far_away, grasps_frame="world", max_attempts=2)
     assert e.ended == "attempt limit reached"
     assert [a.outcome for a in e.attempts] == [Outcome.NO_IK, Outcome.NO_IK]
     assert len(e.on_table) == 2 and e.in_bin == []
@@ -67,10 +65,10 @@ def test_the_clear_cli_writes_its_report(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_two_object_table_is_cleared_with_antipodal_the_same_way_twice():
-    runs = [run_episode(load_scenario(scenario_text=TWO)) for _ in range(2)]
+def test_a_two_object_table_is_cleared_with_antipodal_the_same_way_twice(pick_episode):
+    runs = [pick_episode("two_objects", detector="antipodal") for _ in range(2)]
     e = runs[0]
-    assert e.cleared, [(a.outcome, a.message) for a in e.attempts]
+    assert_cleared(e)
     assert sorted(e.in_bin) == ["cuboid_0", "soda_can_0"]
     assert e.successes == 2 and all(a.max_tracking_error < 0.05 for a in e.attempts)
     a, b = (r.to_json() for r in runs)
@@ -108,3 +106,29 @@ def test_a_failing_episode_task_comes_back_with_its_error_and_the_others_run(tmp
     good = run_episodes(sc, PipelineConfig(), [1], grasps=(tmp_path / "h", "camera"))
     assert bad[0].ended.startswith("task failed") and bad[0].attempts == []
     assert good[0].ended == "no grasp found"
+
+
+def test_every_regression_scene_loads_and_an_unknown_one_lists_them(pick_scene):
+    # the CLI tests here use the same two objects as the regression scene
+    assert regression_scene("two_objects").objects == load_scenario(scenario_text=TWO).objects
+    from station.errors import ScenarioError
+    from station.testing import SCENES
+
+    for name in SCENES:
+        sc = pick_scene(name, seed=3)
+        assert sc.random_seed == 3 and sc.cameras
+    with pytest.raises(ScenarioError, match="valid: .*two_objects"):
+        pick_scene("nope")
+
+
+def test_the_testing_assertions_say_what_happened(pick_episode):
+    from station.testing import assert_attempt_success_at_least, assert_no_outcome
+
+    e = pick_episode("two_objects", grasps=_far_away, grasps_frame="world", max_attempts=1)
+    with pytest.raises(AssertionError, match="not cleared.*no IK"):
+        assert_cleared(e)
+    with pytest.raises(AssertionError, match="0.00 < 0.50"):
+        assert_attempt_success_at_least(e, 0.5)
+    with pytest.raises(AssertionError, match="attempt 0: no IK"):
+        assert_no_outcome(e, Outcome.NO_IK)
+    assert_no_outcome(e, Outcome.COLLISION)
