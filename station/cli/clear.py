@@ -9,7 +9,8 @@ pickstation clear [--scenario-...] [--detector NAME | --grasps PATH [--grasps-fr
 Runs ``--scenes`` episodes on the scenario with seeds ``--seed``, ``--seed + 1``, ...
 (``--workers`` processes through the batch runner: the same episodes for the same seeds);
 prints a summary table; ``--json`` gets per scene and per attempt the outcome, reason,
-chosen grasp and timings, and the totals; ``--out`` gets ``clear.json``, ``outcomes.png``
+chosen grasp and timings, and the totals; ``--out`` (default ``out/clear``) gets
+``clear.json``, ``outcomes.png``
 (every attempt's outcome per scene and the median stage times) and the first scene's
 ``replay.html`` (a Meshcat animation of the episode).
 """
@@ -144,7 +145,10 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--backend", default="local", choices=["local", "ray"], help="batch backend")
     p.add_argument("--json", type=Path, default=None, help="write the report here")
     p.add_argument(
-        "--out", type=Path, default=None, help="clear.json, outcomes.png, replay.html here"
+        "--out",
+        type=Path,
+        default=Path("out/clear"),
+        help="clear.json, outcomes.png, replay.html here (default out/clear)",
     )
     p.add_argument("--no-replay", action="store_true", help="no replay.html")
     p.add_argument("--quiet", action="store_true", help="no progress lines")

@@ -87,6 +87,16 @@ ROWS = [
     ),
     # detectors: names, configs, outputs (refused before the scene is simulated)
     (["detect", "--detector", "nope"], "detector 'nope' is not registered; valid: antipodal"),
+    # the pick pipeline and the closed loop (refused before a scene is built)
+    (["clear", "--scenes", "0"], "--scenes must be >= 1"),
+    (["clear", "--workers", "0"], "--workers must be >= 1"),
+    (["clear", "--detector", "nope"], "detector 'nope' is not registered"),
+    (["clear", "--grasps", "{tmp}/missing.npy"], "does not exist"),
+    (["clear", "--out", "{tmp}/notes"], "not a previous clear output"),
+    (["track", "--out", "{tmp}/notes"], "not a previous track output"),
+    (["track", "--workers", "0"], "--workers must be >= 1"),
+    (["bench", "pick", "--scenes", "0"], "--scenes must be >= 1"),
+    (["bench", "pick", "--detector", "nope"], "detector 'nope' is not registered"),
     (["detect", "--config", "{tmp}/missing.yaml"], "does not exist"),
     (["detect", "--config-text", "{num_seeds: -1}"], "num_seeds must be an integer >= 1"),
     (["detect", "--config-text", "{num_seeds: [}"], "is not valid YAML"),

@@ -54,6 +54,8 @@ def test_the_clear_cli_writes_its_report(tmp_path):
             str(tmp_path / "g"),
             "--json",
             str(out),
+            "--out",
+            str(tmp_path / "run"),
             "--quiet",
         ]  # fmt: skip
     )
@@ -62,6 +64,8 @@ def test_the_clear_cli_writes_its_report(tmp_path):
     assert r["totals"]["scenes"] == 1 and r["totals"]["attempts"] == 1
     assert r["totals"]["failures"] == {"no grasp": 1}
     assert r["scenes"][0]["attempts"][0]["outcome"] == "no grasp"
+    assert json.loads((tmp_path / "run" / "clear.json").read_text()) == r
+    assert (tmp_path / "run" / "replay.html").is_file()  # written by default
 
 
 @pytest.mark.slow
