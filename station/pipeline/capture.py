@@ -75,8 +75,20 @@ def capture(station: Station, root: Context, camera: str | None = None) -> Captu
     return filtered(frame, robot_render_labels(station), object_render_labels(station))
 
 
-def filtered(frame: RgbdFrame, robot_labels: set[int], object_labels: list[set[int]]) -> Capture:
-    """The :class:`Capture` of a frame that carries its label image."""
+#: Pixels the robot mask grows by: depth at a silhouette's edge mixes the robot and what
+#: lies behind it (the renderer's edge pixels carry no robot label), and those phantom
+#: points next to the gripper would make grasps on it when it is near an object.
+ROBOT_MARGIN_PX = 3
+
+
+def filtered(
+    frame: RgbdFrame,
+    robot_labels: set[int],
+    object_labels: list[set[int]],
+    margin_px: int = ROBOT_MARGIN_PX,
+) -> Capture:
+    """The :class:`Capture` of a frame that carries its label image; the robot mask grows by
+    ``margin_px`` pixels."""
     if frame.labels is None:
         raise StationError(
             f"camera {frame.camera!r} has no label image; the pipeline's robot self-filter "
@@ -84,6 +96,11 @@ def filtered(frame: RgbdFrame, robot_labels: set[int], object_labels: list[set[i
         )
     labels = np.asarray(frame.labels)
     robot = np.isin(labels, sorted(robot_labels))
+    if margin_px > 0 and robot.any():
+        import cv2
+
+        k = 2 * int(margin_px) + 1
+        robot = cv2.dilate(robot.astype(np.uint8), np.ones((k, k), np.uint8)).astype(bool)
     ids = np.full(labels.shape, -1, dtype=np.int16)
     for k, values in enumerate(object_labels):
         if values:

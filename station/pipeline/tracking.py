@@ -15,7 +15,8 @@ Phases (:class:`TrackPhase`):
   only a re-measurement of the tracked grasp (within 3 cm and 0.35 rad of its prediction)
   replaces it, so the approach does not jump to another grasp.
 - ``CLOSE``: the gripper closes for ``close_time`` while the servo keeps moving with the
-  object; then the supervisor asks the mover to let go (``release_requested``).
+  object; then, if the gripper reads a hold (width and force), the supervisor asks the mover
+  to let go (``release_requested``; a handover hand releases, a belt has nothing to release).
 - ``LIFT``: the target rises ``lift_height`` straight up; after ``lift_time`` the outcome
   is judged from the gripper (width, force) and the object's rise.
 - ``DONE``: with a :class:`TrackOutcome` and a message.
@@ -71,7 +72,8 @@ class TrackConfig:
       candidates: the best-scored grasps of a frame considered for reachability.
       max_joint_step: a grasp whose IK configuration is further than this from the arm's
         (any joint) is not servoed to [rad].
-      switch_margin: a new grasp must beat the tracked one's cost by this to replace it.
+      continuity: distance from the tracked grasp that costs as much as the whole score
+        range (the choice keeps to the tracked grasp unless another is much better) [m].
       velocity_window: frames whose perceived object centroids give the velocity (a least-
         squares line through them).
       max_approach_up: grasps whose approach rises more than this (z of the unit approach)
@@ -92,8 +94,8 @@ class TrackConfig:
     max_time: float = 25.0
     candidates: int = 30
     max_joint_step: float = 2.0
-    switch_margin: float = 0.15
-    velocity_window: int = 6
+    continuity: float = 0.02
+    velocity_window: int = 8
     max_approach_up: float = 0.3
     hold_min_width: float = 0.001
     hold_min_force: float = 1.0
@@ -102,7 +104,7 @@ class TrackConfig:
     def __post_init__(self) -> None:
         for name in ("perception_period", "pregrasp_distance", "min_distance", "min_angle",
                      "approach_speed", "close_time", "lift_height", "lift_time", "max_time",
-                     "max_joint_step"):  # fmt: skip
+                     "max_joint_step", "continuity"):  # fmt: skip
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise StationError(f"TrackConfig.{name} must be a finite number > 0, got {v!r}")
@@ -114,7 +116,7 @@ class TrackConfig:
             raise StationError(
                 f"TrackConfig.velocity_window must be an integer >= 2, got {self.velocity_window!r}"
             )
-        for name in ("switch_margin", "hold_min_width", "hold_min_force"):
+        for name in ("hold_min_width", "hold_min_force"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise StationError(f"TrackConfig.{name} must be >= 0, got {getattr(self, name)!r}")
 
@@ -167,6 +169,7 @@ class TrackState:
     t_phase: float = 0.0
     tracked: Tracked | None = None
     pending: Tracked | None = None
+    anchor: Tracked | None = None
     velocity: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
     centroids: tuple[tuple[float, np.ndarray], ...] = ()
     frames: int = 0
@@ -230,7 +233,7 @@ def choose_grasp(
     parallel-jaw grasp is the same half a turn round); skipped when approaching from below, when
     the grasp or its pre-grasp has no IK solution within ``max_joint_step`` of ``q_now``, or
     when that configuration collides with the cell. Cost = -score (normalized to the best)
-    + distance to ``previous`` (the tracked TCP pose, extrapolated) / 5 cm + the IK
+    + distance to ``previous`` (the tracked TCP pose, extrapolated) / ``continuity`` + the IK
     configuration's largest joint step / pi."""
     if len(grasps_W) == 0:
         return None
@@ -270,7 +273,7 @@ def choose_grasp(
         X = poses[2 * k + 1]
         cost = -float(g.scores[i]) / top + max(steps) / math.pi
         if previous is not None:
-            cost += float(np.linalg.norm(X[:3, 3] - previous[:3, 3])) / 0.05
+            cost += float(np.linalg.norm(X[:3, 3] - previous[:3, 3])) / config.continuity
         if best is None or cost < best[2]:
             best = (X, float(g.scores[i]), cost)
     return None if best is None else (best[0], best[1])
@@ -408,7 +411,9 @@ class TrackSupervisor(LeafSystem):
         if s.pending is not None:
             near = tracked is not None and _near(s.pending, tracked, s.velocity)
             if s.phase is TrackPhase.APPROACH:
-                if near:  # on the approach only the same grasp, re-measured, is taken
+                # on the approach only the same grasp, re-measured, is taken: near the
+                # tracked one and near where the approach began (no slow drift)
+                if near and _near(s.pending, s.anchor, s.velocity):
                     tracked = s.pending
             else:
                 streak = streak + 1 if near else 1
@@ -464,7 +469,7 @@ class TrackSupervisor(LeafSystem):
             d = float(np.linalg.norm(goal[:3, 3] - X[:3, 3]))
             ang = float(np.linalg.norm(rotation_error(goal[:3, :3], X[:3, :3])))
             if d < cfg.min_distance and ang < cfg.min_angle:
-                new = dataclasses.replace(s, phase=TrackPhase.APPROACH, t_phase=t)
+                new = dataclasses.replace(s, phase=TrackPhase.APPROACH, t_phase=t, anchor=s.tracked)
         elif s.phase is TrackPhase.APPROACH:
             if self._approach_offset(s, t) <= 0.0:
                 goal = self._grasp_pose(s, t)
@@ -477,8 +482,12 @@ class TrackSupervisor(LeafSystem):
                     )  # fmt: skip
         elif s.phase is TrackPhase.CLOSE and t - s.t_phase >= cfg.close_time:
             X = self._tool(context)
+            width = self._vec(context, "gripper_width")[0]
+            force = self._vec(context, "gripper_force")[0]
+            held = width > cfg.hold_min_width and force >= cfg.hold_min_force
+            # the hand lets go only when the gripper holds the object
             new = dataclasses.replace(
-                s, phase=TrackPhase.LIFT, t_phase=t, release_requested=True, lift_from=X
+                s, phase=TrackPhase.LIFT, t_phase=t, release_requested=held, lift_from=X
             )
         elif s.phase is TrackPhase.LIFT and t - s.t_phase >= cfg.lift_time:
             width = self._vec(context, "gripper_width")[0]

@@ -125,13 +125,22 @@ def test_the_robot_filter_blanks_the_robots_pixels_and_maps_objects():
         rgb=np.zeros((2, 3, 3), np.uint8), depth=np.full((2, 3), 0.7, np.float32),
         K=np.eye(3), X_WC=np.eye(4), labels=labels,
     )  # fmt: skip
-    cap = filtered(frame, {1}, [{5}, {7}])
+    cap = filtered(frame, {1}, [{5}, {7}], margin_px=0)
     np.testing.assert_array_equal(cap.robot_mask, labels == 1)
     np.testing.assert_array_equal(cap.frame.depth, np.where(labels == 1, 0.0, frame.depth))
     np.testing.assert_array_equal(cap.object_ids, [[-1, -1, 0], [1, 0, -1]])
     assert cap.frame.labels is None
     with pytest.raises(StationError, match="no label image"):
         filtered(frame.replace(labels=None), {1}, [])
+    # the default margin grows the mask: a 3 px ring around a robot pixel goes too
+    big = np.zeros((12, 12), np.int16)
+    big[6, 6] = 1
+    f2 = RgbdFrame(
+        rgb=np.zeros((12, 12, 3), np.uint8), depth=np.full((12, 12), 0.7, np.float32),
+        K=np.eye(3), X_WC=np.eye(4), labels=big,
+    )  # fmt: skip
+    m = filtered(f2, {1}, []).robot_mask
+    assert m[3:10, 3:10].all() and m.sum() == 49
 
 
 def test_totals_count_attempts_scenes_and_reasons():
