@@ -152,3 +152,18 @@ def test_one_or_two_workers_give_the_same_episodes():
                 a.stage_ms = {}
     assert [e.to_json() for e in runs[0]] == [e.to_json() for e in runs[1]]
     assert all(len(e.attempts) == 1 for e in runs[0])
+
+
+def test_a_planner_that_finds_no_path_is_recorded_and_the_episode_goes_on(pick_episode):
+    from planning import PlanResult, PlanStatus
+
+    calls = []
+
+    def no_path(checker, q_start, goals, config, seed):
+        calls.append(len(goals))
+        return PlanResult(PlanStatus.BUDGET_EXHAUSTED, np.zeros((0, 6)), message="a test")
+
+    e = pick_episode("two_objects", detector="antipodal", transit=no_path, max_attempts=1)
+    assert calls, "the user's transit planner was not called"
+    assert [a.outcome for a in e.attempts] == [Outcome.NO_PATH]
+    assert e.ended == "attempt limit reached" and len(e.on_table) == 2
