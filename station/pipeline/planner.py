@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 from pydrake.math import RigidTransform
+from scipy.spatial import cKDTree
 
 from planning import (
     GraspedObject,
@@ -77,6 +78,10 @@ class PlannedPick:
     message: str
     plan_ms: float
 
+
+#: A perceived object this close to the one being grasped is an obstacle of voxels, not a
+#: convex hull [m] (``PipelinePlanner.set_obstacles``).
+NEIGHBOUR_GAP = 0.015
 
 #: How far the TCP moves straight up to leave a collision before going home [m].
 RETREAT_HEIGHT = 0.08
@@ -150,11 +155,22 @@ class PipelinePlanner:
     # ------------------------------------------------------------------ planning
     def set_obstacles(self, scene: PerceivedScene, exclude: np.ndarray | None = None) -> None:
         """The perceived obstacles: the convex hull of each perceived object (cluster) and
-        the points of no cluster as voxels, less the points in ``exclude`` (N,) bool."""
+        the points of no cluster as voxels, less the points in ``exclude`` (N,) bool (the
+        object to be grasped). A cluster with points within ``NEIGHBOUR_GAP`` of the excluded
+        points is voxels too: a convex hull over-covers a concave or touching neighbour (a
+        bowl's hull fills its inside), and the held object, lifted out of it, would count as
+        colliding from the start."""
         keep = np.ones(len(scene.points), bool) if exclude is None else ~np.asarray(exclude)
         pts, lab = scene.points[keep], scene.clusters[keep]
-        sets = [pts[lab == k] for k in np.unique(lab[lab >= 0])]
-        self.checker.set_perceived_hulls(sets, pts[lab < 0], self.config.obstacle_voxel)
+        near = np.zeros(len(pts), bool)
+        if exclude is not None and np.any(exclude) and len(pts):
+            d, _ = cKDTree(scene.points[np.asarray(exclude)]).query(pts)
+            near = d < NEIGHBOUR_GAP
+        sets, loose = [], [pts[lab < 0]]
+        for k in np.unique(lab[lab >= 0]):
+            members = lab == k
+            (loose if np.any(near & members) else sets).append(pts[members])
+        self.checker.set_perceived_hulls(sets, np.concatenate(loose), self.config.obstacle_voxel)
 
     def pick(
         self, q: np.ndarray, objects: list[ObjectCandidates], scene: PerceivedScene, seed: int

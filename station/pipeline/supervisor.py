@@ -42,6 +42,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSystem, State
 from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U
+from scipy.spatial import cKDTree
 
 from perception.cloud import CloudConfig
 from perception.frames import RgbdFrame
@@ -52,8 +53,13 @@ from station.pipeline.capture import filtered
 from station.pipeline.config import PipelineConfig
 from station.pipeline.planner import PipelinePlanner
 from station.pipeline.records import AttemptRecord, Outcome
-from station.pipeline.selection import GraspSelector, perceive
+from station.pipeline.selection import GraspSelector, closing_centres, perceive
 from station.pipeline.sources import GraspSource, grasps_in_world
+
+#: Places (object centres in W) where planning failed that later attempts avoid, and how
+#: near a grasp must be to one to be avoided [m] (``PickSupervisor._fresh``).
+FAILED_MEMORY = 6
+FAILED_RADIUS = 0.04
 
 #: Half the bin's inside width [m]: an object within this of the drop point (x, y) and low
 #: is in the bin.
@@ -93,6 +99,7 @@ class SupervisorState:
     records: tuple[AttemptRecord, ...] = ()
     ended: str = ""
     initial_on_table: tuple[str, ...] = ()
+    failed_at: tuple[tuple[float, float, float], ...] = ()  # where planning failed (W)
 
     def __deepcopy__(self, memo: dict) -> SupervisorState:
         return self  # immutable
@@ -360,7 +367,7 @@ class PickSupervisor(LeafSystem):
             return dataclasses.replace(s, phase=Phase.DONE, ended="no grasp found")
         t0 = time.perf_counter()
         scene = perceive(cap.frame, self.cloud_config)
-        objects = self.selector.select(grasps_W, scene, self.planner.gripper)
+        objects = self.selector.select(self._fresh(grasps_W, s), scene, self.planner.gripper)
         ms["select"] = 1e3 * (time.perf_counter() - t0)
         if not objects:
             s = dataclasses.replace(s, current=dataclasses.replace(rec, stage_ms=ms))
@@ -374,7 +381,12 @@ class PickSupervisor(LeafSystem):
         ms["parameterize"] = getattr(self.planner, "parameterize_ms", 0.0) - param0
         ms["plan"] = planned.plan_ms - ms["parameterize"]
         if planned.plan is None:
-            s = dataclasses.replace(s, current=dataclasses.replace(rec, stage_ms=ms))
+            failed = tuple(tuple(float(x) for x in o.centre_W) for o in objects)
+            s = dataclasses.replace(
+                s,
+                current=dataclasses.replace(rec, stage_ms=ms),
+                failed_at=(*s.failed_at, *failed)[-FAILED_MEMORY:],
+            )
             return self._finish(s, planned.failure or Outcome.NO_PATH, planned.message, t)
         target = planned.target
         g = grasps_W[int(target.indices[planned.plan.grasp_index])]
@@ -387,6 +399,18 @@ class PickSupervisor(LeafSystem):
         return self._send(
             context, s, CommandKind.APPEND, list(planned.plan.items), t, Phase.PICKING, names
         )
+
+    @staticmethod
+    def _fresh(grasps_W, s: SupervisorState):
+        """The grasps away from where planning failed before (their closing centres more
+        than ``FAILED_RADIUS`` from each such place); all of them when none is: an object the
+        planner could not pick is tried again only when nothing else is left, instead of
+        failing the same way attempt after attempt."""
+        if not s.failed_at or len(grasps_W) == 0:
+            return grasps_W
+        d, _ = cKDTree(np.asarray(s.failed_at)).query(closing_centres(grasps_W))
+        fresh = d > FAILED_RADIUS
+        return grasps_W[np.flatnonzero(fresh)] if fresh.any() else grasps_W
 
     def _lifted(self, context: Context, s: SupervisorState) -> str | None:
         pos = self._poses(context)
