@@ -10,10 +10,10 @@ desired state of a :class:`MoverDriver` (a function of time only, so trials repe
   and ramps to ``speed`` at 0.5 m/s^2. The static bed under it (``models/scene/
   conveyor_bed.sdf``, in the scenario's directives) is what the planner sees.
 - handover: a hand without geometry on three prismatic joints (x, y, z) holding the object's
-  centre through a linear bushing (a compliant grip); it wanders in a seeded random walk
+  centre through a compliant grip (:class:`HandGrip`); it wanders in a seeded random walk
   (a new velocity of at most ``speed`` every ``walk_period``, velocities interpolated, so
   accelerations stay below 2 speed / walk_period) that turns back at ``walk_radius`` from
-  ``start``. :func:`release` opens the grip (the bushing's stiffness and damping go to zero).
+  ``start``. :func:`release` opens the grip.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import dataclasses
 import math
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.geometry import (
     AddCompliantHydroelasticProperties,
     AddContactMaterial,
@@ -29,10 +30,11 @@ from pydrake.geometry import (
     ProximityProperties,
 )
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
-from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
+from pydrake.multibody.math import SpatialForce, SpatialVelocity
+from pydrake.multibody.plant import CoulombFriction, ExternallyAppliedSpatialForce, MultibodyPlant
 from pydrake.multibody.tree import (
+    BodyIndex,
     FixedOffsetFrame,
-    LinearBushingRollPitchYaw,
     ModelInstanceIndex,
     PdControllerGains,
     PrismaticJoint,
@@ -57,16 +59,16 @@ WALK_KNOTS = 400  # random-walk knots precomputed (400 x walk_period of motion)
 
 @dataclasses.dataclass
 class Mover:
-    """A mover in a station's plant: its model instance, joints (actuator order), the
-    driver's config, the bushing of the handover grip and the carried object's body."""
+    """A mover in a station's plant: its config, model instance, joints (actuator order),
+    its moving body, the carried object's body, and for a handover the grip point G in the
+    object's frame O (the centre of its bounding box)."""
 
     config: MoverConfig
     instance: ModelInstanceIndex
     joints: list[PrismaticJoint]
     body: RigidBody
     carried: RigidBody
-    bushing: LinearBushingRollPitchYaw | None = None
-    X_OG: RigidTransform | None = None  # handover: the grip frame G in the object frame O
+    X_OG: RigidTransform | None = None
     bottom_z: float = 0.0  # the carried object's lowest point in its frame O [m]
 
     @property
@@ -130,24 +132,7 @@ def add_mover(
             joints.append(joint)
             parent = body.body_frame()
         X_OG = RigidTransform(0.5 * (lo + hi))
-        grip = plant.AddFrame(FixedOffsetFrame("hand_grip", carried.body_frame(), X_OG))
-        # The bushing is an explicit force in the discrete step: stiffnesses from the
-        # object's own mass and inertia keep omega dt (and the damping's c dt / m) small.
-        w = cfg.grip_frequency
-        m = carried.default_mass()
-        moments = carried.default_rotational_inertia().CalcPrincipalMomentsOfInertia()
-        inertia = float(np.min(moments))
-        bushing = plant.AddForceElement(
-            LinearBushingRollPitchYaw(
-                body.body_frame(),
-                grip,
-                [inertia * w * w] * 3,
-                [2.0 * inertia * w] * 3,
-                [m * w * w] * 3,
-                [2.0 * m * w] * 3,
-            )
-        )
-        return Mover(cfg, instance, joints, body, carried, bushing, X_OG, float(lo[2]))
+        return Mover(cfg, instance, joints, body, carried, X_OG, float(lo[2]))
     raise ScenarioError(f"mover.kind {cfg.kind!r} has no mover to add")
 
 
@@ -219,10 +204,76 @@ class MoverDriver(LeafSystem):
         out.SetFromVector(np.concatenate([q, v]))
 
 
-def place_carried(mover: Mover, plant: MultibodyPlant, plant_context: Context, yaw: float) -> None:
-    """Put the carried object where the mover holds it at the start: conveyor: upright on
-    the belt at ``start`` (its bottom at z = 0); handover: its centre at the hand."""
-    body = mover.carried
+class HandGrip(LeafSystem):
+    """The handover hand's compliant grip: a spring-damper in W between the hand and the
+    object's grip point G (translation) and toward the object's starting orientation carried
+    by the hand (rotation, as a rotation vector: no gimbal singularity), applied to the
+    object as an external spatial force. Stiffnesses from the object's mass m and smallest
+    moment of inertia I: k = m w^2, c = 2 m w (and I w^2, 2 I w) with w = ``grip_frequency``;
+    an explicit force in the discrete step, so w dt stays small (0.15 at 3 ms).
+
+    Inputs ``body_poses``, ``body_spatial_velocities`` (the plant's); output
+    ``spatial_forces`` (list of ExternallyAppliedSpatialForce). Discrete state [released,
+    reference yaw]: :func:`release` sets the first, :func:`place_carried` the second.
+    """
+
+    __slots__ = ()  # see planning.system_lifetime
+
+    def __init__(self, mover: Mover) -> None:
+        super().__init__()
+        cfg = mover.config
+        self._hand = int(mover.body.index())
+        self._obj = int(mover.carried.index())
+        self._p_OG = np.asarray(mover.X_OG.translation(), float)
+        w = cfg.grip_frequency
+        m = mover.carried.default_mass()
+        inertia = float(
+            np.min(mover.carried.default_rotational_inertia().CalcPrincipalMomentsOfInertia())
+        )
+        self._k, self._c = m * w * w, 2.0 * m * w
+        self._kr, self._cr = inertia * w * w, 2.0 * inertia * w
+        self._state = self.DeclareDiscreteState(2)
+        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.DeclareAbstractInputPort(
+            "body_spatial_velocities", AbstractValue.Make([SpatialVelocity()])
+        )
+        self.DeclareAbstractOutputPort(
+            "spatial_forces",
+            lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            weak_callback(self._calc),
+            {self.all_input_ports_ticket(), self.xd_ticket()},
+        )
+
+    def _calc(self, context: Context, out: AbstractValue) -> None:
+        released, yaw = context.get_discrete_state(self._state).get_value()
+        if released > 0.5:
+            out.set_value([])
+            return
+        X = self.GetInputPort("body_poses").Eval(context)
+        V = self.GetInputPort("body_spatial_velocities").Eval(context)
+        X_WO, X_WH = X[self._obj], X[self._hand]
+        V_WO, V_WH = V[self._obj], V[self._hand]
+        R_WO = X_WO.rotation().matrix()
+        r = R_WO @ self._p_OG
+        p_WG = X_WO.translation() + r
+        v_WG = V_WO.translational() + np.cross(V_WO.rotational(), r)
+        f = -self._k * (p_WG - X_WH.translation()) - self._c * (v_WG - V_WH.translational())
+        R_ref = RotationMatrix.MakeZRotation(yaw).matrix()
+        e = RotationMatrix(R_WO @ R_ref.T).ToAngleAxis()
+        tau = -self._kr * e.angle() * e.axis() - self._cr * V_WO.rotational()
+        F = ExternallyAppliedSpatialForce()
+        F.body_index = BodyIndex(self._obj)
+        F.p_BoBq_B = self._p_OG
+        F.F_Bq_W = SpatialForce(tau, f)
+        out.set_value([F])
+
+
+def place_carried(station, root: Context, yaw: float) -> None:
+    """Put the station's carried object where its mover holds it at the start, turned by
+    ``yaw`` about z [rad]: conveyor: upright on the belt at ``start`` (its bottom at z = 0);
+    handover: its grip point at the hand (which then holds that orientation)."""
+    mover, plant = station.mover, station.plant
+    pc = plant.GetMyMutableContextFromRoot(root)
     R = RotationMatrix(RollPitchYaw(0.0, 0.0, yaw))
     if mover.kind == "conveyor":
         x, y = mover.config.start
@@ -230,25 +281,25 @@ def place_carried(mover: Mover, plant: MultibodyPlant, plant_context: Context, y
     else:
         p_OG = mover.X_OG.translation()
         X = RigidTransform(R, np.asarray(mover.config.start, float) - R.multiply(p_OG))
-    plant.SetFreeBodyPose(plant_context, body, X)
+        grip = station.hand_grip.GetMyMutableContextFromRoot(root)
+        grip.get_mutable_discrete_state(0).SetFromVector([0.0, yaw])
+    plant.SetFreeBodyPose(pc, mover.carried, X)
     for j in mover.joints:
-        j.set_translation(plant_context, 0.0)
+        j.set_translation(pc, 0.0)
 
 
-def release(mover: Mover, plant_context: Context) -> None:
+def release(station, root: Context) -> None:
     """Open the handover hand's grip (no-op for a conveyor)."""
-    if mover.bushing is None:
+    if station.hand_grip is None:
         return
-    zero = [0.0, 0.0, 0.0]
-    b = mover.bushing
-    b.SetForceStiffnessConstants(plant_context, zero)
-    b.SetForceDampingConstants(plant_context, zero)
-    b.SetTorqueStiffnessConstants(plant_context, zero)
-    b.SetTorqueDampingConstants(plant_context, zero)
+    ctx = station.hand_grip.GetMyMutableContextFromRoot(root)
+    x = ctx.get_discrete_state(0).get_value().copy()
+    x[0] = 1.0
+    ctx.get_mutable_discrete_state(0).SetFromVector(x)
 
 
-def grip_released(mover: Mover, plant_context: Context) -> bool:
+def grip_released(station, root: Context) -> bool:
     """Whether the handover grip is open (a conveyor never grips)."""
-    if mover.bushing is None:
+    if station.hand_grip is None:
         return True
-    return not np.any(mover.bushing.GetForceStiffnessConstants(plant_context))
+    return bool(station.hand_grip.GetMyContextFromRoot(root).get_discrete_state(0)[0] > 0.5)

@@ -39,7 +39,7 @@ from station.gripper_model import (
     GripperSensor,
     add_gripper,
 )
-from station.mover import Mover, MoverDriver, add_mover
+from station.mover import HandGrip, Mover, MoverDriver, add_mover
 from station.objects.geometry import ObjectGeometry, add_object_to_plant
 from station.objects.library import CATEGORIES, make_object
 from station.objects.mesh_import import mesh_object
@@ -82,6 +82,7 @@ class Station:
     visualizer: MeshcatVisualizer | None = None
     mover: Mover | None = None
     mover_driver: MoverDriver | None = None
+    hand_grip: HandGrip | None = None
 
     def plant_context(self, root: Context) -> Context:
         """The plant's context inside a context of the whole diagram."""
@@ -280,6 +281,18 @@ def make_station(
             driver.GetOutputPort("desired_state"),
             plant.get_desired_state_input_port(mover.instance),
         )
+    grip = None
+    if mover is not None and mover.kind == "handover":
+        grip = builder.AddSystem(HandGrip(mover))
+        grip.set_name("hand_grip")
+        builder.Connect(plant.get_body_poses_output_port(), grip.GetInputPort("body_poses"))
+        builder.Connect(
+            plant.get_body_spatial_velocities_output_port(),
+            grip.GetInputPort("body_spatial_velocities"),
+        )
+        builder.Connect(
+            grip.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port()
+        )
     for c in camera_specs:
         rgbd = add_camera(builder, plant, scene_graph, c)
         builder.ExportOutput(rgbd.color_image_output_port(), f"{c.name}.rgb_image")
@@ -325,6 +338,7 @@ def make_station(
         visualizer,
         mover,
         driver,
+        grip,
     )
 
 

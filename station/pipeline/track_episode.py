@@ -206,9 +206,8 @@ def run_track_trial(
     st = td.station
     sim = Simulator(td.diagram)
     root = sim.get_mutable_context()
-    pc = st.plant_context(root)
     rng = np.random.default_rng([int(seed), 77])
-    place_carried(st.mover, st.plant, pc, float(rng.uniform(-np.pi, np.pi)))
+    place_carried(st, root, float(rng.uniform(-np.pi, np.pi)))
     st.mover_driver.set_start(st.mover_driver.GetMyMutableContextFromRoot(root), SETTLE)
     sim.Initialize()
     if meshcat is not None:
@@ -226,8 +225,8 @@ def run_track_trial(
                 sup.stop(ctx, TrackOutcome.NOT_REACHED, "the trial ran out of time")
                 break
             sim.AdvanceTo(root.get_time() + CHUNK)
-            if sup.state(ctx).release_requested and not grip_released(st.mover, pc):
-                release(st.mover, pc)
+            if sup.state(ctx).release_requested and not grip_released(st, root):
+                release(st, root)
     except RuntimeError as e:
         message = " ".join(str(e).split())[:300]
         sup.stop(ctx, TrackOutcome.SIMULATION_ERROR, f"simulation error: {message}")

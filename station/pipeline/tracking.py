@@ -76,6 +76,9 @@ class TrackConfig:
         range (the choice keeps to the tracked grasp unless another is much better) [m].
       velocity_window: frames whose perceived object centroids give the velocity (a least-
         squares line through them).
+      min_visible: a frame whose object shows fewer points than this share of the median
+        of the last frames' (the gripper hides part of it) is left out of the object's
+        track.
       max_approach_up: grasps whose approach rises more than this (z of the unit approach)
         are skipped (no grasps from below).
       hold_min_width, hold_min_force: a closed gripper reading more than these holds
@@ -96,6 +99,7 @@ class TrackConfig:
     max_joint_step: float = 2.0
     continuity: float = 0.02
     velocity_window: int = 8
+    min_visible: float = 0.8
     max_approach_up: float = 0.3
     hold_min_width: float = 0.001
     hold_min_force: float = 1.0
@@ -144,20 +148,17 @@ class TrackOutcome(enum.Enum):
 @dataclasses.dataclass(frozen=True)
 class Tracked:
     """The grasp being tracked: its TCP pose (4, 4) in W at the frame's time ``t_frame``,
-    its score, and its approach direction (unit, W)."""
+    its score, and ``offset`` (3,): its position less the perceived object's centroid in
+    that frame (None when the frame showed no object), so it moves with the object."""
 
     X_WT: np.ndarray
     score: float
     t_frame: float
+    offset: np.ndarray | None = None
 
     @property
     def approach(self) -> np.ndarray:
         return self.X_WT[:3, 0]
-
-    def moved(self, dt_frames: float, v: np.ndarray) -> np.ndarray:
-        X = self.X_WT.copy()
-        X[:3, 3] += v * dt_frames
-        return X
 
 
 @dataclasses.dataclass(frozen=True)
@@ -172,6 +173,9 @@ class TrackState:
     anchor: Tracked | None = None
     velocity: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
     centroids: tuple[tuple[float, np.ndarray], ...] = ()
+    pending_centroid: tuple[float, np.ndarray] | None = None
+    point_counts: tuple[tuple[int], ...] = ()
+    obj: tuple[float, np.ndarray] | None = None  # the fitted object position (t, p in W)
     frames: int = 0
     next_frame: float = 0.0
     frames_with_grasp: int = 0
@@ -191,14 +195,43 @@ class TrackState:
         return self  # immutable
 
 
-def _near(new: Tracked, old: Tracked, velocity: np.ndarray) -> bool:
-    """Whether ``new`` is ``old`` re-measured: within 3 cm of where ``old`` has moved by
-    then and within 0.35 rad of its orientation."""
-    X_old = old.moved(new.t_frame - old.t_frame, velocity)
+def predicted(s: TrackState, tr: Tracked, t: float) -> np.ndarray:
+    """Where the grasp ``tr`` is at time ``t`` (4, 4): with the object, from its latest
+    fitted position and velocity and the grasp's offset from it; without an offset,
+    extrapolated from its own frame."""
+    X = tr.X_WT.copy()
+    if tr.offset is not None and s.obj is not None:
+        t_obj, p_obj = s.obj
+        X[:3, 3] = p_obj + s.velocity * (t - t_obj) + tr.offset
+    else:
+        X[:3, 3] += s.velocity * (t - tr.t_frame)
+    return X
+
+
+def _near(new: Tracked, old: Tracked, s: TrackState) -> bool:
+    """Whether ``new`` is ``old`` re-measured: within 3 cm of where ``old`` is predicted at
+    ``new``'s frame and within 0.35 rad of its orientation."""
+    X_old = predicted(s, old, new.t_frame)
     d = float(np.linalg.norm(new.X_WT[:3, 3] - X_old[:3, 3]))
     return (
         d < 0.03 and float(np.linalg.norm(rotation_error(new.X_WT[:3, :3], X_old[:3, :3]))) < 0.35
     )
+
+
+def object_fit(
+    history: tuple[tuple[float, np.ndarray], ...], previous: np.ndarray
+) -> tuple[tuple[float, np.ndarray], np.ndarray] | None:
+    """((t_last, p at t_last), v): the least-squares line through the (time, centroid)
+    samples, evaluated at the last sample; None without samples."""
+    if not history:
+        return None
+    v = velocity_from(history, previous)
+    t = np.array([h[0] for h in history])
+    P = np.stack([h[1] for h in history])
+    if len(history) < 2 or v is previous:
+        return (float(t[-1]), P[-1]), v
+    p_last = P.mean(axis=0) + v * (t[-1] - t.mean())
+    return (float(t[-1]), p_last), v
 
 
 def velocity_from(
@@ -384,13 +417,15 @@ class TrackSupervisor(LeafSystem):
             labels=label_array(self.GetInputPort("label_image").Eval(context)),
         )
 
-    def _centroid(self, frame: RgbdFrame) -> np.ndarray | None:
-        """Centroid of the perceived points inside the workspace and over the surface."""
+    def _centroid(self, frame: RgbdFrame) -> tuple[np.ndarray, int] | None:
+        """Centroid of the perceived points inside the workspace and over the surface, and
+        their count."""
         p, _ = frame.points_W()
         x0, x1, y0, y1, z0, z1 = self.workspace
         m = (p[:, 0] > x0) & (p[:, 0] < x1) & (p[:, 1] > y0) & (p[:, 1] < y1)
         m &= (p[:, 2] > max(z0, 0.01)) & (p[:, 2] < z1)
-        return p[m].mean(axis=0) if np.count_nonzero(m) >= 30 else None
+        n = int(np.count_nonzero(m))
+        return (p[m].mean(axis=0), n) if n >= 30 else None
 
     # ------------------------------------------------------------------ events
     def _update(self, context: Context, state) -> EventStatus:
@@ -407,13 +442,22 @@ class TrackSupervisor(LeafSystem):
     def _perceive(self, context: Context, s: TrackState, t: float) -> TrackState:
         cfg = self.config
         # the detection of the previous frame arrives now (latency = one period)
+        # what the previous frame gave arrives now (latency = one period): its object
+        # centroid first (the object's track), then its grasp
+        history, obj, velocity = s.centroids, s.obj, s.velocity
+        if s.pending_centroid is not None:
+            history = (*history, s.pending_centroid)[-cfg.velocity_window :]
+            fit = object_fit(history, s.velocity)
+            if fit is not None:
+                obj, velocity = fit
+        s = dataclasses.replace(s, centroids=history, obj=obj, velocity=velocity)
         tracked, streak = s.tracked, s.streak
         if s.pending is not None:
-            near = tracked is not None and _near(s.pending, tracked, s.velocity)
+            near = tracked is not None and _near(s.pending, tracked, s)
             if s.phase is TrackPhase.APPROACH:
                 # on the approach only the same grasp, re-measured, is taken: near the
                 # tracked one and near where the approach began (no slow drift)
-                if near and _near(s.pending, s.anchor, s.velocity):
+                if near and _near(s.pending, s.anchor, s):
                     tracked = s.pending
             else:
                 streak = streak + 1 if near else 1
@@ -423,23 +467,30 @@ class TrackSupervisor(LeafSystem):
         rng = np.random.default_rng([cfg.seed, s.frames])
         grasps = grasps_in_world(self.detector.detect(cap.frame, rng=rng), cap.frame)
         q_now = self._vec(context, "arm_measured_state")[:6]
-        previous = None
-        if tracked is not None:
-            previous = tracked.moved(t - tracked.t_frame, s.velocity)
+        previous = None if tracked is None else predicted(s, tracked, t)
         choice = choose_grasp(grasps, self.gripper, self.arm, q_now, self.checker, cfg, previous)
         ms = 1e3 * (time.perf_counter() - t0)
-        history = s.centroids
-        c = self._centroid(cap.frame)
-        if c is not None:
-            history = (*history, (t, c))[-cfg.velocity_window :]
-        pending = None if choice is None else Tracked(choice[0], choice[1], t)
+        seen = self._centroid(cap.frame)
+        c = None
+        if seen is not None:
+            # a frame where the gripper hides much of the object moves its centroid: those
+            # are left out of the object's track (fewer points than most of the last ones)
+            counts = [n for (n,) in s.point_counts]
+            if not counts or seen[1] >= cfg.min_visible * float(np.median(counts)):
+                c = seen[0]
+                s = dataclasses.replace(
+                    s, point_counts=(*s.point_counts, (seen[1],))[-cfg.velocity_window :]
+                )
+        pending = None
+        if choice is not None:
+            offset = None if c is None else choice[0][:3, 3] - c
+            pending = Tracked(choice[0], choice[1], t, offset)
         return dataclasses.replace(
             s,
             tracked=tracked,
             pending=pending,
+            pending_centroid=None if c is None else (t, c),
             streak=streak,
-            velocity=velocity_from(history, s.velocity),
-            centroids=history,
             frames=s.frames + 1,
             next_frame=s.next_frame + cfg.perception_period,
             frames_with_grasp=s.frames_with_grasp + (choice is not None),
@@ -506,7 +557,7 @@ class TrackSupervisor(LeafSystem):
 
     # ------------------------------------------------------------------ targets
     def _grasp_pose(self, s: TrackState, t: float) -> np.ndarray:
-        return s.tracked.moved(t - s.tracked.t_frame, s.velocity)
+        return predicted(s, s.tracked, t)
 
     def _approach_offset(self, s: TrackState, t: float) -> float:
         if s.phase is TrackPhase.TRACK:

@@ -20,7 +20,7 @@ def _cell(name, text="{}"):
     root = sim.get_mutable_context()
     st.hold_inputs(root)
     pc = st.plant_context(root)
-    place_carried(st.mover, st.plant, pc, 0.4)
+    place_carried(st, root, 0.4)
     sim.Initialize()
     return st, sim, root, pc
 
@@ -57,10 +57,10 @@ def test_the_hand_wanders_within_its_radius_and_lets_go_on_release():
         assert np.linalg.norm(grip - p_hand) < 0.01  # held: sag g / w^2 = 4 mm
     assert max(dists) < cfg.walk_radius + 0.02 and max(dists) > 0.01  # it moved, within bounds
     assert max(speeds) <= cfg.speed * 1.2
-    assert not grip_released(st.mover, pc)
+    assert not grip_released(st, root)
     z0 = st.plant.EvalBodyPoseInWorld(pc, body).translation()[2]
-    release(st.mover, pc)
-    assert grip_released(st.mover, pc)
+    release(st, root)
+    assert grip_released(st, root)
     sim.AdvanceTo(8.2)
     assert st.plant.EvalBodyPoseInWorld(pc, body).translation()[2] < z0 - 0.1  # falls
 
