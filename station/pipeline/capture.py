@@ -16,12 +16,16 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.geometry import RenderLabel
-from pydrake.systems.framework import Context
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import Context, LeafSystem
+from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U
 
 from perception.frames import RgbdFrame
 from station.camera_frames import camera_frame
 from station.errors import StationError
+from station.images import depth_array, label_array, rgb_array
 from station.station_builder import Station
 
 _RESERVED = {int(RenderLabel.kEmpty), int(RenderLabel.kDontCare), int(RenderLabel.kDoNotRender)}
@@ -79,6 +83,30 @@ def capture(station: Station, root: Context, camera: str | None = None) -> Captu
 #: lies behind it (the renderer's edge pixels carry no robot label), and those phantom
 #: points next to the gripper would make grasps on it when it is near an object.
 ROBOT_MARGIN_PX = 3
+
+
+def declare_camera_inputs(system: LeafSystem) -> None:
+    """Declare a system's camera input ports: ``color_image``, ``depth_image``,
+    ``label_image`` (Drake images) and ``X_WC`` (RigidTransform), all abstract."""
+    system.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U()))
+    system.DeclareAbstractInputPort("depth_image", AbstractValue.Make(ImageDepth32F()))
+    system.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I()))
+    system.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
+
+
+def frame_from_inputs(
+    system: LeafSystem, context: Context, K: np.ndarray, camera: str
+) -> RgbdFrame:
+    """The RgbdFrame on a system's camera inputs (:func:`declare_camera_inputs`) now; the
+    images are rendered when this is called, not before."""
+    return RgbdFrame(
+        rgb=rgb_array(system.GetInputPort("color_image").Eval(context)),
+        depth=depth_array(system.GetInputPort("depth_image").Eval(context)),
+        K=K,
+        X_WC=system.GetInputPort("X_WC").Eval(context).GetAsMatrix4(),
+        camera=camera,
+        labels=label_array(system.GetInputPort("label_image").Eval(context)),
+    )
 
 
 def filtered(

@@ -41,15 +41,12 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSystem, State
-from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U
 from scipy.spatial import cKDTree
 
 from perception.cloud import CloudConfig
-from perception.frames import RgbdFrame
 from planning import CommandKind, ExecutorCommand, GripperCommand
 from planning.system_lifetime import weak_callback
-from station.images import depth_array, label_array, rgb_array
-from station.pipeline.capture import filtered
+from station.pipeline.capture import declare_camera_inputs, filtered, frame_from_inputs
 from station.pipeline.config import PipelineConfig
 from station.pipeline.planner import PipelinePlanner
 from station.pipeline.records import AttemptRecord, Outcome
@@ -144,10 +141,7 @@ class PickSupervisor(LeafSystem):
         self.DeclareVectorInputPort("executor_progress", 2)
         self.DeclareVectorInputPort("gripper_width", 1)
         self.DeclareVectorInputPort("gripper_force", 1)
-        self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U()))
-        self.DeclareAbstractInputPort("depth_image", AbstractValue.Make(ImageDepth32F()))
-        self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I()))
-        self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
+        declare_camera_inputs(self)
         self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         ticket = {self.abstract_state_ticket(self._state)}
         self.DeclareAbstractOutputPort(
@@ -341,14 +335,7 @@ class PickSupervisor(LeafSystem):
         rec = AttemptRecord(k, Outcome.SUCCESS, sim_time=t)
         ms: dict[str, float] = {}
         t0 = time.perf_counter()
-        frame = RgbdFrame(
-            rgb=rgb_array(self.GetInputPort("color_image").Eval(context)),
-            depth=depth_array(self.GetInputPort("depth_image").Eval(context)),
-            K=self.K,
-            X_WC=self.GetInputPort("X_WC").Eval(context).GetAsMatrix4(),
-            camera=self.camera,
-            labels=label_array(self.GetInputPort("label_image").Eval(context)),
-        )
+        frame = frame_from_inputs(self, context, self.K, self.camera)
         cap = filtered(frame, self.robot_labels, self.object_labels)
         ms["capture"] = 1e3 * (time.perf_counter() - t0)
         t0 = time.perf_counter()

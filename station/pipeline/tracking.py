@@ -37,7 +37,6 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSystem
-from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U
 
 from perception.detectors import Detector
 from perception.frames import RgbdFrame
@@ -46,8 +45,7 @@ from perception.grasps.gripper import GripperSpec
 from planning import ArmCollisionChecker, UR5eArm
 from planning.system_lifetime import weak_callback
 from station.errors import StationError
-from station.images import depth_array, label_array, rgb_array
-from station.pipeline.capture import filtered
+from station.pipeline.capture import declare_camera_inputs, filtered, frame_from_inputs
 from station.pipeline.servo import ServoTarget, rotation_error
 from station.pipeline.sources import grasps_in_world
 
@@ -348,10 +346,7 @@ class TrackSupervisor(LeafSystem):
         self.v_max = np.ones(6) if v_max is None else np.asarray(v_max, float)
         self.a_max = np.ones(6) if a_max is None else np.asarray(a_max, float)
         self._state = self.DeclareAbstractState(AbstractValue.Make(TrackState()))
-        self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U()))
-        self.DeclareAbstractInputPort("depth_image", AbstractValue.Make(ImageDepth32F()))
-        self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I()))
-        self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
+        declare_camera_inputs(self)
         self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self.DeclareVectorInputPort("arm_measured_state", 12)
         self.DeclareVectorInputPort("arm_desired_state", 12)
@@ -408,14 +403,7 @@ class TrackSupervisor(LeafSystem):
         return self.arm.fk(self._vec(context, "arm_measured_state")[:6])
 
     def _frame(self, context: Context) -> RgbdFrame:
-        return RgbdFrame(
-            rgb=rgb_array(self.GetInputPort("color_image").Eval(context)),
-            depth=depth_array(self.GetInputPort("depth_image").Eval(context)),
-            K=self.K,
-            X_WC=self.GetInputPort("X_WC").Eval(context).GetAsMatrix4(),
-            camera=self.camera,
-            labels=label_array(self.GetInputPort("label_image").Eval(context)),
-        )
+        return frame_from_inputs(self, context, self.K, self.camera)
 
     def _centroid(self, frame: RgbdFrame) -> tuple[np.ndarray, int] | None:
         """Centroid of the perceived points inside the workspace and over the surface, and
