@@ -44,6 +44,7 @@ from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSys
 from scipy.spatial import cKDTree
 
 from perception.cloud import CloudConfig
+from perception.grasps.grasp_set import GraspSet
 from planning import CommandKind, ExecutorCommand, GripperCommand
 from planning.system_lifetime import weak_callback
 from station.pipeline.capture import declare_camera_inputs, filtered, frame_from_inputs
@@ -53,7 +54,8 @@ from station.pipeline.records import AttemptRecord, Outcome
 from station.pipeline.selection import GraspSelector, closing_centres, perceive
 from station.pipeline.sources import GraspSource, grasps_in_world
 
-#: Places (object centres in W) where planning failed that later attempts avoid, and how
+#: Places (object centres in W) where planning failed or a grasp missed that later attempts
+#: avoid while they have other grasps, and how
 #: near a grasp must be to one to be avoided [m] (``PickSupervisor._fresh``).
 FAILED_MEMORY = 6
 FAILED_RADIUS = 0.04
@@ -388,11 +390,20 @@ class PickSupervisor(LeafSystem):
         )
 
     @staticmethod
+    def _grasp_centre(rec: AttemptRecord | None) -> tuple[tuple[float, float, float], ...]:
+        """The closing centre (W) of the attempt's grasp, as one place to avoid."""
+        if rec is None or rec.grasp_W is None:
+            return ()
+        g = GraspSet.from_graspnet_array(np.asarray([rec.grasp_W], float), "world")
+        return (tuple(float(x) for x in closing_centres(g)[0]),)
+
+    @staticmethod
     def _fresh(grasps_W, s: SupervisorState):
-        """The grasps away from where planning failed before (their closing centres more
-        than ``FAILED_RADIUS`` from each such place); all of them when none is: an object the
-        planner could not pick is tried again only when nothing else is left, instead of
-        failing the same way attempt after attempt."""
+        """The grasps away from where planning failed or a grasp closed on nothing before
+        (their closing centres more than ``FAILED_RADIUS`` from each such place); all of them
+        when none is: an object the planner could not pick, or the gripper missed, is tried
+        again only when nothing else is left, instead of failing the same way attempt after
+        attempt."""
         if not s.failed_at or len(grasps_W) == 0:
             return grasps_W
         d, _ = cKDTree(np.asarray(s.failed_at)).query(closing_centres(grasps_W))
@@ -421,7 +432,9 @@ class PickSupervisor(LeafSystem):
             outcome = Outcome.SLIPPED_LIFT if lifted else Outcome.MISSED
             why = f"after the lift the gripper reads {1e3 * width:.1f} mm, {force:.1f} N"
             s = dataclasses.replace(
-                s, current=dataclasses.replace(s.current, outcome=outcome, message=why)
+                s,
+                failed_at=(*s.failed_at, *self._grasp_centre(s.current))[-FAILED_MEMORY:],
+                current=dataclasses.replace(s.current, outcome=outcome, message=why),
             )
             return self._go_home(context, s, t)
         q = self._commanded_q(context)
