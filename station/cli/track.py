@@ -33,7 +33,7 @@ def _cmd_track(args: argparse.Namespace) -> int:
         run_track_trials,
         summarize_track,
     )
-    from station.pipeline.tracking import TrackConfig
+    from station.pipeline.track_targets import TrackConfig
 
     if args.json is not None:
         check_output_file(args.json, "--json")

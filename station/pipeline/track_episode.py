@@ -29,7 +29,8 @@ from station.errors import StationError
 from station.mover import grip_released, place_carried, release
 from station.pipeline.capture import robot_render_labels
 from station.pipeline.servo import GraspServo, ServoLimits
-from station.pipeline.tracking import TrackConfig, TrackOutcome, TrackSupervisor
+from station.pipeline.track_targets import TrackConfig
+from station.pipeline.tracking import TrackOutcome, TrackSupervisor
 from station.planning_model import make_planning_model
 from station.scenario import ProceduralObject, Scenario, dump_scenario, load_scenario_text
 from station.station_builder import Station, make_station

@@ -19,7 +19,7 @@ from station.pipeline.records import EpisodeResult, Outcome
 from station.pipeline.selection import GraspSelector
 from station.pipeline.sources import CallableSource, FileSource, GraspSource
 from station.pipeline.track_episode import TrackResult, run_track_trial
-from station.pipeline.tracking import TrackConfig
+from station.pipeline.track_targets import TrackConfig
 from station.scenario import Scenario
 from station.testing.scenes import regression_scene
 

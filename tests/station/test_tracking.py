@@ -12,7 +12,7 @@ from perception.grasps.grasp_set import GraspSet
 from station.cli.main import main
 from station.errors import StationError
 from station.pipeline.servo import rotation_error
-from station.pipeline.tracking import FLIP, TrackConfig, choose_grasp, velocity_from
+from station.pipeline.track_targets import FLIP, TrackConfig, choose_grasp, velocity_from
 from station.planning_model import make_planning_model
 from station.scenario import load_scenario
 from station.station_builder import gripper_spec_of
