@@ -173,6 +173,11 @@ class MoverDriver(LeafSystem):
         self._cfg = cfg
         self._k = 1 if cfg.kind == "conveyor" else 3
         self._knots = walk_velocities(cfg, seed) if cfg.kind == "handover" else None
+        if self._knots is not None:
+            # position at each knot: the trapezoid sums of the velocities before it (once,
+            # not at every plant step)
+            steps = 0.5 * cfg.walk_period * (self._knots[:-1] + self._knots[1:])
+            self._knot_p = np.vstack([np.zeros(3), np.cumsum(steps, axis=0)])
         self._t0 = self.DeclareNumericParameter(BasicVector([cfg.start_time]))
         self.DeclareVectorOutputPort("desired_state", 2 * self._k, weak_callback(self._calc))
 
@@ -193,8 +198,7 @@ class MoverDriver(LeafSystem):
         k = min(int(s / T), WALK_KNOTS - 2)
         u = min(s / T - k, 1.0)
         knots = self._knots
-        # position at knot k: the trapezoid sums of the velocities before it
-        p_k = 0.5 * T * np.sum(knots[:k] + knots[1 : k + 1], axis=0)
+        p_k = self._knot_p[k]
         v = (1 - u) * knots[k] + u * knots[k + 1]
         p = p_k + T * (u * knots[k] + 0.5 * u * u * (knots[k + 1] - knots[k]))
         return p, v

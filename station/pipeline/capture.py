@@ -94,6 +94,14 @@ def declare_camera_inputs(system: LeafSystem) -> None:
     system.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
 
 
+def connect_camera(builder, station_system, system: LeafSystem, camera: str) -> None:
+    """Connect a station camera's rgb, depth, label and pose outputs to the inputs
+    :func:`declare_camera_inputs` declared on ``system`` (both added to ``builder``)."""
+    for out, inp in (("rgb_image", "color_image"), ("depth_image", "depth_image"),
+                     ("label_image", "label_image"), ("X_WC", "X_WC")):  # fmt: skip
+        builder.Connect(station_system.GetOutputPort(f"{camera}.{out}"), system.GetInputPort(inp))
+
+
 def frame_from_inputs(
     system: LeafSystem, context: Context, K: np.ndarray, camera: str
 ) -> RgbdFrame:

@@ -16,7 +16,7 @@ from station.camera_frames import camera_spec
 from station.cameras import intrinsics_matrix
 from station.detection import detection_workspace, scenario_detector
 from station.errors import StationError
-from station.pipeline.capture import object_render_labels, robot_render_labels
+from station.pipeline.capture import connect_camera, object_render_labels, robot_render_labels
 from station.pipeline.config import PipelineConfig
 from station.pipeline.planner import PipelinePlanner
 from station.pipeline.selection import GraspSelector, ScoreSelector
@@ -117,10 +117,7 @@ def make_pick_diagram(
     c(st.GetOutputPort("gripper.measured_width"), sup.GetInputPort("gripper_width"))
     c(st.GetOutputPort("gripper.measured_force"), sup.GetInputPort("gripper_force"))
     name = spec.name
-    c(st.GetOutputPort(f"{name}.rgb_image"), sup.GetInputPort("color_image"))
-    c(st.GetOutputPort(f"{name}.depth_image"), sup.GetInputPort("depth_image"))
-    c(st.GetOutputPort(f"{name}.label_image"), sup.GetInputPort("label_image"))
-    c(st.GetOutputPort(f"{name}.X_WC"), sup.GetInputPort("X_WC"))
+    connect_camera(builder, st, sup, name)
     c(st.GetOutputPort("body_poses"), sup.GetInputPort("body_poses"))
     c(sup.GetOutputPort("executor_command"), ex.GetInputPort("command"))
     diagram = builder.Build()

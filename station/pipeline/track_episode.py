@@ -27,7 +27,7 @@ from station.cameras import intrinsics_matrix
 from station.detection import detection_workspace, scenario_detector
 from station.errors import StationError
 from station.mover import grip_released, place_carried, release
-from station.pipeline.capture import robot_render_labels
+from station.pipeline.capture import connect_camera, robot_render_labels
 from station.pipeline.servo import GraspServo, ServoLimits
 from station.pipeline.track_targets import TrackConfig
 from station.pipeline.tracking import TrackOutcome, TrackSupervisor
@@ -115,10 +115,7 @@ def make_track_diagram(
     c(servo.GetOutputPort("arm_desired_acceleration"), sup.GetInputPort("arm_desired_acceleration"))
     c(st.GetOutputPort("gripper.measured_width"), sup.GetInputPort("gripper_width"))
     c(st.GetOutputPort("gripper.measured_force"), sup.GetInputPort("gripper_force"))
-    c(st.GetOutputPort(f"{spec.name}.rgb_image"), sup.GetInputPort("color_image"))
-    c(st.GetOutputPort(f"{spec.name}.depth_image"), sup.GetInputPort("depth_image"))
-    c(st.GetOutputPort(f"{spec.name}.label_image"), sup.GetInputPort("label_image"))
-    c(st.GetOutputPort(f"{spec.name}.X_WC"), sup.GetInputPort("X_WC"))
+    connect_camera(builder, st, sup, spec.name)
     c(st.GetOutputPort("body_poses"), sup.GetInputPort("body_poses"))
     return TrackDiagram(builder.Build(), station, servo, sup, cfg)
 
