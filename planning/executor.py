@@ -69,6 +69,7 @@ from pydrake.systems.framework import (
     EventStatus,
     LeafSystem,
     State,
+    ValueProducer,
 )
 
 from planning.system_lifetime import weak_callback
@@ -207,15 +208,8 @@ def _evaluate_items(plan: _Plan, t: float) -> ExecutorStatus:
             d = item.duration
             if t < cursor + d:
                 tau = max(0.0, t - cursor)
-                return ExecutorStatus(
-                    item.value(tau),
-                    item.velocity(tau),
-                    width,
-                    i,
-                    tau / d,
-                    False,
-                    item.acceleration(tau),
-                )
+                q, v, a = item.state_at(tau)
+                return ExecutorStatus(q, v, width, i, tau / d, False, a)
             q = item.end_position
             cursor += d
     return ExecutorStatus(q.copy(), zeros, width, len(plan.items), 1.0, True, zeros)
@@ -288,6 +282,19 @@ class TrajectoryExecutor(LeafSystem):
             "command", AbstractValue.Make(ExecutorCommand())
         )
         prereqs = {self.time_ticket(), self.abstract_state_ticket(self._plan_index)}
+        # One evaluation of the plan per context time, shared by every output port.
+        status_cache = self.DeclareCacheEntry(
+            "status",
+            ValueProducer(
+                allocate=AbstractValue.Make(_evaluate(_Plan(hold_q=q0), 0.0)).Clone,
+                calc=weak_callback(self._calc_status),
+            ),
+            prerequisites_of_calc=prereqs,
+        )
+        # (its index, not the entry: a kept CacheEntry would keep this system alive)
+        self._status_index = status_cache.cache_index()
+        prereqs = {status_cache.ticket()}
+        del status_cache
         self.DeclareVectorOutputPort(
             "arm_desired_state",
             2 * n,
@@ -461,8 +468,14 @@ class TrajectoryExecutor(LeafSystem):
         )
 
     def status(self, context: Context) -> ExecutorStatus:
-        """What the executor commands at the context's time."""
-        return _evaluate(self._plan(context), context.get_time())
+        """What the executor commands at the context's time (its arrays are read-only)."""
+        return self.get_cache_entry(self._status_index).Eval(context)
+
+    def _calc_status(self, context: Context, out: AbstractValue) -> None:
+        s = _evaluate(self._plan(context), context.get_time())
+        for arr in (s.q, s.v, s.a):
+            arr.flags.writeable = False
+        out.set_value(s)
 
     def desired_state(self, context: Context) -> NDArray[np.float64]:
         """(2n,) desired [q rad, v rad/s] at the context's time."""

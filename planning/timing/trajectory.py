@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import bisect
 import math
 from typing import TYPE_CHECKING
 
@@ -56,6 +57,9 @@ class JointTrajectory:
                 self._c.append(np.zeros_like(prev))
         for arr in (self._breaks, *self._c):
             arr.flags.writeable = False
+        self._breaks_list = b.tolist()  # for the scalar look-up in state_at
+        self._end = self._eval(self.duration, 0)
+        self._end.flags.writeable = False
 
     @classmethod
     def stationary(cls, q: ArrayLike, duration: float = 0.0) -> JointTrajectory:
@@ -95,8 +99,8 @@ class JointTrajectory:
 
     @property
     def end_position(self) -> NDArray[np.float64]:
-        """q(duration), (n,) rad."""
-        return self.value(self.duration)
+        """q(duration), (n,) rad (read-only)."""
+        return self._end
 
     def _eval(self, t: ArrayLike, order: int) -> NDArray[np.float64]:
         tt = np.asarray(t, dtype=float)
@@ -130,6 +134,32 @@ class JointTrajectory:
     def acceleration(self, t: ArrayLike) -> NDArray[np.float64]:
         """Accelerations qdd, rad/s^2, shaped like :meth:`value` (right-continuous)."""
         return self._eval(t, 2)
+
+    def state_at(
+        self, t: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """(q, qd, qdd), each (n,), at one time t [s]: :meth:`sample` for a scalar, without
+        its array set-up (the executor calls this at every simulator step)."""
+        t = float(t)
+        if not math.isfinite(t):
+            raise TimingInputError("t must be finite")
+        b = self._breaks_list
+        T = b[-1]
+        tc = min(max(t, 0.0), T)
+        k = min(max(bisect.bisect_right(b, tc) - 1, 0), len(b) - 2)
+        tau = tc - b[k]
+        out = []
+        for order in range(3):
+            ck = self._c[order][k]  # (D+1, n)
+            y = ck[-1].copy()
+            for m in range(ck.shape[0] - 2, -1, -1):
+                y *= tau
+                y += ck[m]
+            out.append(y)
+        if t < 0.0 or t > T:
+            out[1][:] = 0.0
+            out[2][:] = 0.0
+        return out[0], out[1], out[2]
 
     def sample(
         self, t: ArrayLike

@@ -97,6 +97,25 @@ def test_sampling_is_vectorised_and_consistent():
     np.testing.assert_array_equal(traj.acceleration(traj.duration + 1), 0.0)
 
 
+def test_the_scalar_state_matches_the_vectorised_sample_everywhere():
+    # state_at (the executor's per-step fast path) against sample (the reference): at and
+    # between every break, outside [0, T], and on a zero-length segment.
+    traj = parameterize(_paths(1, 7)[0]).trajectory
+    b = traj.breaks
+    t = np.concatenate([b, 0.5 * (b[1:] + b[:-1]), [-0.5, traj.duration + 0.5]])
+    q, qd, qdd = traj.sample(t)
+    for i, ti in enumerate(t):
+        qs, vs, as_ = traj.state_at(ti)
+        np.testing.assert_allclose(qs, q[i], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(vs, qd[i], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(as_, qdd[i], rtol=0, atol=1e-12)
+    held = JointTrajectory([0.0, 0.0, 1.0], np.stack([np.ones((2, 6)), np.ones((2, 6))]))
+    np.testing.assert_array_equal(held.state_at(0.0)[0], held.sample(0.0)[0])
+    assert not traj.end_position.flags.writeable
+    with pytest.raises(TimingInputError, match="finite"):
+        traj.state_at(float("nan"))
+
+
 def test_converts_to_drake_piecewise_polynomial():
     traj = parameterize(_paths(1, 6)[0]).trajectory
     pp = traj.to_piecewise_polynomial()
