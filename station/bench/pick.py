@@ -4,7 +4,8 @@ Each detector clears the same scenes (the scenario's clutter dropped with seeds
 ``BENCH_SEEDS``: seeds that no pipeline setting was tuned on) through the batch runner; the
 report gives the issue's totals per detector (``attempt_success_rate``, ``completion_rate``,
 ``attempts``, ``scenes``, ``stage_ms``, ``wall_s_per_attempt``, failures), every scene's
-line, which detector did best, and the targets met or not.
+line (with every attempt's record: outcome, reason, grasp, stage times), which detector
+did best, and the targets met or not.
 """
 
 from __future__ import annotations
@@ -64,6 +65,7 @@ def bench_pick(
                 "wall_s": round(e.wall_s, 1),
                 "sim_time": round(e.sim_time, 2),
                 "outcomes": [a.outcome.value for a in e.attempts],
+                "attempt_records": [a.to_json() for a in e.attempts],
             }
             for e in episodes
         ]

@@ -9,9 +9,10 @@ Each ``control_period`` it looks at its inputs and, by phase:
   select, plan, and append the plan (open, transit, approach, close, lift) to the executor.
   No grasp ends the episode; no plan ends the attempt.
 * ``PICKING``: when the executor is done, check the hold (gripper width and force). Held:
-  plan to the bin, open, home (``TRANSPORT``). Not held: open and home (``RETURN``), the
-  attempt missed.
-* ``TRANSPORT`` / ``RETURN``: when done, record the outcome and capture again.
+  plan to the bin, open, home (``TRANSPORT``). Not held: open and home (``RETURN``); the
+  attempt slipped in the lift if the gripper read a hold as the lift began, else it missed.
+* ``TRANSPORT`` / ``RETURN``: when done, record the outcome (with the objects the attempt
+  knocked off the table) and capture again.
 * In any motion, a tracking error over ``max_tracking_error`` or a motion running
   ``motion_timeout`` past its plan means the arm hit something: cancel (``STOPPING``: the
   executor blends to rest), then go home (retreating up first if the arm is in collision),
@@ -68,6 +69,19 @@ TABLE_X = (0.15, 0.95)
 TABLE_Y = (-0.40, 0.40)
 
 
+def knocked_off(
+    at_capture: tuple[str, ...] | list[str],
+    target: str | None,
+    on_table: list[str],
+    in_bin: list[str],
+) -> list[str]:
+    """Of the objects on the table when the attempt captured (``at_capture``), those other
+    than the one it lifted (``target``) that are now neither on the table nor in the bin,
+    in capture order."""
+    gone = set(on_table) | set(in_bin)
+    return [n for n in at_capture if n != target and n not in gone]
+
+
 class Phase(enum.Enum):
     IDLE = 0
     CAPTURE = 1
@@ -99,6 +113,7 @@ class SupervisorState:
     ended: str = ""
     initial_on_table: tuple[str, ...] = ()
     failed_at: tuple[tuple[float, float, float], ...] = ()  # where planning failed (W)
+    closed_on: tuple[float, float] | None = None  # gripper (width m, force N) as the lift began
 
     def __deepcopy__(self, memo: dict) -> SupervisorState:
         return self  # immutable
@@ -302,14 +317,28 @@ class PickSupervisor(LeafSystem):
                 return s
             return self._go_home(context, s, t, recover=True)
         if not done:
+            if s.phase is Phase.PICKING and s.closed_on is None:
+                k = int(self._vec(context, "executor_progress")[0]) - s.item_offset
+                if 0 <= k < len(s.item_names) and s.item_names[k] == "lift":
+                    reading = (
+                        float(self._vec(context, "gripper_width")[0]),
+                        float(self._vec(context, "gripper_force")[0]),
+                    )
+                    return dataclasses.replace(s, max_error=err, closed_on=reading)
             return dataclasses.replace(s, max_error=err) if err != s.max_error else s
         if s.phase is Phase.PICKING:
             return self._after_lift(context, s, t)
         if s.phase is Phase.TRANSPORT:
             return self._after_transport(context, s, t)
-        # RETURN done: the next attempt
+        # RETURN done: the next attempt (objects knocked off are counted now, at rest)
+        target = s.current.lifted if s.current is not None else None
+        knocked = self._knocked(context, s, target)
         if s.current is not None:
-            s = self._finish(s, s.current.outcome, s.current.message, t)
+            s = self._finish(s, s.current.outcome, s.current.message, t, knocked_off=knocked)
+        elif knocked and s.records and s.records[-1].attempt == s.attempt - 1:
+            # the attempt ended early (a collision): its record gets what it knocked off
+            last = dataclasses.replace(s.records[-1], knocked_off=knocked)
+            s = dataclasses.replace(s, records=(*s.records[:-1], last))
         return dataclasses.replace(s, phase=Phase.CAPTURE)
 
     def _commanded_q(self, context: Context) -> np.ndarray:
@@ -383,7 +412,7 @@ class PickSupervisor(LeafSystem):
         carried = None
         if planned.grasped is not None:
             carried = planned.grasped.in_grasp_frame(target.X_WT[planned.plan.grasp_index])
-        s = dataclasses.replace(s, current=rec, carried_G=carried)
+        s = dataclasses.replace(s, current=rec, carried_G=carried, closed_on=None)
         names = ("open", "transit", "approach", "close", "lift")
         return self._send(
             context, s, CommandKind.APPEND, list(planned.plan.items), t, Phase.PICKING, names
@@ -410,6 +439,16 @@ class PickSupervisor(LeafSystem):
         fresh = d > FAILED_RADIUS
         return grasps_W[np.flatnonzero(fresh)] if fresh.any() else grasps_W
 
+    def _knocked(self, context: Context, s: SupervisorState, target: str | None) -> list[str]:
+        """The objects on the table at this attempt's capture, other than ``target``, that
+        are now neither on the table nor in the bin (ground truth, for the record)."""
+        return knocked_off(
+            s.on_table_at_capture,
+            target,
+            self._on_table(self._poses(context)),
+            self.in_bin(context),
+        )
+
     def _lifted(self, context: Context, s: SupervisorState) -> str | None:
         pos = self._poses(context)
         rise = [p[2] - z0 for p, z0 in zip(pos, s.start_z, strict=True)]
@@ -429,8 +468,16 @@ class PickSupervisor(LeafSystem):
         ms["execute"] = ms.get("execute", 0.0) + 1e3 * (time.perf_counter() - s.motion_wall)
         s = dataclasses.replace(s, current=dataclasses.replace(cur, stage_ms=ms))
         if not held:
-            outcome = Outcome.SLIPPED_LIFT if lifted else Outcome.MISSED
+            closed = s.closed_on
+            had = closed is not None and closed[0] > cfg.hold_min_width
+            had = had and closed[1] >= cfg.hold_min_force
+            outcome = Outcome.SLIPPED_LIFT if had or lifted else Outcome.MISSED
             why = f"after the lift the gripper reads {1e3 * width:.1f} mm, {force:.1f} N"
+            if had:
+                why = (
+                    f"held after closing ({1e3 * closed[0]:.1f} mm, {closed[1]:.1f} N), lost "
+                    f"in the lift: {why}"
+                )
             s = dataclasses.replace(
                 s,
                 failed_at=(*s.failed_at, *self._grasp_centre(s.current))[-FAILED_MEMORY:],
@@ -452,11 +499,7 @@ class PickSupervisor(LeafSystem):
         target = s.current.lifted if s.current is not None else None
         in_bin = {n for n, p in pos.items() if self._in_bin(p)}
         on_table = set(self._on_table(list(pos.values())))
-        knocked = [
-            n
-            for n in s.on_table_at_capture
-            if n != target and n not in on_table and n not in in_bin
-        ]
+        knocked = self._knocked(context, s, target)
         if target is None:  # held something (width, force) that did not rise with the lift
             outcome, why = Outcome.MISSED, "nothing rose with the lift"
         elif target in in_bin:

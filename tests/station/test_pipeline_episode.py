@@ -167,3 +167,100 @@ def test_a_planner_that_finds_no_path_is_recorded_and_the_episode_goes_on(pick_e
     assert calls, "the user's transit planner was not called"
     assert [a.outcome for a in e.attempts] == [Outcome.NO_PATH]
     assert e.ended == "attempt limit reached" and len(e.on_table) == 2
+
+
+def _top_down_at(x: float, y: float, z: float, width: float, closing: str = "y"):
+    """A grasp source: one top-down grasp closing along W's ``closing`` axis (x or y) with
+    its TCP at (x, y, z) in W, for every attempt."""
+    c = np.array([1.0, 0, 0]) if closing == "x" else np.array([0, 1.0, 0])
+    a = np.array([0, 0, -1.0])
+    R = np.c_[a, c, np.cross(a, c)]
+    depth = 0.02
+
+    def fn(frame, attempt):
+        return GraspSet(
+            R[None], np.array([[x, y, z + depth]]), np.array([width]), np.array([0.02]),
+            np.array([depth]), np.array([1.0]), np.array([-1]), "world",
+        )  # fmt: skip
+
+    return fn
+
+
+def test_a_heavy_box_squeezed_softly_slips_in_the_lift_and_is_recorded(tmp_path, pick_episode):
+    # A 5 x 5 x 10 cm steel-dense box (2.0 kg, 19.6 N) squeezed at 5 N per finger: pad
+    # friction cannot carry it, so it slides out of the fingers as they rise. The gripper
+    # read a hold as the lift began and none after it: slipped in the lift, not missed.
+    # The same grasp at the preset's force carries it to the bin.
+    import trimesh
+
+    box = trimesh.creation.box((0.05, 0.05, 0.10))
+    box.apply_translation((0.0, 0.0, 0.05))  # the object frame at the bottom centre
+    box.export(tmp_path / "steel_box.obj")
+    grasp = _top_down_at(0.55, 0.0, 0.08, 0.07)
+    runs = {}
+    for force in ("5.0", "null"):
+        text = (
+            "{objects: [!MeshObject {file: " + str(tmp_path / "steel_box.obj") + ","
+            " name: steel, density: 8000, X_WO: {translation: [0.55, 0.0, 0.0]}}],"
+            " gripper: {force_limit: " + force + "}, clutter: {settle_time: 1.0}}"
+        )
+        scenario = load_scenario(scenario_name="clutter", scenario_text=text)
+        runs[force] = pick_episode(scenario, grasps=grasp, grasps_frame="world", max_attempts=1)
+    e = runs["5.0"]
+    assert [a.outcome for a in e.attempts] == [Outcome.SLIPPED_LIFT], e.attempts
+    assert "held after closing" in e.attempts[0].message
+    assert e.ended == "attempt limit reached" and e.on_table == ["steel"]
+    assert [a.outcome for a in runs["null"].attempts] == [Outcome.SUCCESS], runs["null"].attempts
+
+
+def test_what_an_attempt_knocks_off_the_table_is_its_own_record():
+    from station.pipeline.supervisor import knocked_off
+
+    at_capture = ("a", "b", "c", "d")
+    # "a" was lifted (the target), "b" is in the bin, "c" still on the table: only "d" is gone
+    assert knocked_off(at_capture, "a", ["c"], ["b"]) == ["d"]
+    assert knocked_off(at_capture, None, ["a", "b", "c", "d"], []) == []
+    assert knocked_off(at_capture, None, [], []) == ["a", "b", "c", "d"]
+    assert knocked_off((), "a", [], []) == []
+
+
+def test_a_box_pushed_off_the_table_edge_is_recorded_and_the_episode_goes_on(
+    tmp_path, pick_episode
+):
+    # A light 6 x 6 x 4 cm box overhangs the table's +y edge (y = 0.40 m) by 2.9 cm, its
+    # centre 1 mm inside. A top-down grasp whose fingers land on the overhang tips it off:
+    # the attempt misses and records the box as knocked off; nothing raises.
+    import trimesh
+
+    box = trimesh.creation.box((0.06, 0.06, 0.04))
+    box.apply_translation((0.0, 0.0, 0.02))
+    box.export(tmp_path / "ledge.obj")
+    text = (
+        "{objects: [!MeshObject {file: " + str(tmp_path / "ledge.obj") + ", name: ledge,"
+        " density: 300, X_WO: {translation: [0.55, 0.399, 0.0]}}], clutter: {settle_time: 1.0}}"
+    )
+    scenario = load_scenario(scenario_name="clutter", scenario_text=text)
+    grasp = _top_down_at(0.55, 0.42, 0.03, 0.03, closing="x")
+    e = pick_episode(scenario, grasps=grasp, grasps_frame="world", max_attempts=1)
+    assert [a.outcome for a in e.attempts] == [Outcome.MISSED], e.attempts
+    assert e.attempts[0].knocked_off == ["ledge"]
+    assert e.on_table == [] and e.in_bin == [] and not e.cleared
+
+
+def test_bench_pick_reports_totals_targets_and_every_attempt(tmp_path, capsys):
+    out = tmp_path / "pick.json"
+    code = main(["bench", "pick", "--quick", "--scenario-text", TWO, "--json", str(out)])
+    assert code == 0
+    r = json.loads(out.read_text())
+    assert r == json.loads(capsys.readouterr().out)
+    assert r["scenes"] == [100] and r["best"] == "antipodal" and r["objects_per_scene"] == 2
+    a = r["detectors"]["antipodal"]
+    assert a["scenes"] == 1 and 1 <= a["attempts"] <= 2
+    scene = a["per_scene"][0]
+    assert len(scene["attempt_records"]) == scene["attempts"] == a["attempts"]
+    for rec, outcome in zip(scene["attempt_records"], scene["outcomes"], strict=True):
+        assert rec["outcome"] == outcome and set(rec["stage_ms"]) >= {"capture", "detect"}
+    assert a["attempt_success_rate"] == scene["successes"] / scene["attempts"]
+    t = r["targets"]
+    assert t["wall_s_per_attempt"]["met"] == (a["wall_s_per_attempt"] <= 10.0)
+    assert t["better_than_antipodal"] is None  # antipodal alone: nothing to compare
