@@ -1,0 +1,197 @@
+"""The GPNet network: a PointNet++ backbone, grasp proposals at grid anchors with their
+anchor-dependent neighbourhood features, and three headers (antipodal validity, regression of
+the centre offset and the pitch, grasp confidence).
+
+Frame: the network's, W's axes with the object cloud's centre at the origin [m]. One cloud
+is ``xyz`` (N, 3); a batch is (B, N, 3) with every cloud of the same N.
+
+A proposal (b, i, j) joins point i of cloud b (the contact p) with anchor j (x~). Its feature
+is the max-pool, over its ``neighbourhood_points`` resampled neighbours q (equation 3), of
+``relu(W_g (q - p) / epsilon + W_f f_q)`` (f the backbone's per-point features; W_f f is
+computed once per point), concatenated with f_p and the anchor's coordinates over b / 2.
+The validity header gives a logit; the regression header gives the centre offset in grid
+cells and (cos phi, sin phi); the confidence header takes the neighbourhood feature of the
+*regressed* centre with that centre and (cos, sin) and gives a logit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import torch
+from torch import nn
+
+from perception.detectors.gpnet.anchors import (
+    cell_size,
+    grid_anchors,
+    neighbourhood_mask,
+    resample_neighbourhood,
+)
+from perception.detectors.gpnet.backbone import PointNet2Backbone, mlp
+from perception.detectors.gpnet.ops import ball_query
+from perception.errors import InvalidParameterError
+
+#: Proposals pooled at once (bounds the (chunk, neighbours, hidden) temporary).
+CHUNK = 2048
+
+
+@dataclasses.dataclass(frozen=True)
+class GPNetConfig:
+    """The network's shape.
+
+    Attributes:
+      resolution: anchors per axis r (m = r^3 anchors).
+      side: the anchor cube's side b [m].
+      epsilon: the neighbourhood threshold of equation (3) [m].
+      neighbourhood_points: neighbours per proposal after resampling.
+      candidates: points within epsilon of a contact looked at (the ball query's k).
+      features: per-point backbone features.
+      pool_width: width of the per-neighbour features max-pooled into a proposal's feature.
+      hidden: width of the headers.
+      naive: leave the anchor coordinates out of the proposal features (the paper's
+        GPNet-Naive ablation).
+    """
+
+    resolution: int = 10
+    side: float = 0.22
+    epsilon: float = 0.022 * math.sqrt(3.0)
+    neighbourhood_points: int = 100
+    candidates: int = 128
+    features: int = 64
+    pool_width: int = 32
+    hidden: int = 64
+    naive: bool = False
+
+    def __post_init__(self) -> None:
+        for name in (
+            "resolution",
+            "neighbourhood_points",
+            "candidates",
+            "features",
+            "pool_width",
+            "hidden",
+        ):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+                raise InvalidParameterError(
+                    f"GPNetConfig.{name} must be an integer >= 1, got {v!r}"
+                )
+        for name in ("side", "epsilon"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InvalidParameterError(f"GPNetConfig.{name} must be > 0 m, got {v!r}")
+
+    @property
+    def cell(self) -> float:
+        """The anchor grid's spacing [m]."""
+        return cell_size(self.resolution, self.side)
+
+
+@dataclasses.dataclass
+class CloudFeatures:
+    """What the network computes once per cloud batch: ``xyz`` (B, N, 3), backbone
+    features ``f`` (B, N, C), their projection ``wf`` (B, N, pool_width), and ``near``
+    (B, N, K): each point's ball query within epsilon (its neighbourhood candidates)."""
+
+    xyz: torch.Tensor
+    f: torch.Tensor
+    wf: torch.Tensor
+    near: torch.Tensor
+
+
+class GPNet(nn.Module):
+    """The network (module docstring)."""
+
+    def __init__(self, config: GPNetConfig | None = None) -> None:
+        super().__init__()
+        cfg = config or GPNetConfig()
+        self.config = cfg
+        C, P, H = cfg.features, cfg.pool_width, cfg.hidden
+        self.backbone = PointNet2Backbone(out_features=C)
+        self.project = nn.Linear(C, P)
+        self.geometry = nn.Linear(3, P, bias=False)
+        width = P + C + (0 if cfg.naive else 3)
+        self.validity = nn.Sequential(mlp([width, H, H]), nn.Linear(H, 1))
+        self.regression = nn.Sequential(mlp([width, H, H]), nn.Linear(H, 5))
+        self.confidence = nn.Sequential(mlp([P + C + 5, H, H]), nn.Linear(H, 1))
+        self.register_buffer("anchors", grid_anchors(cfg.resolution, cfg.side), persistent=False)
+
+    # ------------------------------------------------------------------ per cloud
+    def cloud_features(self, xyz: torch.Tensor) -> CloudFeatures:
+        """Backbone features of (B, N, 3) clouds."""
+        if xyz.ndim != 3 or xyz.shape[-1] != 3 or xyz.shape[1] < 1:
+            raise InvalidParameterError(f"GPNet needs (B, N, 3) clouds, got {tuple(xyz.shape)}")
+        f = self.backbone(xyz)
+        near, _ = ball_query(xyz, xyz, self.config.epsilon, self.config.candidates)
+        return CloudFeatures(xyz, f, self.project(f), near)
+
+    # ------------------------------------------------------------------ per proposal
+    def pooled(
+        self,
+        cf: CloudFeatures,
+        batch: torch.Tensor,
+        contact: torch.Tensor,
+        centre: torch.Tensor,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        """(M, pool_width) neighbourhood features of M proposals: cloud ``batch`` (M,),
+        contact point index ``contact`` (M,), centre (M, 3) (an anchor, or a regressed
+        centre)."""
+        cfg = self.config
+        B, N, _ = cf.xyz.shape
+        flat_xyz = cf.xyz.reshape(B * N, 3)
+        flat_wf = cf.wf.reshape(B * N, -1)
+        out = []
+        for s in range(0, len(batch), CHUNK):
+            b, c, x = batch[s : s + CHUNK], contact[s : s + CHUNK], centre[s : s + CHUNK]
+            p = cf.xyz[b, c]  # (m, 3)
+            cand = cf.near[b, c] + (b * N)[:, None]  # (m, K) flat indices
+            mask = neighbourhood_mask(p, x, flat_xyz[cand], cfg.epsilon)
+            pick = resample_neighbourhood(mask, cfg.neighbourhood_points, generator)
+            nb = torch.gather(cand, 1, pick)  # (m, n) flat indices
+            local = (flat_xyz[nb] - p[:, None, :]) / cfg.epsilon
+            h = self.geometry(local).add_(flat_wf[nb]).relu_()
+            out.append(h.amax(dim=1))
+        if not out:
+            return cf.wf.new_zeros(0, cfg.pool_width)
+        return torch.cat(out)
+
+    def proposal_heads(
+        self,
+        cf: CloudFeatures,
+        batch: torch.Tensor,
+        contact: torch.Tensor,
+        anchor: torch.Tensor,
+        generator: torch.Generator | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """For proposals (cloud ``batch`` (M,), point ``contact`` (M,), anchor index
+        ``anchor`` (M,)): validity logits (M,), regressed centres (M, 3) [m] and unit
+        (cos phi, sin phi) (M, 2)."""
+        cfg = self.config
+        xa = self.anchors[anchor]
+        g = self.pooled(cf, batch, contact, xa, generator)
+        parts = [g, cf.f[batch, contact]]
+        if not cfg.naive:
+            parts.append(xa / (0.5 * cfg.side))
+        z = torch.cat(parts, dim=-1)
+        validity = self.validity(z)[:, 0]
+        r = self.regression(z)
+        centre = xa + torch.tanh(r[:, :3]) * cfg.cell  # at most one cell from the anchor
+        cs = r[:, 3:5]
+        cs = cs / cs.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+        return validity, centre, cs
+
+    def confidence_logits(
+        self,
+        cf: CloudFeatures,
+        batch: torch.Tensor,
+        contact: torch.Tensor,
+        centre: torch.Tensor,
+        cs: torch.Tensor,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        """(M,) confidence logits of grasps (contact, centre (M, 3) [m], (cos, sin) (M, 2))."""
+        g = self.pooled(cf, batch, contact, centre, generator)
+        z = torch.cat([g, cf.f[batch, contact], centre / (0.5 * self.config.side), cs], -1)
+        return self.confidence(z)[:, 0]
