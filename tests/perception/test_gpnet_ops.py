@@ -122,9 +122,7 @@ def test_the_neighbourhood_is_equation_3_evaluated_directly():
     cand = p[:, None, :] + rng.uniform(-0.04, 0.04, size=(40, 30, 3))
     cand[:, 0] = p  # the contact itself
     eps = 0.022 * math.sqrt(3)
-    got = neighbourhood_mask(
-        torch.tensor(p), torch.tensor(anchor), torch.tensor(cand), eps
-    ).numpy()
+    got = neighbourhood_mask(torch.tensor(p), torch.tensor(anchor), torch.tensor(cand), eps).numpy()
     for m in range(40):
         u = p[m] - anchor[m]
         for k in range(30):
