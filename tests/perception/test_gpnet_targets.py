@@ -9,8 +9,9 @@ import pytest
 import torch
 
 from perception.detectors.gpnet.anchors import anchor_reach, grid_anchors
+from perception.detectors.gpnet.config import GPNetConfig
 from perception.detectors.gpnet.encoding import grasps_from, pitch_of, rotations_from
-from perception.detectors.gpnet.network import GPNet, GPNetConfig
+from perception.detectors.gpnet.network import GPNet
 from perception.detectors.gpnet.targets import (
     Labels,
     confidence_labels,
