@@ -1,8 +1,8 @@
 """Detectors by name: each registered with its typed config, loadable from YAML like the
 scenarios (a file, then inline text applied on top; unknown keys are errors).
 
-``antipodal`` and ``ngs`` are registered here (``ngs`` loads torch and its checkpoint only
-when built). A user's own detector registers the same way::
+``antipodal``, ``ngs`` and ``gpnet`` are registered here (``ngs`` and ``gpnet`` load torch
+and their checkpoints only when built). A user's own detector registers the same way::
 
     register_detector("mine", MyConfig, lambda config, gripper, box_model: Mine(config))
 """
@@ -15,6 +15,7 @@ from typing import Any
 from perception.config_io import load_typed, rebuilt
 from perception.detectors.antipodal import AntipodalDetector, AntipodalDetectorConfig
 from perception.detectors.base import Detector
+from perception.detectors.gpnet.config import GPNetDetectorConfig
 from perception.detectors.ngs.config import NGSDetectorConfig
 from perception.errors import InvalidParameterError
 from perception.grasps.gripper import GripperSpec
@@ -119,4 +120,18 @@ register_detector(
     NGSDetectorConfig,
     _make_ngs,
     "region-aware Normalized Grasp Space network (RNGNet) on depth-adaptive patches",
+)
+
+
+def _make_gpnet(config, gripper, box_model):
+    from perception.detectors.gpnet.detector import GPNetDetector
+
+    return GPNetDetector(config, gripper, box_model)
+
+
+register_detector(
+    "gpnet",
+    GPNetDetectorConfig,
+    _make_gpnet,
+    "Grasp Proposal Network: grid-anchor proposals per object cluster (PointNet++)",
 )

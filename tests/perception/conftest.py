@@ -40,6 +40,23 @@ def tiny_ngs_checkpoint(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def tiny_gpnet_checkpoint(tmp_path_factory):
+    """A small GPNet with random weights saved as a checkpoint (the detector's mechanics)."""
+    import torch
+
+    from perception.detectors.checkpoints import jsonable, save_checkpoint
+    from perception.detectors.gpnet.config import GPNetConfig
+    from perception.detectors.gpnet.network import GPNet
+
+    torch.manual_seed(0)
+    cfg = GPNetConfig(resolution=5, features=16, pool_width=16, hidden=16)
+    net = GPNet(cfg)
+    path = tmp_path_factory.mktemp("gpnet") / "tiny.safetensors"
+    card = {"detector": "gpnet", "architecture": {"network": "GPNet", **jsonable(cfg)}}
+    return save_checkpoint(path, net.state_dict(), card)
+
+
+@pytest.fixture(scope="session")
 def tiny_ghm_checkpoint(tmp_path_factory):
     """A small grasp heatmap model with random weights and a neutral output bias (so its
     heatmap has peaks), saved as a checkpoint."""

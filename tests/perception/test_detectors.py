@@ -76,7 +76,7 @@ def _frames(one_box: RgbdFrame) -> dict[str, RgbdFrame]:
 @pytest.mark.parametrize("name", detector_names())
 @pytest.mark.parametrize("case", ["empty", "all NaN", "one object", "30% invalid"])
 def test_every_detector_returns_a_well_formed_set(
-    one_box, name, case, tiny_ngs_checkpoint, tiny_ghm_checkpoint
+    one_box, name, case, tiny_ngs_checkpoint, tiny_ghm_checkpoint, tiny_gpnet_checkpoint
 ):
     config = None
     if name == "ngs":  # random weights: the mechanics, not the quality
@@ -84,6 +84,10 @@ def test_every_detector_returns_a_well_formed_set(
             "ngs",
             text=f"{{checkpoint: '{tiny_ngs_checkpoint}', "
             f"heatmap_checkpoint: '{tiny_ghm_checkpoint}'}}",
+        )
+    if name == "gpnet":
+        config = load_detector_config(
+            "gpnet", text=f"{{checkpoint: '{tiny_gpnet_checkpoint}', validity_threshold: 0.01}}"
         )
     det = make_detector(name, config)
     assert isinstance(det, Detector)

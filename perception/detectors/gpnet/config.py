@@ -4,7 +4,10 @@ needs the real types)."""
 
 import dataclasses
 import math
+from pathlib import Path
 
+from perception.cloud import CloudConfig
+from perception.detectors.postprocess import PostprocessConfig
 from perception.errors import InvalidParameterError
 
 
@@ -58,3 +61,79 @@ class GPNetConfig:
     def cell(self) -> float:
         """The anchor grid's spacing [m]."""
         return self.side / (self.resolution - 1) if self.resolution > 1 else self.side
+
+
+SHIPPED_CHECKPOINT = "checkpoints/gpnet.safetensors"  # inside the pickstation_models package
+
+
+def shipped_checkpoint() -> Path:
+    """Where the shipped gpnet checkpoint lives (it may not exist)."""
+    from importlib.resources import files
+
+    return Path(str(files("pickstation_models"))) / SHIPPED_CHECKPOINT
+
+
+@dataclasses.dataclass
+class GPNetDetectorConfig:
+    """Parameters of the ``gpnet`` detector (``perception.detectors.gpnet.detector``).
+
+    Attributes:
+      checkpoint: weights (.safetensors with its .json card); empty = the shipped one.
+      points: points per object cloud given to the network.
+      contacts: contact points per object (farthest-point samples of its cloud).
+      min_object_points: clusters with fewer points are not objects.
+      max_objects: the largest this many clusters are objects.
+      validity_threshold: proposals whose validity probability is below this are dropped.
+      depth: graspnetAPI depth of the output grasps [m] (the closing line lies this far along
+        the approach from t).
+      width_clearance: the output width is twice the contact's distance to the centre plus
+        this [m], clipped to the gripper's opening.
+      nms_distance, nms_angle_deg: per object, a grasp whose centre is within nms_distance
+        [m] and rotation within nms_angle_deg of a better one is dropped (the paper: 40 mm,
+        60 degrees).
+      threads: torch CPU threads for the network (0 = torch's default).
+      cloud: the cloud preparation (clusters: the objects; obstacles: the collision check).
+      postprocess: the shared post-processing (collision and occlusion checks, top k).
+    """
+
+    checkpoint: str = ""
+    points: int = 1024
+    contacts: int = 64
+    min_object_points: int = 40
+    max_objects: int = 12
+    validity_threshold: float = 0.5
+    depth: float = 0.02
+    width_clearance: float = 0.02
+    nms_distance: float = 0.04
+    nms_angle_deg: float = 60.0
+    threads: int = 0
+    cloud: CloudConfig = dataclasses.field(
+        default_factory=lambda: CloudConfig(
+            voxel_size=0.004, cluster=True, normals=False, pixel_stride=2
+        )
+    )
+    postprocess: PostprocessConfig = dataclasses.field(default_factory=PostprocessConfig)
+
+    def __post_init__(self) -> None:
+        for name in ("points", "contacts", "min_object_points", "max_objects"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+                raise InvalidParameterError(
+                    f"GPNetDetectorConfig.{name} must be an integer >= 1, got {v!r}"
+                )
+        if not (isinstance(self.threads, int) and self.threads >= 0):
+            raise InvalidParameterError(
+                f"GPNetDetectorConfig.threads must be an integer >= 0, got {self.threads!r}"
+            )
+        v = self.validity_threshold
+        if not (isinstance(v, (int, float)) and 0 < v < 1):
+            raise InvalidParameterError(
+                f"GPNetDetectorConfig.validity_threshold must be in (0, 1), got {v!r}"
+            )
+        for name, hi in (("depth", 0.1), ("width_clearance", 0.1), ("nms_distance", 1.0),
+                         ("nms_angle_deg", 180.0)):  # fmt: skip
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= hi):
+                raise InvalidParameterError(
+                    f"GPNetDetectorConfig.{name} must be in [0, {hi}], got {v!r}"
+                )

@@ -1,0 +1,225 @@
+"""``gpnet``: the Grasp Proposal Network on one RGBD frame, per object.
+
+Per detection (camera frame C and world W, metres):
+
+1. the frame's cloud (``perception.cloud``: support plane removed, clusters); with a
+   ``mask``, only its points; the ``max_objects`` largest clusters of at least
+   ``min_object_points`` points are the objects (with ``centers``: those holding a point
+   within ``CENTRE_RADIUS`` of one);
+2. each object's points in the network frame (W's axes, the origin at their mean), drawn to
+   ``points`` points, all objects in one batch;
+3. the backbone; ``contacts`` contact points per object by farthest-point sampling; the
+   proposals (contact, anchor) with the anchor within reach of the contact
+   (``anchors.proposals``);
+4. the validity header: proposals below ``validity_threshold`` are dropped; the regression
+   header gives each remaining proposal its centre and pitch; the confidence header scores
+   the regressed grasp (its sigmoid is the score);
+5. graspnetAPI grasps (``encoding.grasps_from``: ``depth``, the width from the contact's
+   distance plus ``width_clearance``) in C; per object NMS (``nms_distance``,
+   ``nms_angle_deg``: the paper's 40 mm and 60 degrees);
+6. the shared post-processing against the whole cloud (collision with the obstacles and the
+   plane, occlusion, top k).
+
+The weights come from a checkpoint (``checkpoint``; empty: the shipped
+``models/checkpoints/gpnet.safetensors``); without one the detector cannot be built and says
+so.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from perception.cloud import in_mask, prepare_cloud
+from perception.detectors.base import StageTimer, StageTimings, check_inputs, empty_grasps
+from perception.detectors.checkpoints import load_checkpoint, load_weights
+from perception.detectors.gpnet.anchors import anchor_reach, proposals
+from perception.detectors.gpnet.config import GPNetConfig, GPNetDetectorConfig, shipped_checkpoint
+from perception.detectors.gpnet.encoding import grasps_from
+from perception.detectors.gpnet.network import GPNet
+from perception.detectors.gpnet.ops import farthest_point_sample
+from perception.detectors.postprocess import PostprocessCounts, postprocess
+from perception.errors import InvalidParameterError
+from perception.frames import RgbdFrame
+from perception.grasps.grasp_set import GraspSet
+from perception.grasps.gripper import GripperSpec, robotiq_2f85
+from perception.grasps.gripper_geometry import GripperBoxModel
+from perception.grasps.nms import nms_indices
+
+#: With caller centres, an object is one with a point within this of a centre [m].
+CENTRE_RADIUS = 0.03
+
+
+def load_gpnet(path: str | Path) -> tuple[GPNet, dict]:
+    """The network of a gpnet checkpoint (eval mode) and its card."""
+    tensors, card = load_checkpoint(path, "gpnet")
+    arch = dict(card.get("architecture", {}))
+    if arch.pop("network", None) != "GPNet":
+        raise InvalidParameterError(f"checkpoint {str(path)!r} is not a GPNet")
+    try:
+        cfg = GPNetConfig(**arch)
+    except TypeError as e:
+        raise InvalidParameterError(f"checkpoint {str(path)!r}: bad architecture ({e})") from None
+    net = GPNet(cfg).eval()
+    load_weights(net, tensors, repr(str(path)))
+    return net, card
+
+
+class GPNetDetector:
+    """The ``gpnet`` detector (module docstring)."""
+
+    name = "gpnet"
+
+    def __init__(
+        self,
+        config: GPNetDetectorConfig | None = None,
+        gripper: GripperSpec | None = None,
+        box_model: GripperBoxModel | None = None,
+    ) -> None:
+        self.config = config or GPNetDetectorConfig()
+        self.gripper = gripper or robotiq_2f85()
+        self.box_model = box_model
+        path = Path(self.config.checkpoint) if self.config.checkpoint else shipped_checkpoint()
+        if not path.is_file():
+            raise InvalidParameterError(
+                f"no gpnet checkpoint at {str(path)!r}: train one (pickstation train gpnet ...) "
+                "and give it as checkpoint, or use the antipodal detector"
+            )
+        self.net, self.card = load_gpnet(path)
+        self.checkpoint = path
+        self.reach = anchor_reach(
+            0.5 * self.gripper.max_opening, self.net.config.resolution, self.net.config.side
+        )
+        if self.config.threads:  # once, here: torch's thread count is process-wide
+            torch.set_num_threads(self.config.threads)
+        self._timings = StageTimings()
+        self.last_counts: PostprocessCounts | None = None
+
+    @property
+    def last_timings(self) -> StageTimings:
+        """Stage timings of the latest detection."""
+        return self._timings
+
+    def _objects(self, cloud, frame: RgbdFrame, mask, centers_C) -> list[np.ndarray]:
+        """Point index arrays (into the cloud's points) of the objects, largest first."""
+        cfg = self.config
+        keep = np.ones(len(cloud.points), bool)
+        if mask is not None and len(cloud.points):
+            keep = in_mask(cloud.points, frame.K, mask)
+        labels = cloud.clusters
+        objs = []
+        for k in np.unique(labels[keep & (labels >= 0)]):
+            idx = np.flatnonzero(keep & (labels == k))
+            if len(idx) >= cfg.min_object_points:
+                objs.append(idx)
+        if centers_C is not None:
+            c = np.asarray(centers_C, float)
+            objs = [
+                o
+                for o in objs
+                if len(c)
+                and np.min(np.linalg.norm(cloud.points[o][:, None] - c[None], axis=-1))
+                <= CENTRE_RADIUS
+            ]
+        objs.sort(key=len, reverse=True)
+        return objs[: cfg.max_objects]
+
+    def detect(
+        self,
+        frame: RgbdFrame,
+        *,
+        centers: np.ndarray | None = None,
+        mask: np.ndarray | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> GraspSet:
+        """Grasps in the camera frame, best first (see ``perception.detectors.base``)."""
+        inputs = check_inputs(frame, centers, mask, rng)
+        frame, mask, centers_C, rng = inputs.frame, inputs.mask, inputs.centers_C, inputs.rng
+        cfg = self.config
+        timer = StageTimer()
+        with timer.stage("cloud"):
+            cloud = prepare_cloud(frame, cfg.cloud, rng=rng)
+            objs = self._objects(cloud, frame, mask, centers_C)
+        if not objs:
+            self._timings = timer.timings()
+            self.last_counts = None
+            return empty_grasps()
+        X_WC = np.asarray(frame.X_WC, float)
+        with timer.stage("objects"):
+            xyz, origins = [], []
+            for o in objs:
+                p_W = cloud.points[o] @ X_WC[:3, :3].T + X_WC[:3, 3]
+                origin = p_W.mean(axis=0)
+                pick = rng.choice(len(p_W), cfg.points, replace=len(p_W) < cfg.points)
+                xyz.append(p_W[pick] - origin)
+                origins.append(origin)
+            xyz_t = torch.tensor(np.stack(xyz), dtype=torch.float32)
+        with timer.stage("network"), torch.inference_mode():
+            cf = self.net.cloud_features(xyz_t)
+            start = torch.from_numpy(rng.integers(cfg.points, size=len(objs)))
+            con = farthest_point_sample(xyz_t, min(cfg.contacts, cfg.points), start)
+            bs, cs_, as_ = [], [], []
+            for b in range(len(objs)):
+                ci, ai = proposals(xyz_t[b, con[b]], self.net.anchors, self.reach)
+                bs.append(torch.full_like(ci, b))
+                cs_.append(con[b, ci])
+                as_.append(ai)
+            bi, ci, ai = torch.cat(bs), torch.cat(cs_), torch.cat(as_)
+            validity, centre, cs = self.net.proposal_heads(cf, bi, ci, ai)
+            ok = torch.sigmoid(validity) >= cfg.validity_threshold
+            bi, ci, centre, cs = bi[ok], ci[ok], centre[ok], cs[ok]
+            score = torch.sigmoid(self.net.confidence_logits(cf, bi, ci, centre, cs))
+        with timer.stage("decode"):
+            grasps = self._decode(
+                xyz_t.numpy(), np.asarray(origins), bi.numpy(), ci.numpy(),
+                centre.numpy().astype(float), cs.numpy().astype(float),
+                score.numpy().astype(float), X_WC,
+            )  # fmt: skip
+        with timer.stage("postprocess"):
+            grasps, counts = postprocess(
+                grasps, cloud.obstacles, self.gripper, cfg.postprocess, self.box_model,
+                plane=cloud.plane, frame=frame,
+            )  # fmt: skip
+        self.last_counts = counts
+        self._timings = timer.timings()
+        return grasps
+
+    def _decode(self, xyz, origins, bi, ci, centre, cs, score, X_WC) -> GraspSet:
+        """Camera-frame grasps of the kept proposals, NMS per object, best first."""
+        cfg = self.config
+        if len(bi) == 0:
+            return empty_grasps()
+        contact_W = xyz[bi, ci].astype(float) + origins[bi]
+        centre_W = centre + origins[bi]
+        phi = np.arctan2(cs[:, 1], cs[:, 0])
+        ok = np.linalg.norm(centre_W - contact_W, axis=1) > 1e-4
+        contact_W, centre_W, phi, score, bi = (
+            contact_W[ok],
+            centre_W[ok],
+            phi[ok],
+            score[ok],
+            bi[ok],
+        )
+        if len(bi) == 0:
+            return empty_grasps()
+        R, t, w = grasps_from(
+            contact_W, centre_W, phi, depth=cfg.depth, clearance=cfg.width_clearance,
+            max_width=self.gripper.max_opening,
+        )  # fmt: skip
+        n = len(t)
+        g_W = GraspSet(
+            R, t, w, np.full(n, self.gripper.pad_width), np.full(n, cfg.depth), score,
+            np.full(n, -1), "world",
+        )  # fmt: skip
+        keep = []
+        for b in np.unique(bi):
+            rows = np.flatnonzero(bi == b)
+            sub = g_W[rows]
+            centres = sub.translations + cfg.depth * sub.rotations[:, :, 0]
+            k = nms_indices(sub, cfg.nms_distance, math.radians(cfg.nms_angle_deg), centres)
+            keep.append(rows[k])
+        g_W = g_W[np.concatenate(keep)].sorted_by_score()
+        return g_W.transformed(np.linalg.inv(X_WC), "camera")
