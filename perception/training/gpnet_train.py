@@ -195,7 +195,17 @@ def train_gpnet(
     git_commit: str | None = None,
     log: Callable[[str], None] = print,
 ) -> Path:
-    """Train (or resume) into ``out_dir``; returns the final checkpoint's path."""
+    """Train (or resume) into ``out_dir``; returns the final checkpoint's path (torch's
+    deterministic algorithms on meanwhile: a resumed run gives the same weights)."""
+    was_deterministic = torch.are_deterministic_algorithms_enabled()
+    torch.use_deterministic_algorithms(True)  # the backward of indexing: a fixed sum order
+    try:
+        return _train(config, data_dir, out_dir, progress, git_commit, log)
+    finally:
+        torch.use_deterministic_algorithms(was_deterministic)
+
+
+def _train(config, data_dir, out_dir, progress, git_commit, log) -> Path:
     from tqdm import tqdm
 
     out = Path(out_dir)

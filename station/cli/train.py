@@ -1,14 +1,15 @@
-"""``pickstation train ngs|ghm``: train the NGS detector's network, or its grasp heatmap
-model, on engine scenes.
+"""``pickstation train ngs|ghm|gpnet``: train the NGS detector's network, its grasp heatmap
+model, or GPNet, on engine scenes.
 
 ```
 pickstation train ngs --data DIR --out DIR [--config FILE] [--config-text YAML] [--quiet]
 pickstation train ghm --data DIR --out DIR [--config FILE] [--config-text YAML] [--quiet]
+pickstation train gpnet --data DIR --out DIR [--config FILE] [--config-text YAML] [--quiet]
 ```
 ``--data`` is a ``pickstation datagen`` output; ``--out`` receives the checkpoint
-(``ngs.safetensors`` + ``ngs.json``, or ``ghm.*``), ``metrics.json``, ``loss.png`` and the
-resume state. A rerun with the same ``--out`` and config resumes after the last finished
-epoch.
+(``ngs.safetensors`` + ``ngs.json``, or ``ghm.*``, ``gpnet.*``), ``metrics.json``,
+``loss.png`` and the resume state. A rerun with the same ``--out`` and config resumes after
+the last finished epoch.
 """
 
 from __future__ import annotations
@@ -36,12 +37,14 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from perception.config_io import load_typed, rebuilt
     from perception.errors import InvalidParameterError
     from perception.training.ghm_train import GHMTrainConfig, train_ghm
+    from perception.training.gpnet_train import GPNetTrainConfig, train_gpnet
     from perception.training.ngs_train import NGSTrainConfig, train_ngs
     from station.output_paths import check_output_dir
 
     kind, train = {
         "ngs": (NGSTrainConfig, train_ngs),
         "ghm": (GHMTrainConfig, train_ghm),
+        "gpnet": (GPNetTrainConfig, train_gpnet),
     }[args.train_target]
 
     if not (args.data / "dataset.json").is_file():
@@ -83,6 +86,12 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
             "ghm",
             "the ngs detector's grasp heatmap model (patch centres)",
             "Train the grasp heatmap model on a datagen output; resumable; CPU by default.",
+        ),
+        (
+            "gpnet",
+            "the Grasp Proposal Network (per-object grid-anchor proposals)",
+            "Train GPNet on a datagen output with simulated outcomes (docs/datagen_gpnet.yaml); "
+            "resumable; CPU by default.",
         ),
     ):
         t = targets.add_parser(name, help=what, description=description)

@@ -11,7 +11,7 @@ from perception.detectors.postprocess import PostprocessConfig
 from perception.errors import InvalidParameterError
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass
 class GPNetConfig:
     """The network's shape.
 
