@@ -3,9 +3,12 @@
 ```
 pickstation track [--scenario conveyor|handover | --scenario-file F --scenario-name N]
                   [--scenario-text YAML] [--speed M_PER_S] [--trials N] [--seed S]
-                  [--detector NAME] [--perception-period S] [--keep-object] [--workers N]
+                  [--detector NAME] [--perception-period S] [--keep-object]
+                  [--track-config FILE] [--track-config-text YAML] [--workers N]
                   [--json PATH] [--out DIR] [--no-replay] [--quiet]
 ```
+``--track-config`` / ``--track-config-text`` load a :class:`TrackConfig` (YAML, the text
+over the file; ``--perception-period`` over both).
 Runs ``--trials`` seeded trials (seeds ``--seed``, ``--seed + 1``, ...; each picks the
 carried object and jitters the start); prints one line per trial and the totals
 (``success_rate``, ``perception_hz``, latency); ``--json`` / ``--out`` (``track.json`` and the
@@ -26,14 +29,16 @@ SCENARIOS = ("conveyor", "handover")
 
 
 def _cmd_track(args: argparse.Namespace) -> int:
+    from perception.config_io import rebuilt
+    from station.config_io import load_typed
     from station.errors import StationError
     from station.output_paths import check_output_dir, check_output_file
+    from station.pipeline.track_config import TrackConfig
     from station.pipeline.track_episode import (
         TRACK_CATEGORIES,
         run_track_trials,
         summarize_track,
     )
-    from station.pipeline.track_targets import TrackConfig
 
     if args.json is not None:
         check_output_file(args.json, "--json")
@@ -70,8 +75,15 @@ def _cmd_track(args: argparse.Namespace) -> int:
         )
     if args.speed is not None:
         scenario.mover.speed = float(args.speed)
-    period = {} if args.perception_period is None else {"perception_period": args.perception_period}
-    config = TrackConfig(**period)
+    config = TrackConfig()
+    what = "track config"
+    if args.track_config is not None:
+        config = load_typed(TrackConfig, what, filename=args.track_config, defaults=config)
+    if args.track_config_text:
+        config = load_typed(TrackConfig, what, data=args.track_config_text, defaults=config)
+    if args.perception_period is not None:
+        config = dataclasses.replace(config, perception_period=args.perception_period)
+    config = rebuilt(config)  # every field's checks on the loaded values
     replay = None
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
@@ -142,6 +154,12 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         action="store_true",
         help="carry the scenario's own object (default: cycle cuboid, soda_can, bottle, mug, "
         "cylinder by seed)",
+    )
+    p.add_argument(
+        "--track-config", type=Path, default=None, help="TrackConfig YAML (the closed loop's)"
+    )
+    p.add_argument(
+        "--track-config-text", default=None, help="inline TrackConfig YAML, over --track-config"
     )
     p.add_argument("--workers", type=int, default=1, help="trials at once")
     p.add_argument("--json", type=Path, default=None, help="write the report here")

@@ -1,0 +1,83 @@
+"""The closed loop's typed config (YAML-loadable like the scenarios: no postponed
+annotations here, pydrake's YAML reader needs the real types)."""
+
+import dataclasses
+import math
+
+from station.errors import StationError
+
+
+@dataclasses.dataclass
+class TrackConfig:
+    """How the closed loop tracks and grasps (SI units).
+
+    Attributes:
+      perception_period: simulated seconds between frames; also the simulated latency of a
+        detection (its grasp is used one period after its frame) [s].
+      pregrasp_distance: the tracked target sits this far back along the approach [m].
+      min_distance, min_angle: within these of the pre-grasp target the approach starts
+        (Algorithm 1's distance threshold) [m, rad].
+      approach_speed: the target's speed from pre-grasp to grasp [m/s].
+      close_time: the gripper's closing time before the lift [s].
+      lift_height, lift_time: the lift [m] and the time it is given [s].
+      max_time: simulated seconds after the start before the trial ends unfinished [s].
+      candidates: the best-scored grasps of a frame considered for reachability.
+      max_joint_step: a grasp whose IK configuration is further than this from the arm's
+        (any joint) is not servoed to [rad].
+      continuity: distance from the tracked grasp that costs as much as the whole score
+        range (the choice keeps to the tracked grasp unless another is much better) [m].
+      velocity_window: frames whose perceived object centroids give the velocity (a least-
+        squares line through them).
+      min_visible: a frame whose object shows fewer points than this share of the median
+        of the last frames' (the gripper hides part of it) is left out of the object's
+        track.
+      max_approach_up: grasps whose approach rises more than this (z of the unit approach)
+        are skipped (no grasps from below).
+      hold_min_width, hold_min_force: a closed gripper reading more than these holds
+        something [m, N].
+      seed: seeds the detector (with the frame number).
+    """
+
+    perception_period: float = 0.2
+    pregrasp_distance: float = 0.08
+    min_distance: float = 0.02
+    min_angle: float = 0.1
+    approach_speed: float = 0.1
+    close_time: float = 0.8
+    lift_height: float = 0.15
+    lift_time: float = 2.0
+    max_time: float = 25.0
+    candidates: int = 30
+    max_joint_step: float = 2.0
+    continuity: float = 0.02
+    velocity_window: int = 8
+    min_visible: float = 0.8
+    max_approach_up: float = 0.3
+    hold_min_width: float = 0.001
+    hold_min_force: float = 1.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("perception_period", "pregrasp_distance", "min_distance", "min_angle",
+                     "approach_speed", "close_time", "lift_height", "lift_time", "max_time",
+                     "max_joint_step", "continuity"):  # fmt: skip
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise StationError(f"TrackConfig.{name} must be a finite number > 0, got {v!r}")
+        if not (isinstance(self.candidates, int) and self.candidates >= 1):
+            raise StationError(
+                f"TrackConfig.candidates must be an integer >= 1, got {self.candidates!r}"
+            )
+        if not (isinstance(self.velocity_window, int) and self.velocity_window >= 2):
+            raise StationError(
+                f"TrackConfig.velocity_window must be an integer >= 2, got {self.velocity_window!r}"
+            )
+        for name, lo, hi in (("min_visible", 0.0, 1.0), ("max_approach_up", -1.0, 1.0)):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and lo <= v <= hi):
+                raise StationError(f"TrackConfig.{name} must be in [{lo}, {hi}], got {v!r}")
+        if not (isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0):
+            raise StationError(f"TrackConfig.seed must be an integer >= 0, got {self.seed!r}")
+        for name in ("hold_min_width", "hold_min_force"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise StationError(f"TrackConfig.{name} must be >= 0, got {getattr(self, name)!r}")
