@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 from pydrake.math import RigidTransform
-from scipy.spatial import cKDTree
+from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from planning import (
     GraspedObject,
@@ -83,8 +83,40 @@ class PlannedPick:
 #: convex hull [m] (``PipelinePlanner.set_obstacles``).
 NEIGHBOUR_GAP = 0.015
 
+#: The part of a cluster the gripper carries reaches this far beyond the fingers' planes [m]
+#: (``held_part``).
+HOLD_MARGIN = 0.01
+
 #: How far the TCP moves straight up to leave a collision before going home [m].
 RETREAT_HEIGHT = 0.08
+
+
+def held_part(points: np.ndarray, mask: np.ndarray, X_WT: np.ndarray, width: float) -> np.ndarray:
+    """(N,) bool: the points of ``mask`` (an object's cluster) between the fingers' planes of
+    the grasp at TCP pose ``X_WT`` (4, 4) with opening ``width`` [m] (``HOLD_MARGIN`` wider):
+    what the gripper can carry. Touching objects can share a cluster; the part of it beyond
+    the fingers is another object, an obstacle of the lift, not something carried."""
+    y = (points - X_WT[:3, 3]) @ X_WT[:3, 1]
+    return mask & (np.abs(y) <= 0.5 * width + HOLD_MARGIN)
+
+
+def inside_hull(points: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """(N,) bool: the ``points`` (N, 3) inside the convex hull of ``points[mask]`` (the
+    object to be grasped) that are not in ``mask``. The carried object is that hull; other
+    points inside it (a neighbour's edge the hull spans, a mis-clustered piece) are not
+    obstacles it could avoid: left in, the hull starts the lift already deep in them and any
+    change of that depth counts as a collision."""
+    out = np.zeros(len(points), bool)
+    obj = points[mask]
+    if len(obj) < 4 or not np.any(~mask):
+        return out
+    try:
+        hull = Delaunay(obj)
+    except QhullError:  # flat or degenerate: no volume to be inside
+        return out
+    rest = np.flatnonzero(~mask)
+    out[rest] = hull.find_simplex(points[rest]) >= 0
+    return out
 
 
 class PipelinePlanner:
@@ -181,8 +213,10 @@ class PipelinePlanner:
             return PlannedPick(None, None, None, Outcome.NO_GRASP, "no candidates", 0.0)
         failure, messages = Outcome.NO_IK, []
         for obj in objects:
-            mask = scene.object_mask(obj.key, obj.centre_W)
-            self.set_obstacles(scene, exclude=mask)
+            mask = held_part(
+                scene.points, scene.object_mask(obj.key, obj.centre_W), obj.X_WT[0], obj.widths[0]
+            )
+            self.set_obstacles(scene, exclude=mask | inside_hull(scene.points, mask))
             grasped = None
             if mask.sum() >= 4:
                 try:

@@ -175,3 +175,29 @@ def test_perceived_hulls_block_the_arm_where_the_points_are():
     assert checker.set_perceived_hulls([flat], voxel=0.02, min_points=1) >= 1
     checker.clear_perceived()
     assert checker.config_free(q)
+
+
+def test_the_held_part_stops_at_the_fingers_and_points_inside_its_hull_are_not_obstacles():
+    from station.pipeline.planner import HOLD_MARGIN, held_part, inside_hull
+
+    rng = np.random.default_rng(0)
+    # two touching boxes in one cluster along W's y: A at y in [-0.03, 0.03], B beyond it
+    a = rng.uniform([-0.03, -0.03, 0.0], [0.03, 0.03, 0.06], size=(300, 3))
+    b = rng.uniform([-0.03, 0.03, 0.0], [0.03, 0.12, 0.06], size=(300, 3))
+    pts = np.concatenate([a, b])
+    X = np.eye(4)
+    X[:3, :3] = [[0, 0, 1.0], [0, 1.0, 0], [-1.0, 0, 0]]  # top-down, closing along W's y
+    X[:3, 3] = [0.0, 0.0, 0.04]
+    held = held_part(pts, np.ones(len(pts), bool), X, 0.06)
+    assert held[:300].all()  # all of A
+    y = pts[300:, 1]
+    np.testing.assert_array_equal(held[300:], y <= 0.03 + HOLD_MARGIN)  # B only up to the margin
+    # points of another cluster inside the held part's hull; one outside
+    others = np.array([[0.0, 0.0, 0.03], [0.01, -0.01, 0.02], [0.0, 0.0, 0.2]])
+    allp = np.concatenate([a, others])
+    mask = np.r_[np.ones(300, bool), np.zeros(3, bool)]
+    np.testing.assert_array_equal(inside_hull(allp, mask)[300:], [True, True, False])
+    assert not inside_hull(allp, mask)[:300].any()  # the object's own points are not "others"
+    flat = np.c_[rng.uniform(size=(20, 2)), np.zeros(20)]  # coplanar: no volume
+    assert not inside_hull(np.concatenate([flat, others]), np.r_[np.ones(20, bool),
+                                                              np.zeros(3, bool)]).any()  # fmt: skip
