@@ -97,6 +97,8 @@ class GPNetDetector:
             torch.set_num_threads(self.config.threads)
         self._timings = StageTimings()
         self.last_counts: PostprocessCounts | None = None
+        self.last_objects = 0  # object clusters of the latest detection
+        self.last_proposals = 0  # its proposals before the validity filter
 
     @property
     def last_timings(self) -> StageTimings:
@@ -143,6 +145,7 @@ class GPNetDetector:
         with timer.stage("cloud"):
             cloud = prepare_cloud(frame, cfg.cloud, rng=rng)
             objs = self._objects(cloud, frame, mask, centers_C)
+        self.last_objects, self.last_proposals = len(objs), 0
         if not objs:
             self._timings = timer.timings()
             self.last_counts = None
@@ -168,6 +171,7 @@ class GPNetDetector:
                 cs_.append(con[b, ci])
                 as_.append(ai)
             bi, ci, ai = torch.cat(bs), torch.cat(cs_), torch.cat(as_)
+            self.last_proposals = len(bi)
             validity, centre, cs = self.net.proposal_heads(cf, bi, ci, ai)
             ok = torch.sigmoid(validity) >= cfg.validity_threshold
             bi, ci, centre, cs = bi[ok], ci[ok], centre[ok], cs[ok]
