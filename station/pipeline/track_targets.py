@@ -39,25 +39,27 @@ def register_translation(
     guess: np.ndarray,
     *,
     inlier: float = 0.015,
-    iterations: int = 20,
+    start_inlier: float = 0.05,
+    iterations: int = 25,
     min_inliers: int = 20,
 ) -> np.ndarray | None:
     """Where the reference cloud's centroid is (3,) [m, W] so that it best covers the
     ``points`` (N, 3) seen now, a part of the object (the rest hidden): translation-only ICP
-    from ``guess`` (each seen point to its nearest reference point, pairs further than
-    ``inlier`` left out). None with fewer than ``min_inliers`` pairs."""
+    from ``guess`` (each seen point to its nearest reference point; pairs further than a
+    radius that shrinks from ``start_inlier`` to ``inlier`` are left out, so a guess a few
+    centimetres off still converges). None with fewer than ``min_inliers`` pairs."""
     if len(points) == 0 or len(reference) == 0:
         return None
     tree = cKDTree(reference)
     c = np.asarray(guess, float).copy()
-    for _ in range(iterations):
+    for k in range(iterations):
         d, idx = tree.query(points - c)
-        ok = d < inlier
+        ok = d < max(inlier, start_inlier * 0.7**k)
         if int(ok.sum()) < min_inliers:
             return None
         step = np.mean(points[ok] - c - reference[idx[ok]], axis=0)
         c += step
-        if np.linalg.norm(step) < 1e-5:
+        if np.linalg.norm(step) < 1e-5 and start_inlier * 0.7**k <= inlier:
             break
     return c
 

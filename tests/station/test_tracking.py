@@ -76,8 +76,9 @@ def test_a_partly_hidden_object_is_found_where_its_reference_cloud_fits():
     shift = np.array([0.04, 0.01, 0.0])
     seen = box[box[:, 0] > 0.5] + shift  # the right half, moved
     assert np.linalg.norm(seen.mean(axis=0) - (c0 + shift)) > 0.01
-    found = register_translation(seen, ref, c0 + [0.03, 0.0, 0.0])  # from a guess 1.4 cm off
-    np.testing.assert_allclose(found, c0 + shift, atol=2e-3)
+    for guess in ([0.03, 0.0, 0.0], [0.07, -0.02, 0.01]):  # guesses 1.4 and 3.7 cm off
+        found = register_translation(seen, ref, c0 + guess)
+        np.testing.assert_allclose(found, c0 + shift, atol=2e-3)
     assert register_translation(seen, ref, c0 + [0.5, 0, 0]) is None  # nothing overlaps
     assert register_translation(np.zeros((0, 3)), ref, c0) is None
 
