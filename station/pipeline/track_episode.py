@@ -238,8 +238,8 @@ def run_track_trial(
         message=s.message,
         object=st.objects[0].name,
         t_grasp=s.t_grasp,
-        frames=s.frames,
-        perception_hz=s.frames / min(tracked_s, s.t_grasp or tracked_s),
+        frames=len(s.detect_ms),  # detections (frames during the close track the object only)
+        perception_hz=len(s.detect_ms) / min(tracked_s, s.t_grasp or tracked_s),
         latency_s=cfg.perception_period,
         detect_ms_median=float(np.median(s.detect_ms)) if s.detect_ms else None,
         max_v_ratio=s.max_v_ratio,
