@@ -144,6 +144,16 @@ class TrackResult:
     sim_time: float
     detector: str = ""
 
+    @classmethod
+    def failed(
+        cls, seed: int, kind: str, speed: float, message: str, wall_s: float, detector: str
+    ) -> TrackResult:
+        """A trial that could not run (its task raised): a simulation error with ``message``."""
+        return cls(
+            seed, kind, speed, TrackOutcome.SIMULATION_ERROR, message, "", None, 0, 0.0, 0.0,
+            None, 0.0, 0.0, wall_s, 0.0, detector,
+        )  # fmt: skip
+
     @property
     def success(self) -> bool:
         return self.outcome is TrackOutcome.SUCCESS
@@ -315,22 +325,12 @@ def run_track_trials(
             out.append(r.value)
         else:
             out.append(
-                TrackResult(
+                TrackResult.failed(
                     seed,
                     scenario.mover.kind,
                     scenario.mover.speed,
-                    TrackOutcome.SIMULATION_ERROR,
                     f"task failed: {r.error}",
-                    "",
-                    None,
-                    0,
-                    0.0,
-                    0.0,
-                    None,
-                    0.0,
-                    0.0,
                     r.wall_s,
-                    0.0,
                     detector,
                 )  # fmt: skip
             )
