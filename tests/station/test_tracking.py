@@ -152,3 +152,15 @@ def test_a_moving_object_is_grasped_and_lifted_the_same_way_twice(scenario, tmp_
             x.pop("wall_s"), x.pop("detect_ms_median")
         r["totals"].pop("wall_s_per_trial"), r["totals"].pop("detect_ms")
     assert runs[0] == runs[1]  # bit for bit: outcome, times, ratios
+
+
+def test_a_trial_whose_task_fails_comes_back_as_a_simulation_error():
+    from station.pipeline.track_episode import TrackOutcome, run_track_trials
+
+    sc = load_scenario(scenario_name="conveyor")
+    res = run_track_trials(sc, [3, 4], detector="nope", progress=False)
+    assert [r.seed for r in res] == [3, 4]
+    for r in res:
+        assert r.outcome is TrackOutcome.SIMULATION_ERROR and not r.success
+        assert r.message.startswith("task failed") and "nope" in r.message
+        assert r.to_json()["outcome"] == "simulation error"
