@@ -3,15 +3,18 @@
 Per detector (each on the same scenes in one run):
 
 * speed: ``median_ms`` of ``detect`` on the first clutter scene's 640x480 frame (one warm-up,
-  then ``TIMING_RUNS`` runs), ``stages_median_ms`` per stage, ``grasps_per_frame``;
+  then ``TIMING_RUNS`` runs), ``stages_median_ms`` per stage, ``grasps_per_frame``; for a
+  per-object detector (``gpnet``) also ``objects_per_frame`` and ``median_ms_per_object``;
 * quality on each held-out set (``station.evaluation.held_out``: ``clutter``,
   ``clutter_2f140`` (the same detector built for the 2F-140: a learned one is not retrained)
-  and ``singulated``), the mean over its scenes of ``success_at_10`` and ``success_at_50``
-  (simulated trials of the top 10% / 50% after NMS), ``fc_ap`` (graspnetAPI force-closure AP
-  against the scene's labels), ``collision_rate`` (kept grasps whose gripper boxes meet an
-  object mesh or the table) and ``grasps``; the same keys with ``_noise_1cm`` and
-  ``_noise_2cm`` for the frame's depth with zero-mean Gaussian noise of that standard
-  deviation added to every valid pixel (on top of the camera's own noise model).
+  and ``singulated``), the mean over its scenes of ``success_at_k`` (simulated trials of the
+  top k% after NMS), ``rule_success_at_k`` and ``coverage_at_k`` (GPNet's rule: 25 mm, 30
+  degrees, against the scene's full label set), for k = 10, 30, 50, 100, ``fc_ap``
+  (graspnetAPI force-closure AP against the scene's labels), ``collision_rate`` (kept grasps
+  whose gripper boxes meet an object mesh or the table) and ``grasps``; the same keys with
+  ``_noise_1cm`` and ``_noise_2cm`` for the frame's depth with zero-mean Gaussian noise of
+  that standard deviation added to every valid pixel (on top of the camera's own noise
+  model).
 
 Per detector also ``reproduce``: the analytic figures (``fc_ap``, ``collision_rate``,
 ``grasps``) of its detection on the first clutter scene without added noise, which
@@ -45,7 +48,16 @@ from station.scenario import Scenario
 
 TIMING_RUNS = 5
 NOISE_LEVELS = ((0.0, ""), (0.01, "_noise_1cm"), (0.02, "_noise_2cm"))
-QUALITY_KEYS = ("success_at_10", "success_at_50", "fc_ap", "collision_rate", "grasps")
+#: The percentages k of the @k% figures (GPNet's protocol: 10, 30, 50, 100).
+PERCENTS = ("10", "30", "50", "100")
+QUALITY_KEYS = (
+    *(f"success_at_{k}" for k in PERCENTS),
+    *(f"rule_success_at_{k}" for k in PERCENTS),
+    *(f"coverage_at_{k}" for k in PERCENTS),
+    "fc_ap",
+    "collision_rate",
+    "grasps",
+)
 
 
 def noisy(frame: RgbdFrame, sigma: float, rng: np.random.Generator) -> RgbdFrame:
@@ -66,9 +78,12 @@ def _quality(
     world = grasps_C.transformed(frame.X_WC, "world")
     report = evaluate_scene_grasps(world, scene, run_sim=run_sim).to_json()
     sim = report.get("sim_success_at") or {}
+    rule = report.get("rule_success_at") or {}
+    cover = report.get("coverage_at") or {}
     return {
-        "success_at_10": sim.get("10"),
-        "success_at_50": sim.get("50"),
+        **{f"success_at_{k}": sim.get(k) for k in PERCENTS},
+        **{f"rule_success_at_{k}": rule.get(k) for k in PERCENTS},
+        **{f"coverage_at_{k}": cover.get(k) for k in PERCENTS},
         "fc_ap": report.get("ap"),
         "collision_rate": report.get("collision_rate"),
         "grasps": float(report.get("num_kept", 0)),
@@ -125,19 +140,26 @@ def _mean(rows: list[dict], key: str) -> float | None:
 
 def _timing(detector: Detector, frame: RgbdFrame) -> dict:
     detector.detect(frame, rng=np.random.default_rng(0))  # warm-up (imports, caches)
-    totals, stages, counts = [], {}, []
+    totals, stages, counts, objects = [], {}, [], []
     for i in range(TIMING_RUNS):
         t0 = time.perf_counter()
         g = detector.detect(frame, rng=np.random.default_rng(i))
         totals.append(1e3 * (time.perf_counter() - t0))
         counts.append(len(g))
+        objects.append(getattr(detector, "last_objects", None))
         for name, s in detector.last_timings.stages:
             stages.setdefault(name, []).append(1e3 * s)
-    return {
+    out = {
         "median_ms": statistics.median(totals),
         "stages_median_ms": {k: statistics.median(v) for k, v in stages.items()},
         "grasps_per_frame": statistics.median(counts),
     }
+    if all(n for n in objects):  # a per-object detector (gpnet): its time per object
+        out["objects_per_frame"] = statistics.median(objects)
+        out["median_ms_per_object"] = statistics.median(
+            t / n for t, n in zip(totals, objects, strict=True)
+        )
+    return out
 
 
 def bench_detect(

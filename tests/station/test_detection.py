@@ -117,6 +117,13 @@ def test_bench_detect_quick_reports_speed_quality_and_what_is_unavailable(tmp_pa
     assert a["reproduce"]["scene"] == "clutter seed 1000" and a["reproduce"]["grasps"] > 0
     if "ngs" not in r["detectors"]:  # no checkpoint shipped yet: said, not crashed
         assert "no ngs checkpoint" in r["unavailable"]["ngs"]
+    if "gpnet" not in r["detectors"]:
+        assert "no gpnet checkpoint" in r["unavailable"]["gpnet"]
+    one = a["singulated"]  # GPNet's rule figures against the object's full label set
+    for k in (10, 30, 50, 100):
+        assert 0.0 <= one[f"rule_success_at_{k}"] <= 1.0
+        assert 0.0 <= one[f"coverage_at_{k}"] <= 1.0
+    assert one["coverage_at_10"] <= one["coverage_at_100"]  # more grasps cover more labels
 
 
 def test_detect_with_the_shipped_ngs_writes_its_heatmap(tmp_path):
