@@ -34,6 +34,10 @@ class PipelineConfig:
         before the attempt fails for want of a plan.
       max_grasps_per_object: candidates per object given to the planner, best first.
       lift_height: the straight lift after closing [m].
+      lift_allowance: how much deeper [m] than at the grasp the held object (the convex hull
+        of its perceived points) may go into perceived obstacles it touches there during the
+        lift (a hull of a partial view is not the object: its slanted faces slide into
+        neighbours beside it as it rises).
       drop_position: [x, y, z] in W where the TCP opens over the bin [m]; None = above the
         centre of the scenario's welded ``bin`` model, ``drop_height`` over its floor.
       drop_height: the TCP's height over the bin's floor when it opens [m].
@@ -57,6 +61,7 @@ class PipelineConfig:
     max_objects_tried: int = 3
     max_grasps_per_object: int = 10
     lift_height: float = 0.15
+    lift_allowance: float = 0.005
     drop_position: Optional[list[float]] = None  # noqa: UP045 - pydrake's YAML reads typing.Optional
     drop_height: float = 0.30
     hold_min_width: float = 0.001
@@ -84,7 +89,7 @@ class PipelineConfig:
                      "obstacle_voxel", "max_episode_time"):  # fmt: skip
             _positive(name, getattr(self, name))
         for name in ("hold_min_width", "hold_min_force", "settle_after_drop",
-                     "motion_timeout"):  # fmt: skip
+                     "motion_timeout", "lift_allowance"):  # fmt: skip
             _positive(name, getattr(self, name), zero=True)
         if self.drop_position is not None:
             p = self.drop_position

@@ -83,21 +83,8 @@ class PlannedPick:
 #: convex hull [m] (``PipelinePlanner.set_obstacles``).
 NEIGHBOUR_GAP = 0.015
 
-#: The part of a cluster the gripper carries reaches this far beyond the fingers' planes [m]
-#: (``held_part``).
-HOLD_MARGIN = 0.01
-
 #: How far the TCP moves straight up to leave a collision before going home [m].
 RETREAT_HEIGHT = 0.08
-
-
-def held_part(points: np.ndarray, mask: np.ndarray, X_WT: np.ndarray, width: float) -> np.ndarray:
-    """(N,) bool: the points of ``mask`` (an object's cluster) between the fingers' planes of
-    the grasp at TCP pose ``X_WT`` (4, 4) with opening ``width`` [m] (``HOLD_MARGIN`` wider):
-    what the gripper can carry. Touching objects can share a cluster; the part of it beyond
-    the fingers is another object, an obstacle of the lift, not something carried."""
-    y = (points - X_WT[:3, 3]) @ X_WT[:3, 1]
-    return mask & (np.abs(y) <= 0.5 * width + HOLD_MARGIN)
 
 
 def inside_hull(points: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -182,6 +169,7 @@ class PipelinePlanner:
         return PickConfig(
             **self.clearance.pick_parameters(float(np.max(widths))),
             lift_height=self.config.lift_height,
+            carry_allowance=self.config.lift_allowance,
         )
 
     # ------------------------------------------------------------------ planning
@@ -213,9 +201,7 @@ class PipelinePlanner:
             return PlannedPick(None, None, None, Outcome.NO_GRASP, "no candidates", 0.0)
         failure, messages = Outcome.NO_IK, []
         for obj in objects:
-            mask = held_part(
-                scene.points, scene.object_mask(obj.key, obj.centre_W), obj.X_WT[0], obj.widths[0]
-            )
+            mask = scene.object_mask(obj.key, obj.centre_W)
             self.set_obstacles(scene, exclude=mask | inside_hull(scene.points, mask))
             grasped = None
             if mask.sum() >= 4:
@@ -263,22 +249,38 @@ class PipelinePlanner:
         ([], why). The obstacles are those of the last :meth:`pick` (the picked object left
         out); ``carried_G`` (N, 3), the held object's perceived points in the TCP frame, is
         checked with the arm on the way to the bin."""
+        q_drop = self.q_drop
         if carried_G is not None and len(carried_G) >= 4:
             width = float(np.ptp(carried_G[:, 1]))
             shape = convex_from_points(carried_G, "carried")
             with self.checker.carrying(
                 shape, RigidTransform(), min(width, self.gripper.max_opening), q_grasp=q_from
             ):
-                to_bin, why = self._timed_transit(q_from, self.q_drop, seed)
+                q_drop = self.centred_drop(carried_G)
+                to_bin, why = self._timed_transit(q_from, q_drop, seed)
         else:
-            to_bin, why = self._timed_transit(q_from, self.q_drop, seed)
+            to_bin, why = self._timed_transit(q_from, q_drop, seed)
         if to_bin is None:
             return [], f"to the bin: {why}"
-        home, why = self._timed_transit(self.q_drop, self.q_home, seed + 1)
+        home, why = self._timed_transit(q_drop, self.q_home, seed + 1)
         if home is None:
             return [], f"from the bin home: {why}"
         opening = self.gripper.max_opening
         return [to_bin, GripperCommand(opening, self.config.settle_after_drop), home], ""
+
+    def centred_drop(self, carried_G: np.ndarray) -> np.ndarray:
+        """The drop configuration moved so that the held object's centre (the mean of its
+        points ``carried_G`` (N, 3) in the TCP frame), not the TCP, is over the drop point:
+        a grasp near one end of an object would otherwise drop it over the bin's wall. The
+        IK branch nearest ``q_drop``, collision-free with what is carried; ``q_drop`` itself
+        when there is none."""
+        X = self.arm.fk(self.q_drop)
+        c_W = X[:3, :3] @ carried_G.mean(axis=0) + X[:3, 3]
+        X[:2, 3] += self.drop_W[:2] - c_W[:2]
+        goals = goal_set(self.arm, X, self.q_drop, self.checker)
+        if len(goals) == 0:
+            return self.q_drop
+        return goals.q[int(np.argmin(np.abs(goals.q - self.q_drop).max(axis=1)))]
 
     def _retreat(self, q_from: np.ndarray) -> tuple[object, np.ndarray] | None:
         """A slow straight move of the TCP ``RETREAT_HEIGHT`` up (unchecked: away from what

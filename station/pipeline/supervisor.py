@@ -61,8 +61,8 @@ from station.pipeline.sources import GraspSource, grasps_in_world
 FAILED_MEMORY = 6
 FAILED_RADIUS = 0.04
 
-#: Half the bin's inside width [m]: an object within this of the drop point (x, y) and low
-#: is in the bin.
+#: Half the bin's inside width [m]: an object within this of the drop point (x, y), not above
+#: it, is in the bin.
 BIN_HALF_WIDTH = 0.15
 #: The table's top outline in W [m] (x, y), as the shipped table model.
 TABLE_X = (0.15, 0.95)
@@ -218,8 +218,11 @@ class PickSupervisor(LeafSystem):
 
     # ----------------------------------------------------------------- ground truth
     def _in_bin(self, p: np.ndarray) -> bool:
+        """Inside the bin's walls and not above the drop point: objects are judged once the
+        arm is home, so one over the bin is lying in it (on the floor, or on what lies
+        there: a pile can rise over the walls)."""
         d = self.planner.drop_W
-        return bool(np.all(np.abs(p[:2] - d[:2]) < BIN_HALF_WIDTH) and p[2] < d[2] - 0.1)
+        return bool(np.all(np.abs(p[:2] - d[:2]) < BIN_HALF_WIDTH) and p[2] < d[2] + 0.05)
 
     def _on_table(self, positions: list[np.ndarray]) -> list[str]:
         out = []

@@ -50,6 +50,7 @@ def _grasps(t, approach=(0.0, 0.0, -1.0), scores=None, frame="world"):
         ("drop_position", [0.0, 1.0], "drop_position must be [x, y, z]"),
         ("hold_min_force", float("nan"), "hold_min_force must be a finite number >= 0"),
         ("seed", -1, "seed must be an integer >= 0"),
+        ("lift_allowance", -0.001, "lift_allowance must be a finite number >= 0"),
     ],
 )
 def test_bad_pipeline_config_is_refused(field, value, fragment):
@@ -62,6 +63,24 @@ def test_the_drop_point_is_over_the_scenarios_bin():
     bare = load_scenario(scenario_text="{directives: []}")
     with pytest.raises(StationError, match="no welded 'bin'"):
         bin_drop_position(bare, 0.3)
+
+
+def test_an_object_held_off_centre_is_dropped_with_its_centre_over_the_bin():
+    from station.pipeline.planner import PipelinePlanner
+
+    planner = PipelinePlanner(load_scenario(), PipelineConfig())
+    rng = np.random.default_rng(0)
+    # held near one end: its points 6 cm along the TCP's z and 2 cm along its x, in G
+    carried = rng.uniform(-0.02, 0.02, size=(50, 3)) + [0.02, 0.0, 0.06]
+    q = planner.centred_drop(carried)
+    X = planner.arm.fk(q)
+    centre = X[:3, :3] @ carried.mean(axis=0) + X[:3, 3]
+    np.testing.assert_allclose(centre[:2], planner.drop_W[:2], atol=1e-6)
+    np.testing.assert_allclose(X[2, 3], planner.drop_W[2], atol=1e-6)  # the TCP's height kept
+    assert planner.checker.config_free(q)
+    centred = planner.centred_drop(rng.uniform(-0.02, 0.02, size=(50, 3)))
+    X0 = planner.arm.fk(planner.q_drop)
+    assert np.linalg.norm(planner.arm.fk(centred)[:2, 3] - X0[:2, 3]) < 0.01
 
 
 def test_file_sources_give_one_file_per_attempt_or_one_for_all(tmp_path):
@@ -177,22 +196,12 @@ def test_perceived_hulls_block_the_arm_where_the_points_are():
     assert checker.config_free(q)
 
 
-def test_the_held_part_stops_at_the_fingers_and_points_inside_its_hull_are_not_obstacles():
-    from station.pipeline.planner import HOLD_MARGIN, held_part, inside_hull
+def test_points_inside_the_held_objects_hull_are_not_obstacles():
+    from station.pipeline.planner import inside_hull
 
     rng = np.random.default_rng(0)
-    # two touching boxes in one cluster along W's y: A at y in [-0.03, 0.03], B beyond it
     a = rng.uniform([-0.03, -0.03, 0.0], [0.03, 0.03, 0.06], size=(300, 3))
-    b = rng.uniform([-0.03, 0.03, 0.0], [0.03, 0.12, 0.06], size=(300, 3))
-    pts = np.concatenate([a, b])
-    X = np.eye(4)
-    X[:3, :3] = [[0, 0, 1.0], [0, 1.0, 0], [-1.0, 0, 0]]  # top-down, closing along W's y
-    X[:3, 3] = [0.0, 0.0, 0.04]
-    held = held_part(pts, np.ones(len(pts), bool), X, 0.06)
-    assert held[:300].all()  # all of A
-    y = pts[300:, 1]
-    np.testing.assert_array_equal(held[300:], y <= 0.03 + HOLD_MARGIN)  # B only up to the margin
-    # points of another cluster inside the held part's hull; one outside
+    # points of another cluster: two inside the object's hull, one outside
     others = np.array([[0.0, 0.0, 0.03], [0.01, -0.01, 0.02], [0.0, 0.0, 0.2]])
     allp = np.concatenate([a, others])
     mask = np.r_[np.ones(300, bool), np.zeros(3, bool)]
