@@ -1,14 +1,12 @@
 """What the closed loop servoes to: its config (:class:`TrackConfig`), the best reachable grasp
 of a frame (:func:`choose_grasp`) and the object's track from its perceived centroids
-(:func:`object_fit`, :func:`velocity_from`, and :func:`register_translation` for frames where
-the gripper hides part of it). Used by ``station.pipeline.tracking``."""
+(:func:`object_fit`, :func:`velocity_from`). Used by ``station.pipeline.tracking``."""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from perception.grasps.grasp_set import GraspSet
 from perception.grasps.gripper import GripperSpec
@@ -17,51 +15,6 @@ from station.pipeline.track_config import TrackConfig
 
 #: R -> R diag(1, -1, -1): the same parallel-jaw grasp turned half a turn about its approach.
 FLIP = np.diag([1.0, -1.0, -1.0])
-
-
-#: Points kept in an object's reference cloud (a random subset of a fully visible frame's).
-REFERENCE_POINTS = 400
-
-
-def reference_cloud(points: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """(centroid (3,), the points less it (M, 3), at most ``REFERENCE_POINTS``) of a frame
-    that shows the whole object."""
-    c = points.mean(axis=0)
-    keep = points
-    if len(points) > REFERENCE_POINTS:
-        keep = points[rng.choice(len(points), REFERENCE_POINTS, replace=False)]
-    return c, keep - c
-
-
-def register_translation(
-    points: np.ndarray,
-    reference: np.ndarray,
-    guess: np.ndarray,
-    *,
-    inlier: float = 0.015,
-    start_inlier: float = 0.05,
-    iterations: int = 25,
-    min_inliers: int = 20,
-) -> np.ndarray | None:
-    """Where the reference cloud's centroid is (3,) [m, W] so that it best covers the
-    ``points`` (N, 3) seen now, a part of the object (the rest hidden): translation-only ICP
-    from ``guess`` (each seen point to its nearest reference point; pairs further than a
-    radius that shrinks from ``start_inlier`` to ``inlier`` are left out, so a guess a few
-    centimetres off still converges). None with fewer than ``min_inliers`` pairs."""
-    if len(points) == 0 or len(reference) == 0:
-        return None
-    tree = cKDTree(reference)
-    c = np.asarray(guess, float).copy()
-    for k in range(iterations):
-        d, idx = tree.query(points - c)
-        ok = d < max(inlier, start_inlier * 0.7**k)
-        if int(ok.sum()) < min_inliers:
-            return None
-        step = np.mean(points[ok] - c - reference[idx[ok]], axis=0)
-        c += step
-        if np.linalg.norm(step) < 1e-5 and start_inlier * 0.7**k <= inlier:
-            break
-    return c
 
 
 def object_fit(

@@ -6,23 +6,17 @@ Phases (:class:`TrackPhase`):
 - ``TRACK``: every ``perception_period`` it captures a frame (the robot filtered out),
   detects, moves the grasps to W and takes the best reachable one (:func:`choose_grasp`);
   the result is used one period later (the simulated perception latency = the period) and
-  extrapolated with the object's velocity: a line fitted to the object's positions over
-  the last ``velocity_window`` frames. A frame that shows most of the object gives its
-  position as the centroid of its points and keeps those points as the object's reference
-  cloud; a frame where the gripper hides part of it (fewer than ``min_visible`` of the usual
-  count) gives the position where the reference cloud fits the visible part
-  (``register_translation``), so the track stays fresh through the approach and the close.
-  The servo target is the grasp's pre-grasp (``pregrasp_distance`` back along the
-  approach). When the TCP is within
+  extrapolated with the object's velocity, estimated from the motion of the perceived
+  object points (``velocity_smoothing``). The servo target is the grasp's pre-grasp
+  (``pregrasp_distance`` back along the approach). When the TCP is within
   ``min_distance`` (and ``min_angle``) of it for a tracked grasp: ``APPROACH``.
 - ``APPROACH``: the target slides from the pre-grasp to the grasp at ``approach_speed``,
   moving with the estimated velocity; perception goes on (the velocity keeps updating) but
   only a re-measurement of the tracked grasp (within 3 cm and 0.35 rad of its prediction)
   replaces it, so the approach does not jump to another grasp.
 - ``CLOSE``: the gripper closes for ``close_time`` while the servo keeps moving with the
-  object (frames go on at the same rate for the object's track alone, no detection);
-  then, if the gripper reads a hold (width and force), the supervisor asks the mover to let
-  go (``release_requested``; a handover hand releases, a belt has nothing to release).
+  object; then, if the gripper reads a hold (width and force), the supervisor asks the mover
+  to let go (``release_requested``; a handover hand releases, a belt has nothing to release).
 - ``LIFT``: the target rises ``lift_height`` straight up; after ``lift_time`` the outcome
   is judged from the gripper (width, force) and the object's rise.
 - ``DONE``: with a :class:`TrackOutcome` and a message.
@@ -51,13 +45,7 @@ from planning.system_lifetime import weak_callback
 from station.pipeline.capture import declare_camera_inputs, filtered, frame_from_inputs
 from station.pipeline.servo import ServoTarget, rotation_error
 from station.pipeline.sources import grasps_in_world
-from station.pipeline.track_targets import (
-    TrackConfig,
-    choose_grasp,
-    object_fit,
-    reference_cloud,
-    register_translation,
-)
+from station.pipeline.track_targets import TrackConfig, choose_grasp, object_fit
 
 
 class TrackPhase(enum.Enum):
@@ -111,7 +99,6 @@ class TrackState:
     pending_centroid: tuple[float, np.ndarray] | None = None
     point_counts: tuple[tuple[int], ...] = ()
     obj: tuple[float, np.ndarray] | None = None  # the fitted object position (t, p in W)
-    reference: np.ndarray | None = None  # the object's points less their centroid (M, 3)
     frames: int = 0
     next_frame: float = 0.0
     frames_with_grasp: int = 0
@@ -249,34 +236,15 @@ class TrackSupervisor(LeafSystem):
     def _frame(self, context: Context) -> RgbdFrame:
         return frame_from_inputs(self, context, self.K, self.camera)
 
-    def _seen(self, frame: RgbdFrame) -> np.ndarray | None:
-        """The perceived points (N, 3) in W inside the workspace and over the surface (the
-        object's: the robot is filtered out and the hand has no visual), None under 30."""
+    def _centroid(self, frame: RgbdFrame) -> tuple[np.ndarray, int] | None:
+        """Centroid of the perceived points inside the workspace and over the surface, and
+        their count."""
         p, _ = frame.points_W()
         x0, x1, y0, y1, z0, z1 = self.workspace
         m = (p[:, 0] > x0) & (p[:, 0] < x1) & (p[:, 1] > y0) & (p[:, 1] < y1)
         m &= (p[:, 2] > max(z0, 0.01)) & (p[:, 2] < z1)
-        return p[m] if int(np.count_nonzero(m)) >= 30 else None
-
-    def _measure(
-        self, s: TrackState, seen: np.ndarray, t: float, rng: np.random.Generator
-    ) -> tuple[TrackState, np.ndarray | None]:
-        """The object's position in this frame: the centroid of a frame that shows most of
-        it (at least ``min_visible`` of the median count of the last such frames; it also
-        becomes the reference cloud), else, while the gripper hides part of it, where the
-        reference cloud fits the visible part (``register_translation`` from the predicted
-        position): the state (counts, reference) and the position, or None."""
-        cfg = self.config
-        counts = [n for (n,) in s.point_counts]
-        if not counts or len(seen) >= cfg.min_visible * float(np.median(counts)):
-            c, ref = reference_cloud(seen, rng)
-            counts_new = (*s.point_counts, (len(seen),))[-cfg.velocity_window :]
-            return dataclasses.replace(s, point_counts=counts_new, reference=ref), c
-        if s.reference is None or s.obj is None:
-            return s, None
-        t_obj, p_obj = s.obj
-        guess = p_obj + s.velocity * (t - t_obj)
-        return s, register_translation(seen, s.reference, guess)
+        n = int(np.count_nonzero(m))
+        return (p[m].mean(axis=0), n) if n >= 30 else None
 
     # ------------------------------------------------------------------ events
     def _update(self, context: Context, state) -> EventStatus:
@@ -286,15 +254,11 @@ class TrackSupervisor(LeafSystem):
         t = context.get_time()
         if s.phase in (TrackPhase.TRACK, TrackPhase.APPROACH) and t >= s.next_frame - 1e-9:
             s = self._perceive(context, s, t)
-        elif s.phase is TrackPhase.CLOSE and t >= s.next_frame - 1e-9:
-            s = self._perceive(context, s, t, detect=False)  # the object's track only
         s = self._control(context, s, t)
         state.get_mutable_abstract_state(self._state).set_value(s)
         return EventStatus.Succeeded()
 
-    def _perceive(
-        self, context: Context, s: TrackState, t: float, detect: bool = True
-    ) -> TrackState:
+    def _perceive(self, context: Context, s: TrackState, t: float) -> TrackState:
         cfg = self.config
         # the detection of the previous frame arrives now (latency = one period)
         # what the previous frame gave arrives now (latency = one period): its object
@@ -307,7 +271,7 @@ class TrackSupervisor(LeafSystem):
                 obj, velocity = fit
         s = dataclasses.replace(s, centroids=history, obj=obj, velocity=velocity)
         tracked, streak = s.tracked, s.streak
-        if s.pending is not None and s.phase is not TrackPhase.CLOSE:
+        if s.pending is not None:
             near = tracked is not None and _near(s.pending, tracked, s)
             if s.phase is TrackPhase.APPROACH:
                 # on the approach only the same grasp, re-measured, is taken: near the
@@ -320,19 +284,22 @@ class TrackSupervisor(LeafSystem):
         t0 = time.perf_counter()
         cap = filtered(self._frame(context), self.robot_labels, [])
         rng = np.random.default_rng([cfg.seed, s.frames])
-        choice = None
-        if detect:
-            grasps = grasps_in_world(self.detector.detect(cap.frame, rng=rng), cap.frame)
-            q_now = self._vec(context, "arm_measured_state")[:6]
-            previous = None if tracked is None else predicted(s, tracked, t)
-            choice = choose_grasp(
-                grasps, self.gripper, self.arm, q_now, self.checker, cfg, previous
-            )
+        grasps = grasps_in_world(self.detector.detect(cap.frame, rng=rng), cap.frame)
+        q_now = self._vec(context, "arm_measured_state")[:6]
+        previous = None if tracked is None else predicted(s, tracked, t)
+        choice = choose_grasp(grasps, self.gripper, self.arm, q_now, self.checker, cfg, previous)
         ms = 1e3 * (time.perf_counter() - t0)
-        seen = self._seen(cap.frame)
+        seen = self._centroid(cap.frame)
         c = None
         if seen is not None:
-            s, c = self._measure(s, seen, t, rng)
+            # a frame where the gripper hides much of the object moves its centroid: those
+            # are left out of the object's track (fewer points than most of the last ones)
+            counts = [n for (n,) in s.point_counts]
+            if not counts or seen[1] >= cfg.min_visible * float(np.median(counts)):
+                c = seen[0]
+                s = dataclasses.replace(
+                    s, point_counts=(*s.point_counts, (seen[1],))[-cfg.velocity_window :]
+                )
         pending = None
         if choice is not None:
             offset = None if c is None else choice[0][:3, 3] - c
@@ -346,7 +313,7 @@ class TrackSupervisor(LeafSystem):
             frames=s.frames + 1,
             next_frame=s.next_frame + cfg.perception_period,
             frames_with_grasp=s.frames_with_grasp + (choice is not None),
-            detect_ms=(*s.detect_ms, ms) if detect else s.detect_ms,
+            detect_ms=(*s.detect_ms, ms),
         )
 
     def _control(self, context: Context, s: TrackState, t: float) -> TrackState:

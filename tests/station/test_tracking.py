@@ -16,8 +16,6 @@ from station.pipeline.track_targets import (
     FLIP,
     TrackConfig,
     choose_grasp,
-    reference_cloud,
-    register_translation,
     velocity_from,
 )
 from station.planning_model import make_planning_model
@@ -62,25 +60,6 @@ def test_the_velocity_is_the_least_squares_slope():
     assert velocity_from(hist[:1], prev) is prev
     jump = (hist[0], (0.2, hist[0][1] + [1.0, 0.0, 0.0]))  # 5 m/s: a segmentation change
     assert velocity_from(jump, prev) is prev
-
-
-def test_a_partly_hidden_object_is_found_where_its_reference_cloud_fits():
-    # A box's visible surface (top and front), then the same box 4 cm further with its left
-    # half hidden (the gripper): the half's centroid is 1.5 cm off the box's, the fit is not.
-    rng = np.random.default_rng(0)
-    top = np.c_[rng.uniform(-0.03, 0.03, 400), rng.uniform(-0.02, 0.02, 400), np.full(400, 0.05)]
-    front = np.c_[np.full(300, 0.03), rng.uniform(-0.02, 0.02, 300), rng.uniform(0, 0.05, 300)]
-    box = np.concatenate([top, front]) + [0.5, 0.0, 0.0]
-    c0, ref = reference_cloud(box, rng)
-    assert len(ref) == 400 and np.allclose(c0, box.mean(axis=0))
-    shift = np.array([0.04, 0.01, 0.0])
-    seen = box[box[:, 0] > 0.5] + shift  # the right half, moved
-    assert np.linalg.norm(seen.mean(axis=0) - (c0 + shift)) > 0.01
-    for guess in ([0.03, 0.0, 0.0], [0.07, -0.02, 0.01]):  # guesses 1.4 and 3.7 cm off
-        found = register_translation(seen, ref, c0 + guess)
-        np.testing.assert_allclose(found, c0 + shift, atol=2e-3)
-    assert register_translation(seen, ref, c0 + [0.5, 0, 0]) is None  # nothing overlaps
-    assert register_translation(np.zeros((0, 3)), ref, c0) is None
 
 
 def test_the_choice_is_reachable_turned_like_the_tool_and_not_from_below(cell):
