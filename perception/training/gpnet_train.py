@@ -16,7 +16,6 @@ is refused.
 """
 
 import dataclasses
-import json
 import math
 import time
 from collections.abc import Callable
@@ -34,7 +33,13 @@ from perception.detectors.gpnet.targets import confidence_labels
 from perception.errors import InvalidParameterError
 from perception.grasps.gripper import GRIPPER_PRESETS
 from perception.training.gpnet_data import GPNetBatch, GPNetDataConfig, GPNetDataset, collate
-from perception.training.optim_state import resolve_device, resume, save_epoch
+from perception.training.optim_state import (
+    cosine_lr,
+    dataset_card,
+    resolve_device,
+    resume,
+    save_epoch,
+)
 
 DETECTOR = "gpnet"
 OPTIMIZERS = ("sgd", "adamw")
@@ -239,26 +244,14 @@ def _train(config, data_dir, out_dir, progress, git_commit, log) -> Path:
     else:
         opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
 
-    def lr_at(step: int) -> float:
-        c = 0.5 * (1 + math.cos(math.pi * min(step, total) / total))
-        return config.lr * (config.final_lr_share + (1 - config.final_lr_share) * c)
+    lr_at = cosine_lr(config.lr, config.final_lr_share, total)
 
     start_epoch, step, history = resume(out, DETECTOR, cfg_json, model, opt, log)
-    dataset_info = json.loads((Path(data_dir) / "dataset.json").read_text())
     base_card = {
         "detector": DETECTOR,
         "architecture": {"network": "GPNet", **jsonable(config.net)},
         "training": cfg_json,
-        "data": {
-            "dir": str(data_dir),
-            "format": dataset_info.get("format"),
-            "format_version": dataset_info.get("format_version"),
-            "generator": dataset_info.get("generator"),
-            "seed": dataset_info.get("seed"),
-            "num_scenes": dataset_info.get("num_scenes"),
-            "train_samples": len(train),
-            "val_samples": len(val),
-        },
+        "data": dataset_card(data_dir, train_samples=len(train), val_samples=len(val)),
         "gripper": config.gripper,
         "git_commit": git_commit,
         "torch": torch.__version__,

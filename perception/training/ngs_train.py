@@ -17,7 +17,6 @@ the same ``out_dir`` resumes after the last finished epoch; another config there
 """
 
 import dataclasses
-import json
 import math
 import time
 from collections.abc import Callable
@@ -33,7 +32,13 @@ from perception.detectors.ngs.targets import ngs_loss
 from perception.errors import InvalidParameterError
 from perception.grasps.gripper import GRIPPER_PRESETS
 from perception.training.ngs_data import NGSDataConfig, NGSViewDataset, collate
-from perception.training.optim_state import resolve_device, resume, save_epoch
+from perception.training.optim_state import (
+    cosine_lr,
+    dataset_card,
+    resolve_device,
+    resume,
+    save_epoch,
+)
 
 DETECTOR = "ngs"
 
@@ -172,26 +177,14 @@ def train_ngs(
     total = steps_per_epoch * config.epochs
     opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
 
-    def lr_at(step: int) -> float:
-        c = 0.5 * (1 + math.cos(math.pi * min(step, total) / total))
-        return config.lr * (config.final_lr_share + (1 - config.final_lr_share) * c)
+    lr_at = cosine_lr(config.lr, config.final_lr_share, total)
 
     start_epoch, step, history = resume(out, DETECTOR, cfg_json, model, opt, log)
-    dataset_info = json.loads((Path(data_dir) / "dataset.json").read_text())
     base_card = {
         "detector": DETECTOR,
         "architecture": {"network": "NGSNet", **jsonable(config.net)},
         "training": cfg_json,
-        "data": {
-            "dir": str(data_dir),
-            "format": dataset_info.get("format"),
-            "format_version": dataset_info.get("format_version"),
-            "generator": dataset_info.get("generator"),
-            "seed": dataset_info.get("seed"),
-            "num_scenes": dataset_info.get("num_scenes"),
-            "train_views": len(train),
-            "val_views": len(val),
-        },
+        "data": dataset_card(data_dir, train_views=len(train), val_views=len(val)),
         "gripper": config.gripper,
         "w_ref": config.data.w_ref_factor * spec.max_opening,
         "git_commit": git_commit,

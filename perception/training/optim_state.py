@@ -1,6 +1,10 @@
-"""Training state shared by the training loops: the device and the optimizer's moments as
-named tensors (so a resume needs no pickle)."""
+"""Training state shared by the training loops: the device, the cosine learning rate, the
+card's data section, and the optimizer's moments as named tensors (so a resume needs no
+pickle)."""
 
+import json
+import math
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -15,6 +19,33 @@ def resolve_device(name: str) -> torch.device:
     if name == "cuda" and not torch.cuda.is_available():
         raise InvalidParameterError("device cuda was asked for but torch sees no CUDA device")
     return torch.device(name)
+
+
+def cosine_lr(lr: float, final_share: float, total_steps: int) -> Callable[[int], float]:
+    """step -> learning rate: a cosine from ``lr`` to ``lr * final_share`` over
+    ``total_steps`` steps, held there after."""
+
+    def at(step: int) -> float:
+        c = 0.5 * (1 + math.cos(math.pi * min(step, total_steps) / total_steps))
+        return lr * (final_share + (1 - final_share) * c)
+
+    return at
+
+
+def dataset_card(data_dir: str | Path, **counts: int) -> dict:
+    """The card's ``data`` section: where the scenes came from (the dataset's own
+    ``dataset.json``: format, version, generator config, seed, scene count) and ``counts``
+    (e.g. ``train_views``, ``val_views``)."""
+    info = json.loads((Path(data_dir) / "dataset.json").read_text())
+    return {
+        "dir": str(data_dir),
+        "format": info.get("format"),
+        "format_version": info.get("format_version"),
+        "generator": info.get("generator"),
+        "seed": info.get("seed"),
+        "num_scenes": info.get("num_scenes"),
+        **counts,
+    }
 
 
 def optimizer_tensors(

@@ -12,7 +12,9 @@ prints a summary table; ``--json`` gets per scene and per attempt the outcome, r
 chosen grasp and timings, and the totals; ``--out`` (default ``out/clear``) gets
 ``clear.json``, ``outcomes.png``
 (every attempt's outcome per scene and the median stage times) and the first scene's
-``replay.html`` (a Meshcat animation of the episode).
+``replay.html`` (a Meshcat animation of the episode). Without ``--detector`` or
+``--grasps`` the detector is ``DEFAULT_DETECTOR``, the best shipped one in ``pickstation
+bench pick`` (README, Benchmarks).
 """
 
 from __future__ import annotations
@@ -23,6 +25,10 @@ import sys
 from pathlib import Path
 
 from station.cli.args import add_scenario_args, load_scenario_args
+
+#: The best shipped detector in ``bench pick`` (code of 9f267f1: ngs 0.84 attempt success and
+#: 0.6 completion, antipodal 0.69 and 0.5, on the same ten scenes).
+DEFAULT_DETECTOR = "ngs"
 
 
 def summary_table(episodes, totals: dict) -> str:
@@ -72,7 +78,7 @@ def _cmd_clear(args: argparse.Namespace) -> int:
 
         detector_entry(args.detector)  # an unknown name: one line with the valid ones
     config = PipelineConfig(
-        detector=args.detector or "antipodal",
+        detector=args.detector or DEFAULT_DETECTOR,
         detector_config=args.detector_config_text or "",
         max_attempts=args.max_attempts,
     )
@@ -125,7 +131,9 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         description="Clutter clearance: capture, detect, select, plan, pick, drop in the bin.",
     )
     add_scenario_args(p)
-    p.add_argument("--detector", default=None, help="registered detector (default: antipodal)")
+    p.add_argument(
+        "--detector", default=None, help=f"registered detector (default: {DEFAULT_DETECTOR})"
+    )
     p.add_argument("--detector-config-text", default=None, help="YAML over its defaults")
     p.add_argument(
         "--grasps",
