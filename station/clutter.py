@@ -2,7 +2,11 @@
 
 This follows the GPNet data protocol (objects dropped over the table, simulated to rest), in
 Drake. Drop poses never overlap: each object starts above every earlier object whose
-footprint circle it overlaps.
+footprint circle it overlaps. A dropped object that comes to rest outside the workspace
+(``ClutterConfig.workspace_margin`` around the drop region: it bounced, rolled or fell
+away) is dropped again over the region, above the pile, and the scene settles again
+(``ClutterConfig.redrops`` rounds), so a scene's objects lie where the cameras and the
+detectors look.
 """
 
 from __future__ import annotations
@@ -61,8 +65,10 @@ class SettleReport:
     """The outcome of a drop: settled poses X_WO by object name, and how it went.
 
     settled: every object came to rest within the time limit; time: simulated seconds it
-    took; max_speed: the largest object speed at the end [m/s]; lost: names of objects that
-    left the table.
+    took (every drop round); max_speed: the largest object speed at the end [m/s]; lost:
+    names of objects that left the table; strays: dropped objects at rest outside the
+    workspace after the last re-drop round; redropped: how many re-drops it took (one per
+    object and round).
     """
 
     poses: dict[str, RigidTransform]
@@ -70,6 +76,8 @@ class SettleReport:
     time: float
     max_speed: float
     lost: list[str]
+    strays: list[str] = dataclasses.field(default_factory=list)
+    redropped: int = 0
 
     def to_json(self) -> dict:
         return {
@@ -77,6 +85,8 @@ class SettleReport:
             "time_s": self.time,
             "max_speed_m_per_s": self.max_speed,
             "lost": self.lost,
+            "strays": self.strays,
+            "redropped": self.redropped,
             "poses": {
                 n: {
                     "translation": X.translation().tolist(),
@@ -140,6 +150,52 @@ def _within_edges(station: Station, root: Context) -> np.ndarray:
     return np.array([float(_within_table_edges(X)) for X in object_poses(station, root).values()])
 
 
+def workspace_box(config: ClutterConfig) -> tuple[float, float, float, float]:
+    """(x_min, x_max, y_min, y_max) [m] in W: the drop region grown by the workspace margin."""
+    x0, x1, y0, y1 = config.region
+    m = config.workspace_margin
+    return x0 - m, x1 + m, y0 - m, y1 + m
+
+
+def strays(station: Station, poses: dict[str, RigidTransform], config: ClutterConfig) -> list:
+    """The dropped objects (no scenario pose) whose origin in ``poses`` lies outside the
+    workspace (``workspace_box``) or below the table top."""
+    x0, x1, y0, y1 = workspace_box(config)
+    out = []
+    for o in station.objects:
+        if o.X_WO is not None:
+            continue
+        p = poses[o.name].translation()
+        if not (x0 <= p[0] <= x1 and y0 <= p[1] <= y1 and p[2] > -0.05):
+            out.append(o)
+    return out
+
+
+def redrop(
+    station: Station, root: Context, objs: list, config: ClutterConfig, rng: np.random.Generator
+) -> None:
+    """Drop ``objs`` again over the region (``sample_drop_poses``) from above every object's
+    current top, at rest."""
+    pc = station.plant_context(root)
+    top = config.drop_height
+    moving = {id(o) for o in objs}
+    for o in station.objects:
+        if id(o) not in moving:
+            r = o.geometry.bounding_radius() if o.geometry is not None else 0.08
+            top = max(top, station.plant.EvalBodyPoseInWorld(pc, o.body).translation()[2] + 2 * r)
+    radii = [o.geometry.bounding_radius() if o.geometry is not None else 0.08 for o in objs]
+    poses = sample_drop_poses(radii, dataclasses.replace(config, drop_height=top), rng)
+    from pydrake.multibody.math import SpatialVelocity
+
+    for o, X in zip(objs, poses, strict=True):
+        station.plant.SetFreeBodyPose(pc, o.body, X @ RigidTransform(-_sphere_centre(o)))
+        station.plant.SetFreeBodySpatialVelocity(o.body, SpatialVelocity.Zero(), pc)
+
+
+#: Stream of the default generator of re-drops (beside the scenario's seed).
+REDROP_STREAM = 7
+
+
 def settle(
     station: Station,
     simulator: Simulator,
@@ -147,14 +203,48 @@ def settle(
     check_period: float = 0.05,
     rest_checks: int = 4,
     progress: Callable[[float, float], None] | None = None,
+    rng: np.random.Generator | None = None,
 ) -> SettleReport:
     """Advance ``simulator`` until every object has been slower than the tolerance for
-    ``rest_checks`` checks in a row, or ``config.settle_time`` has passed.
+    ``rest_checks`` checks in a row, or ``config.settle_time`` has passed; then drop the
+    strays again (module docstring) and settle again, up to ``config.redrops`` rounds.
+    Re-drop poses come from ``rng`` (default: a generator seeded with the scenario's seed
+    and ``REDROP_STREAM``). Scenarios with a mover are settled once.
 
     progress(t, t_max) is called after each check (for progress bars). A failed step or an
     exploding object raises :class:`SimulationError` with a one-line reason naming objects.
     """
     config = config or station.scenario.clutter
+    report = _settle_once(station, simulator, config, check_period, rest_checks, progress)
+    if station.scenario.mover.kind:
+        return report
+    root = simulator.get_mutable_context()
+    total, redropped = report.time, 0
+    out = strays(station, report.poses, config)
+    for _ in range(config.redrops):
+        if not out:
+            break
+        if rng is None:
+            rng = np.random.default_rng([station.scenario.random_seed, REDROP_STREAM])
+        redrop(station, root, out, config, rng)
+        redropped += len(out)
+        report = _settle_once(station, simulator, config, check_period, rest_checks, progress)
+        total += report.time
+        out = strays(station, report.poses, config)
+    report.time, report.redropped = total, redropped
+    report.strays = [o.name for o in out]
+    return report
+
+
+def _settle_once(
+    station: Station,
+    simulator: Simulator,
+    config: ClutterConfig,
+    check_period: float,
+    rest_checks: int,
+    progress: Callable[[float, float], None] | None,
+) -> SettleReport:
+    """One round of :func:`settle` (no re-drops)."""
     root = simulator.get_mutable_context()
     t_start = root.get_time()
     t_end = t_start + config.settle_time

@@ -43,17 +43,16 @@ from station.replay import frame_cell, make_meshcat
 from station.scenario import Scenario
 from station.station_builder import Station, gripper_spec_of
 
-#: Margin of the default workspace crop around the clutter region [m] (x, y), and its
-#: heights over the table top [m].
-WORKSPACE_MARGIN = 0.10
+#: Heights of the default workspace crop over the table top [m].
 WORKSPACE_Z = (-0.05, 0.45)
 
 
 def detection_workspace(scenario: Scenario) -> list[float]:
     """[x_min, x_max, y_min, y_max, z_min, z_max] in W: the clutter region grown by
-    ``WORKSPACE_MARGIN``, from ``WORKSPACE_Z[0]`` to ``WORKSPACE_Z[1]`` over the table."""
+    ``clutter.workspace_margin`` (the workspace the clutter settles in), from
+    ``WORKSPACE_Z[0]`` to ``WORKSPACE_Z[1]`` over the table."""
     x0, x1, y0, y1 = scenario.clutter.region
-    m = WORKSPACE_MARGIN
+    m = scenario.clutter.workspace_margin
     return [x0 - m, x1 + m, y0 - m, y1 + m, WORKSPACE_Z[0], WORKSPACE_Z[1]]
 
 

@@ -143,7 +143,15 @@ class ClutterConfig:
 
     region: [x_min, x_max, y_min, y_max] of the drop area in W [m]; drop_height: lowest start
     height of an object's bottom above the table [m]; settle_time: the most simulated seconds
-    to wait; speed_tolerance: an object is at rest below this speed [m/s] (angular: /0.05 m).
+    to wait (per drop round); speed_tolerance: an object is at rest below this speed [m/s]
+    (angular: /0.05 m).
+
+    workspace_margin: the workspace is ``region`` grown by this in x and y [m] (perception
+    crops to it); redrops: a dropped object whose origin comes to rest outside the
+    workspace (it bounced or rolled away, or fell off the table) is dropped again over
+    ``region``, up to this many rounds (0: never); one still outside after them is reported
+    (``SettleReport.strays``). Objects the scenario places, and scenarios with a mover,
+    are never re-dropped.
     """
 
     random_objects: int = 0
@@ -152,6 +160,8 @@ class ClutterConfig:
     drop_height: float = 0.05
     settle_time: float = 6.0
     speed_tolerance: float = 0.005
+    workspace_margin: float = 0.10
+    redrops: int = 2
 
 
 @dataclasses.dataclass
@@ -276,6 +286,8 @@ def _validate_clutter(c: ClutterConfig, unplaced: int) -> None:
     check.in_range("clutter.drop_height", c.drop_height, 0.0, MAX_DROP_HEIGHT, unit="m")
     check.positive("clutter.settle_time", c.settle_time, "s")
     check.positive("clutter.speed_tolerance", c.speed_tolerance, "m/s")
+    check.in_range("clutter.workspace_margin", c.workspace_margin, 0.0, 1.0, unit="m")
+    check.integer("clutter.redrops", c.redrops, 0)
     check_object_count(unplaced + c.random_objects, r)
 
 

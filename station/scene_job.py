@@ -44,6 +44,10 @@ class SceneResult:
         r = self.report
         state = "settled" if r.settled else "NOT settled"
         lost = f", lost: {', '.join(r.lost)}" if r.lost else ""
+        if r.redropped:
+            lost += f", {r.redropped} re-drops"
+        if r.strays:
+            lost += f", outside the workspace: {', '.join(r.strays)}"
         return (
             f"{len(r.poses)} objects {state} after {r.time:.2f} s simulated "
             f"(max speed {r.max_speed * 1000:.2f} mm/s{lost}); "

@@ -187,6 +187,41 @@ def plane_collision(
     return (corners @ plane[:3] + plane[3] < 0.0).any(axis=(1, 2))
 
 
+def rejections(
+    grasps: GraspSet,
+    obstacle_points: np.ndarray,
+    model: GripperBoxModel,
+    config: PostprocessConfig,
+    plane: np.ndarray | None = None,
+    frame: RgbdFrame | None = None,
+) -> tuple[np.ndarray, dict[str, int]]:
+    """(N,) bool, True for each grasp the checks of steps 2 and 3 reject (the plane, the
+    occlusion when ``frame`` is given and ``config.occlusion_check``, the observed points),
+    and how many each check rejected (``plane``, ``occluded``, ``points``). The cheap
+    tests run first; a grasp rejected by one is not tested by the next."""
+    out = np.zeros(len(grasps), dtype=bool)
+    why = {"plane": 0, "occluded": 0, "points": 0}
+    if len(grasps) == 0:
+        return out, why
+    if config.collision_check:
+        out |= plane_collision(grasps, model, plane)
+        why["plane"] = int(out.sum())
+    if config.occlusion_check and frame is not None:
+        todo = np.flatnonzero(~out)
+        tol = config.occlusion_tolerance
+        hidden = occluded_share(grasps[todo], frame.depth, frame.K, model, tol)
+        bad = hidden > config.max_occluded_share
+        out[todo[bad]] = True
+        why["occluded"] = int(np.count_nonzero(bad))
+    if config.collision_check:
+        todo = np.flatnonzero(~out)
+        pts = np.asarray(obstacle_points, dtype=np.float64).reshape(-1, 3)
+        hit = points_collide(grasps[todo], pts, model, config.min_collision_points)
+        out[todo[hit]] = True
+        why["points"] = int(np.count_nonzero(hit))
+    return out, why
+
+
 def postprocess(
     grasps: GraspSet,
     obstacle_points: np.ndarray,
@@ -232,23 +267,9 @@ def postprocess(
         free_idx: list[np.ndarray] = []
         for s in range(0, n0, COLLISION_BLOCK):
             block = grasps[s : s + COLLISION_BLOCK]
-            out = np.zeros(len(block), dtype=bool)
-            # Cheap tests first: the plane, the occlusion, then the points.
-            if cfg.collision_check:
-                out |= plane_collision(block, model, plane)
-                rejected["plane"] += int(out.sum())
-            if occlusion:
-                todo = np.flatnonzero(~out)
-                hidden = occluded_share(
-                    block[todo], frame.depth, frame.K, model, cfg.occlusion_tolerance
-                )
-                out[todo[hidden > cfg.max_occluded_share]] = True
-                rejected["occluded"] += int(np.count_nonzero(hidden > cfg.max_occluded_share))
-            if cfg.collision_check:
-                todo = np.flatnonzero(~out)
-                hit = points_collide(block[todo], pts, model, cfg.min_collision_points)
-                out[todo[hit]] = True
-                rejected["points"] += int(hit.sum())
+            out, why = rejections(block, pts, model, cfg, plane, frame if occlusion else None)
+            for k in rejected:
+                rejected[k] += why[k]
             free_idx.append(np.flatnonzero(~out) + s)
             checked = min(n0, s + COLLISION_BLOCK)
             free = grasps[np.concatenate(free_idx)]

@@ -167,15 +167,20 @@ def bench_detect(
     names: Sequence[str] | None = None,
     *,
     quick: bool = False,
+    config_text: str | None = None,
     log: Callable[[str], None] = lambda m: None,
 ) -> dict:
-    """The benchmark (module docstring) for detectors ``names`` (default: all registered)."""
+    """The benchmark (module docstring) for detectors ``names`` (default: all registered);
+    ``config_text``: YAML over the defaults of the one detector named (e.g. another
+    checkpoint), recorded as ``config_text`` in the result."""
     import torch
 
     detectors: dict[str, Detector] = {}
     unavailable: dict[str, str] = {}
-    if names:
-        detectors = {n: scenario_detector(base, n) for n in names}  # asked for: must build
+    if config_text is not None and (not names or len(names) != 1):
+        raise StationError("a detector config applies to one detector: name exactly one")
+    if names:  # asked for: must build
+        detectors = {n: scenario_detector(base, n, config_text=config_text) for n in names}
     else:
         for n in detector_names():  # all registered: report those that cannot be built
             try:
@@ -191,6 +196,8 @@ def bench_detect(
         "detectors": {n: {} for n in names},
         "unavailable": unavailable,
     }
+    if config_text is not None:
+        out["config_text"] = config_text
     rows: dict[str, dict[str, list[dict]]] = {n: {} for n in names}
     others: dict[tuple[str, str], Detector] = {}  # detectors for another gripper
     with tempfile.TemporaryDirectory() as tmp:
@@ -209,7 +216,9 @@ def bench_detect(
                 if held.scenario.gripper.preset != base.gripper.preset:
                     key = (name, held.scenario.gripper.preset)
                     if key not in others:
-                        others[key] = scenario_detector(held.scenario, name)
+                        others[key] = scenario_detector(
+                            held.scenario, name, config_text=config_text
+                        )
                     det = others[key]
                 if not timed:
                     out["detectors"][name].update(_timing(det, scene.camera))

@@ -37,19 +37,23 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
         for name in args.detector or []:
             detector_entry(name)  # an unknown name: one line with the valid ones
-        if args.card is not None and not args.card.is_file():
-            raise StationError(f"--card {str(args.card)!r} is not a checkpoint card (JSON file)")
+        for card in args.card or []:
+            if not card.is_file():
+                raise StationError(f"--card {str(card)!r} is not a checkpoint card (JSON file)")
+        if args.detector_config_text is not None and len(args.detector or []) != 1:
+            raise StationError("--detector-config-text needs exactly one --detector")
         result = bench_detect(
             load_scenario_args(args),
             args.detector,
             quick=args.quick,
+            config_text=args.detector_config_text,
             log=lambda m: print(m, file=sys.stderr),
         )
-        if args.card is not None:
+        for card in args.card or []:
             from station.bench.detect import write_card
 
-            write_card(args.card, result)
-            print(f"card: held-out figures written into {args.card}", file=sys.stderr)
+            write_card(card, result)
+            print(f"card: held-out figures written into {card}", file=sys.stderr)
     elif args.target == "pick":
         from perception.detectors import detector_entry
         from station.bench.pick import bench_pick
@@ -104,8 +108,15 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     bench.add_argument(
         "--card",
         type=Path,
+        action="append",
         default=None,
-        help="detect: write the held-out figures into this checkpoint card (its .json)",
+        help="detect: write the held-out figures into this checkpoint card (its .json; "
+        "repeatable, one per detector measured)",
+    )
+    bench.add_argument(
+        "--detector-config-text",
+        default=None,
+        help="detect: YAML over the defaults of the one --detector (e.g. '{checkpoint: FILE}')",
     )
     bench.add_argument("--scenes", type=int, default=None, help="pick: scenes (default 10)")
     bench.add_argument("--workers", type=int, default=1, help="pick: episodes at once")

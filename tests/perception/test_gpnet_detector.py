@@ -47,7 +47,7 @@ def test_grasps_come_from_each_objects_own_cloud(two_boxes, tiny_gpnet_checkpoin
     near = _inside(c, BOX_A, reach) | _inside(c, BOX_B, reach)
     assert near.all()
     assert np.all(g.widths <= det.gripper.max_opening + 1e-12)
-    np.testing.assert_allclose(g.depths, det.config.depth)
+    assert set(np.round(g.depths, 9)) <= set(np.round(det.config.depths, 9))
     stages = set(det.last_timings.as_ms())
     assert {"cloud", "objects", "network", "decode", "postprocess"} <= stages
     again = det.detect(two_boxes, rng=np.random.default_rng(0))
@@ -84,3 +84,33 @@ def test_a_missing_checkpoint_says_how_to_get_one(tmp_path):
         make_detector("gpnet", cfg)
     with pytest.raises(InvalidParameterError, match="validity_threshold"):
         load_detector_config("gpnet", text="{validity_threshold: 1.5}")
+    for bad in ("[]", "[0.02, -0.01]", "[.nan]", "[0.5]"):
+        with pytest.raises(InvalidParameterError, match="depths must be a non-empty list"):
+            load_detector_config("gpnet", text=f"{{depths: {bad}}}")
+
+
+def test_each_grasp_takes_the_deepest_depth_that_clears_the_table(two_boxes, tiny_gpnet_checkpoint):
+    from perception.cloud import prepare_cloud
+    from perception.grasps.grasp_set import GraspSet
+
+    det = _detector(tiny_gpnet_checkpoint, postprocess="{occlusion_check: false}")
+    f = two_boxes
+    cloud = prepare_cloud(f, det.config.cloud, rng=np.random.default_rng(0))
+    # top-down grasps across BOX_A (x from -0.09 to -0.05, 6 cm tall), closing along W's x,
+    # their closing-line centres 2 cm and 4 cm over the table, and one under it
+    R_W = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])  # a = -z, y = x
+    centres_W = np.array([[-0.07, 0.0, 0.02], [-0.07, 0.0, 0.04], [-0.07, 0.0, -0.01]])
+    X_CW = np.linalg.inv(f.X_WC)
+    R_C = X_CW[:3, :3] @ R_W
+    c_C = centres_W @ X_CW[:3, :3].T + X_CW[:3, 3]
+    d0 = 0.03
+    g = GraspSet(
+        np.repeat(R_C[None], 3, 0), c_C - d0 * R_C[:, 0], np.full(3, 0.085), np.full(3, 0.02),
+        np.full(3, d0), np.array([0.9, 0.8, 0.7]), np.full(3, -1), "camera",
+    )  # fmt: skip
+    out, obj = det._fit_depths(g, np.array([0, 0, 0]), cloud, f)
+    # the fingertips reach the depth past the closing line: 3 cm from 2 cm up is in the
+    # table, 1 cm clears it; from 4 cm up 3 cm clears it; under the table nothing does
+    assert len(out) == 2 and obj.tolist() == [0, 0]
+    assert out.depths.tolist() == [0.01, 0.03]
+    np.testing.assert_allclose(out.translations + out.depths[:, None] * out.approaches, c_C[:2])

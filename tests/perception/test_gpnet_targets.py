@@ -178,3 +178,47 @@ def test_the_network_gives_one_output_per_proposal_whatever_the_chunking(monkeyp
     assert conf.shape == (4,)
     with pytest.raises(InvalidParameterError, match=r"\(B, N, 3\)"):
         net.cloud_features(torch.zeros(5, 3))
+
+
+def _pooled_reference(net, xyz, b, c, x):
+    """Equation 3's neighbourhood and the max-pool, one proposal at a time, from scratch:
+    the points within epsilon of the contact (lowest index first, at most ``candidates``),
+    the members of the neighbourhood, resampled evenly to ``neighbourhood_points``."""
+    cfg = net.config
+    pts = xyz[b]
+    p = pts[c]
+    d = (pts - p).norm(dim=1)
+    cand = torch.nonzero(d <= cfg.epsilon)[:, 0][: cfg.candidates]
+    u = (p - x) / (p - x).norm().clamp_min(1e-9)
+    v = pts[cand] - p
+    dv = v.norm(dim=1)
+    cos = (v @ u) / dv.clamp_min(1e-12)
+    members = cand[dv * (cos.abs() + 1.0) <= cfg.epsilon]
+    n = len(members)
+    frac = torch.arange(cfg.neighbourhood_points, dtype=torch.float32) + 0.5
+    pick = members[(frac / cfg.neighbourhood_points * n).long().clamp_max(n - 1)]
+    wf = net.project(net.backbone(xyz))[b]
+    h = torch.relu(net.geometry((pts[pick] - p) / cfg.epsilon) + wf[pick])
+    return h.amax(dim=0)
+
+
+def test_pooled_features_match_a_per_proposal_reference_and_contacts_only_features():
+    torch.manual_seed(1)
+    net = GPNet(GPNetConfig(resolution=5)).eval()
+    rng = np.random.default_rng(5)
+    xyz = torch.tensor(np.stack([_box_cloud(rng, 120), _box_cloud(rng, 120)]), dtype=torch.float32)
+    contacts = torch.tensor([[0, 7, 50, 200], [3, 9, 100, 359]])
+    b = torch.tensor([0, 0, 0, 1, 1, 1, 1, 0])
+    c = torch.tensor([0, 0, 50, 3, 9, 359, 100, 200])
+    a = torch.tensor([62, 3, 124, 0, 10, 77, 31, 62])
+    with torch.no_grad():
+        cf = net.cloud_features(xyz)
+        got = net.pooled(cf, b, c, net.anchors[a])
+        for k in range(len(b)):
+            ref = _pooled_reference(net, xyz, int(b[k]), int(c[k]), net.anchors[a[k]])
+            torch.testing.assert_close(got[k], ref, atol=1e-5, rtol=1e-5)
+        # the detector's features, neighbourhoods of the contacts only: the same heads
+        part = net.cloud_features(xyz, contacts)
+        heads = zip(net.proposal_heads(cf, b, c, a), net.proposal_heads(part, b, c, a), strict=True)
+        for x, y in heads:
+            torch.testing.assert_close(x, y, atol=0.0, rtol=0.0)

@@ -102,6 +102,8 @@ ROWS = [
     (["train", "gpnet", "--data", "{tmp}/nope", "--out", "{tmp}/x"], "not a datagen output"),
     (["bench", "pick", "--scenes", "0"], "--scenes must be >= 1"),
     (["bench", "pick", "--detector", "nope"], "detector 'nope' is not registered"),
+    (["bench", "detect", "--detector-config-text", "{depths: [0.01]}"], "exactly one --detector"),
+    (["bench", "detect", "--card", "{tmp}/missing.json"], "is not a checkpoint card"),
     (["detect", "--config", "{tmp}/missing.yaml"], "does not exist"),
     (["detect", "--config-text", "{num_seeds: -1}"], "num_seeds must be an integer >= 1"),
     (["detect", "--config-text", "{num_seeds: [}"], "is not valid YAML"),

@@ -190,3 +190,61 @@ def test_an_object_shot_off_is_reported_not_hidden():
     )
     with pytest.raises(SimulationError, match="cuboid_0 moves at .* unstable"):
         settle(station, sim)
+
+
+def _one_cuboid_settle(text: str, x: float):
+    """Settle a one-cuboid scene after moving the dropped cuboid to (x, 0) on the table."""
+    from pydrake.math import RigidTransform
+
+    from station.clutter import workspace_box
+
+    scenario = load_scenario(scenario_text=text)
+    station = make_station(scenario, cameras=False)
+    sim = Simulator(station.diagram)
+    root = sim.get_mutable_context()
+    station.hold_inputs(root)
+    place_clutter(station, root, np.random.default_rng(0))
+    pc = station.plant_context(root)
+    o = station.objects[0]
+    X = station.plant.EvalBodyPoseInWorld(pc, o.body)
+    station.plant.SetFreeBodyPose(pc, o.body, RigidTransform(X.rotation(), [x, 0.0, 0.1]))
+    return settle(station, sim), workspace_box(scenario.clutter), o.name
+
+
+def test_an_object_that_comes_to_rest_outside_the_workspace_is_dropped_again():
+    # the default region is x in [0.40, 0.66], the workspace 10 cm more: 0.9 is outside
+    report, (x0, x1, y0, y1), name = _one_cuboid_settle("{objects: [{category: cuboid}]}", 0.9)
+    p = report.poses[name].translation()
+    assert report.redropped == 1 and report.strays == [] and report.settled
+    assert x0 <= p[0] <= x1 and y0 <= p[1] <= y1 and p[2] > -0.001
+    # without re-drops it stays where it fell and is reported
+    text = "{objects: [{category: cuboid}], clutter: {redrops: 0}}"
+    report, _, name = _one_cuboid_settle(text, 0.9)
+    assert report.redropped == 0 and report.strays == [name]
+    assert report.poses[name].translation()[0] > 0.85
+    assert report.to_json()["strays"] == [name]
+
+
+def test_a_placed_object_outside_the_workspace_stays_where_the_scenario_put_it():
+    text = "{objects: [{category: cuboid, X_WO: {translation: [0.9, 0.0, 0.0]}}]}"
+    station = make_station(load_scenario(scenario_text=text), cameras=False)
+    sim = Simulator(station.diagram)
+    station.hold_inputs(sim.get_mutable_context())
+    report = settle(station, sim)
+    assert report.redropped == 0 and report.strays == []
+    assert abs(report.poses["cuboid_0"].translation()[0] - 0.9) < 0.01
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("{clutter: {redrops: -1}}", "clutter.redrops"),
+        ("{clutter: {workspace_margin: -0.1}}", "clutter.workspace_margin"),
+        ("{clutter: {workspace_margin: .nan}}", "clutter.workspace_margin"),
+    ],
+)
+def test_bad_redrop_settings_are_refused(text, match):
+    from station.errors import ScenarioError
+
+    with pytest.raises(ScenarioError, match=match):
+        load_scenario(scenario_text=text)

@@ -84,8 +84,11 @@ class GPNetDetectorConfig:
       min_object_points: clusters with fewer points are not objects.
       max_objects: the largest this many clusters are objects.
       validity_threshold: proposals whose validity probability is below this are dropped.
-      depth: graspnetAPI depth of the output grasps [m] (the closing line lies this far along
-        the approach from t).
+      depths: the graspnetAPI depths [m] an output grasp may take, tried deepest first: the
+        network gives the closing line (its centre and the approach), and each grasp gets
+        the deepest of these at which its gripper passes the post-processing's plane,
+        occlusion and cloud checks (the fingertips reach its depth past the closing line;
+        the labels' depths). None passing: the deepest (the post-processing drops it).
       width_clearance: the output width is twice the contact's distance to the centre plus
         this [m], clipped to the gripper's opening.
       nms_distance, nms_angle_deg: per object, a grasp whose centre is within nms_distance
@@ -102,7 +105,7 @@ class GPNetDetectorConfig:
     min_object_points: int = 40
     max_objects: int = 12
     validity_threshold: float = 0.5
-    depth: float = 0.02
+    depths: list[float] = dataclasses.field(default_factory=lambda: [0.03, 0.02, 0.01])
     width_clearance: float = 0.02
     nms_distance: float = 0.04
     nms_angle_deg: float = 60.0
@@ -130,7 +133,17 @@ class GPNetDetectorConfig:
             raise InvalidParameterError(
                 f"GPNetDetectorConfig.validity_threshold must be in (0, 1), got {v!r}"
             )
-        for name, hi in (("depth", 0.1), ("width_clearance", 0.1), ("nms_distance", 1.0),
+        if not (
+            isinstance(self.depths, (list, tuple))
+            and self.depths
+            and all(isinstance(d, (int, float)) and math.isfinite(d) and 0 <= d <= 0.1
+                    for d in self.depths)
+        ):  # fmt: skip
+            raise InvalidParameterError(
+                "GPNetDetectorConfig.depths must be a non-empty list of lengths in [0, 0.1] m, "
+                f"got {self.depths!r}"
+            )
+        for name, hi in (("width_clearance", 0.1), ("nms_distance", 1.0),
                          ("nms_angle_deg", 180.0)):  # fmt: skip
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= hi):

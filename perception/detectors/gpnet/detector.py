@@ -14,10 +14,15 @@ Per detection (camera frame C and world W, metres):
 4. the validity header: proposals below ``validity_threshold`` are dropped; the regression
    header gives each remaining proposal its centre and pitch; the confidence header scores
    the regressed grasp (its sigmoid is the score);
-5. graspnetAPI grasps (``encoding.grasps_from``: ``depth``, the width from the contact's
-   distance plus ``width_clearance``) in C; per object NMS (``nms_distance``,
-   ``nms_angle_deg``: the paper's 40 mm and 60 degrees);
-6. the shared post-processing against the whole cloud (collision with the obstacles and the
+5. graspnetAPI grasps (``encoding.grasps_from``, the width from the contact's distance plus
+   ``width_clearance``) in C;
+6. each grasp's depth: the deepest of ``depths`` at which its gripper passes the
+   post-processing's checks (the network places the closing line, not the fingertips);
+   grasps that pass at no depth are dropped *before* the NMS, so that a colliding best
+   grasp does not suppress a free neighbour;
+7. per object NMS (``nms_distance``, ``nms_angle_deg``: the paper's 40 mm and 60 degrees)
+   in confidence order;
+8. the shared post-processing against the whole cloud (collision with the obstacles and the
    plane, occlusion, top k).
 
 The weights come from a checkpoint (``checkpoint``; empty: the shipped
@@ -41,7 +46,7 @@ from perception.detectors.gpnet.config import GPNetConfig, GPNetDetectorConfig, 
 from perception.detectors.gpnet.encoding import grasps_from
 from perception.detectors.gpnet.network import GPNet
 from perception.detectors.gpnet.ops import farthest_point_sample
-from perception.detectors.postprocess import PostprocessCounts, postprocess
+from perception.detectors.postprocess import PostprocessCounts, postprocess, rejections
 from perception.errors import InvalidParameterError
 from perception.frames import RgbdFrame
 from perception.grasps.grasp_set import GraspSet
@@ -161,9 +166,9 @@ class GPNetDetector:
                 origins.append(origin)
             xyz_t = torch.tensor(np.stack(xyz), dtype=torch.float32)
         with timer.stage("network"), torch.inference_mode():
-            cf = self.net.cloud_features(xyz_t)
             start = torch.from_numpy(rng.integers(cfg.points, size=len(objs)))
             con = farthest_point_sample(xyz_t, min(cfg.contacts, cfg.points), start)
+            cf = self.net.cloud_features(xyz_t, con)
             bs, cs_, as_ = [], [], []
             for b in range(len(objs)):
                 ci, ai = proposals(xyz_t[b, con[b]], self.net.anchors, self.reach)
@@ -177,12 +182,14 @@ class GPNetDetector:
             bi, ci, centre, cs = bi[ok], ci[ok], centre[ok], cs[ok]
             score = torch.sigmoid(self.net.confidence_logits(cf, bi, ci, centre, cs))
         with timer.stage("decode"):
-            grasps = self._decode(
+            grasps, obj = self._decode(
                 xyz_t.numpy(), np.asarray(origins), bi.numpy(), ci.numpy(),
                 centre.numpy().astype(float), cs.numpy().astype(float),
                 score.numpy().astype(float), X_WC,
             )  # fmt: skip
         with timer.stage("postprocess"):
+            grasps, obj = self._fit_depths(grasps, obj, cloud, frame)
+            grasps = self._nms(grasps, obj)
             grasps, counts = postprocess(
                 grasps, cloud.obstacles, self.gripper, cfg.postprocess, self.box_model,
                 plane=cloud.plane, frame=frame,
@@ -191,11 +198,10 @@ class GPNetDetector:
         self._timings = timer.timings()
         return grasps
 
-    def _decode(self, xyz, origins, bi, ci, centre, cs, score, X_WC) -> GraspSet:
-        """Camera-frame grasps of the kept proposals, NMS per object, best first."""
+    def _decode(self, xyz, origins, bi, ci, centre, cs, score, X_WC):
+        """Camera-frame grasps of the kept proposals, best first, and the object (index into
+        the batch) of each."""
         cfg = self.config
-        if len(bi) == 0:
-            return empty_grasps()
         contact_W = xyz[bi, ci].astype(float) + origins[bi]
         centre_W = centre + origins[bi]
         phi = np.arctan2(cs[:, 1], cs[:, 0])
@@ -208,22 +214,65 @@ class GPNetDetector:
             bi[ok],
         )
         if len(bi) == 0:
-            return empty_grasps()
+            return empty_grasps(), bi
+        d = max(cfg.depths)
         R, t, w = grasps_from(
-            contact_W, centre_W, phi, depth=cfg.depth, clearance=cfg.width_clearance,
+            contact_W, centre_W, phi, depth=d, clearance=cfg.width_clearance,
             max_width=self.gripper.max_opening,
         )  # fmt: skip
         n = len(t)
         g_W = GraspSet(
-            R, t, w, np.full(n, self.gripper.pad_width), np.full(n, cfg.depth), score,
-            np.full(n, -1), "world",
+            R, t, w, np.full(n, self.gripper.pad_width), np.full(n, d), score, np.full(n, -1),
+            "world",
         )  # fmt: skip
+        order = np.argsort(-score, kind="stable")
+        return g_W[order].transformed(np.linalg.inv(X_WC), "camera"), bi[order]
+
+    def _nms(self, grasps: GraspSet, obj: np.ndarray) -> GraspSet:
+        """Per object NMS (``nms_distance``, ``nms_angle_deg``) on closing-line centres,
+        best first."""
+        cfg = self.config
+        if len(grasps) == 0:
+            return grasps
         keep = []
-        for b in np.unique(bi):
-            rows = np.flatnonzero(bi == b)
-            sub = g_W[rows]
-            centres = sub.translations + cfg.depth * sub.rotations[:, :, 0]
+        for b in np.unique(obj):
+            rows = np.flatnonzero(obj == b)
+            sub = grasps[rows]
+            centres = sub.translations + sub.depths[:, None] * sub.rotations[:, :, 0]
             k = nms_indices(sub, cfg.nms_distance, math.radians(cfg.nms_angle_deg), centres)
             keep.append(rows[k])
-        g_W = g_W[np.concatenate(keep)].sorted_by_score()
-        return g_W.transformed(np.linalg.inv(X_WC), "camera")
+        return grasps[np.concatenate(keep)].sorted_by_score()
+
+    def _fit_depths(self, grasps: GraspSet, obj: np.ndarray, cloud, frame: RgbdFrame):
+        """``grasps`` (camera frame) each at the deepest of ``config.depths`` that the
+        post-processing's checks pass, its closing line kept, and their objects; those that
+        pass at no depth are dropped."""
+        cfg = self.config
+        if len(grasps) == 0:
+            return grasps, obj
+        pp = cfg.postprocess
+        model = self.box_model or pp.box_model(self.gripper)
+        a = grasps.rotations[:, :, 0]
+        centre = grasps.translations + grasps.depths[:, None] * a
+        depths = sorted(cfg.depths, reverse=True)
+        chosen = np.full(len(grasps), -1)
+        for k, d in enumerate(depths):
+            todo = np.flatnonzero(chosen < 0)
+            if not len(todo):
+                break
+            trial = _at_depths(grasps[todo], np.full(len(todo), d), centre[todo])
+            bad, _ = rejections(trial, cloud.obstacles, model, pp, cloud.plane, frame)
+            chosen[todo[~bad]] = k
+        keep = chosen >= 0
+        d = np.asarray(depths)[chosen[keep]]
+        return _at_depths(grasps[keep], d, centre[keep]), obj[keep]
+
+
+def _at_depths(grasps: GraspSet, depths: np.ndarray, centres: np.ndarray) -> GraspSet:
+    """``grasps`` at ``depths`` (N,) [m] with their closing-line centres ``centres`` (N, 3)
+    kept: t = centre - depth * approach."""
+    R = grasps.rotations
+    return GraspSet(
+        R, centres - depths[:, None] * R[:, :, 0], grasps.widths, grasps.heights, depths,
+        grasps.scores, grasps.object_ids, grasps.frame,
+    )  # fmt: skip

@@ -39,7 +39,9 @@ CHUNK = 2048
 class CloudFeatures:
     """What the network computes once per cloud batch: ``xyz`` (B, N, 3), backbone
     features ``f`` (B, N, C), their projection ``wf`` (B, N, pool_width), and ``near``
-    (B, N, K): each point's ball query within epsilon (its neighbourhood candidates)."""
+    (B, N, K): each point's ball query within epsilon (its neighbourhood candidates). Built
+    for given ``contacts``, only those points' rows of ``near`` are filled (the others
+    hold index 0): proposals must then use those contacts."""
 
     xyz: torch.Tensor
     f: torch.Tensor
@@ -65,12 +67,23 @@ class GPNet(nn.Module):
         self.register_buffer("anchors", grid_anchors(cfg.resolution, cfg.side), persistent=False)
 
     # ------------------------------------------------------------------ per cloud
-    def cloud_features(self, xyz: torch.Tensor) -> CloudFeatures:
-        """Backbone features of (B, N, 3) clouds."""
+    def cloud_features(
+        self, xyz: torch.Tensor, contacts: torch.Tensor | None = None
+    ) -> CloudFeatures:
+        """Backbone features of (B, N, 3) clouds; with ``contacts`` (B, Q) point indices,
+        the neighbourhood candidates of those points only (the detector's: a ball query of
+        Q instead of N points)."""
         if xyz.ndim != 3 or xyz.shape[-1] != 3 or xyz.shape[1] < 1:
             raise InvalidParameterError(f"GPNet needs (B, N, 3) clouds, got {tuple(xyz.shape)}")
         f = self.backbone(xyz)
-        near, _ = ball_query(xyz, xyz, self.config.epsilon, self.config.candidates)
+        eps, K = self.config.epsilon, self.config.candidates
+        if contacts is None:
+            near, _ = ball_query(xyz, xyz, eps, K)
+        else:
+            at = torch.gather(xyz, 1, contacts[..., None].expand(-1, -1, 3))  # (B, Q, 3)
+            q, _ = ball_query(xyz, at, eps, K)
+            near = q.new_zeros(xyz.shape[0], xyz.shape[1], q.shape[-1])
+            near.scatter_(1, contacts[..., None].expand(-1, -1, q.shape[-1]), q)
         return CloudFeatures(xyz, f, self.project(f), near)
 
     # ------------------------------------------------------------------ per proposal
@@ -92,14 +105,17 @@ class GPNet(nn.Module):
         out = []
         for s in range(0, len(batch), CHUNK):
             b, c, x = batch[s : s + CHUNK], contact[s : s + CHUNK], centre[s : s + CHUNK]
-            p = cf.xyz[b, c]  # (m, 3)
-            cand = cf.near[b, c] + (b * N)[:, None]  # (m, K) flat indices
-            mask = neighbourhood_mask(p, x, flat_xyz[cand], cfg.epsilon)
-            pick = resample_neighbourhood(mask, cfg.neighbourhood_points, generator)
-            nb = torch.gather(cand, 1, pick)  # (m, n) flat indices
-            local = (flat_xyz[nb] - p[:, None, :]) / cfg.epsilon
-            h = self.geometry(local).add_(flat_wf[nb]).relu_()
-            out.append(h.amax(dim=1))
+            # relu(W_g (q - p) / eps + W_f f_q) depends on the contact and q only: once per
+            # distinct contact of the chunk, for all its K candidates
+            key, inv = torch.unique(b * N + c, return_inverse=True)
+            p = flat_xyz[key]  # (u, 3)
+            cand = cf.near.reshape(B * N, -1)[key] + (key // N * N)[:, None]  # (u, K) flat
+            q = flat_xyz[cand]  # (u, K, 3)
+            h = self.geometry((q - p[:, None, :]) / cfg.epsilon).add_(flat_wf[cand]).relu_()
+            mask = neighbourhood_mask(p[inv], x, q[inv], cfg.epsilon)
+            pick = resample_neighbourhood(mask, cfg.neighbourhood_points, generator)  # (m, n)
+            flat_h = h.reshape(-1, h.shape[-1])  # (u * K, P)
+            out.append(flat_h[pick + inv[:, None] * h.shape[1]].amax(dim=1))
         if not out:
             return cf.wf.new_zeros(0, cfg.pool_width)
         return torch.cat(out)
