@@ -189,7 +189,7 @@ def redrop(
 
     for o, X in zip(objs, poses, strict=True):
         station.plant.SetFreeBodyPose(pc, o.body, X @ RigidTransform(-_sphere_centre(o)))
-        station.plant.SetFreeBodySpatialVelocity(o.body, SpatialVelocity.Zero(), pc)
+        station.plant.SetFreeBodySpatialVelocity(pc, o.body, SpatialVelocity.Zero())
 
 
 #: Stream of the default generator of re-drops (beside the scenario's seed).

@@ -10,6 +10,7 @@ architecture, or tensors of the wrong shape are refused with one line saying whi
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -103,6 +104,31 @@ def load_weights(model: torch.nn.Module, tensors: dict[str, torch.Tensor], where
                 f"expects {tuple(own[k].shape)} (another architecture?)"
             )
     model.load_state_dict(tensors, strict=True)
+
+
+def load_network(
+    weights: str | Path,
+    detector: str,
+    network: str,
+    config_type: Callable[..., Any],
+    network_type: Callable[[Any], torch.nn.Module],
+) -> tuple[torch.nn.Module, dict]:
+    """The network of a ``detector`` checkpoint, in eval mode, and its card: the card's
+    ``architecture`` must name ``network`` and its other fields must build
+    ``config_type``; ``network_type(config)`` is then filled with the weights exactly.
+    Each refusal is one line naming the file."""
+    tensors, card = load_checkpoint(weights, detector)
+    arch = dict(card.get("architecture", {}))
+    where = repr(str(weights))
+    if arch.pop("network", None) != network:
+        raise InvalidParameterError(f"checkpoint {where} is not a {network}")
+    try:
+        cfg = config_type(**arch)
+    except TypeError as e:
+        raise InvalidParameterError(f"checkpoint {where}: bad architecture ({e})") from None
+    net = network_type(cfg).eval()
+    load_weights(net, tensors, where)
+    return net, card
 
 
 def jsonable(obj: Any) -> Any:

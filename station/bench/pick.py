@@ -4,8 +4,8 @@ Each detector clears the same scenes (the scenario's clutter dropped with seeds
 ``BENCH_SEEDS``: seeds that no pipeline setting was tuned on) through the batch runner; the
 report gives the issue's totals per detector (``attempt_success_rate``, ``completion_rate``,
 ``attempts``, ``scenes``, ``stage_ms``, ``wall_s_per_attempt``, failures), every scene's
-line (with every attempt's record: outcome, reason, grasp, stage times), which detector
-did best, and the targets met or not.
+line (the objects left on the table, every attempt's record: outcome, reason, grasp, stage
+times), which detector did best, and the targets met or not.
 """
 
 from __future__ import annotations
@@ -58,6 +58,7 @@ def bench_pick(
                 "seed": e.seed,
                 "objects": e.objects,
                 "in_bin": len(e.in_bin),
+                "left_on_table": list(e.on_table),
                 "attempts": len(e.attempts),
                 "successes": e.successes,
                 "cleared": e.cleared,

@@ -20,8 +20,8 @@ Each ``control_period`` it looks at its inputs and, by phase:
 
 Outcomes are judged from the simulation's body poses (``body_poses``, ground truth for the
 record only; no decision of the pipeline's uses it except ending the episode when the table
-is clear): the lifted object is the one that rose with the lift; it succeeded when it lies in
-the bin after the transport.
+is clear; ``station.pipeline.judge``): the lifted object is the one that rose with the lift;
+it succeeded when it lies in the bin after the transport.
 
 Ports: inputs ``arm_measured_state`` (12), ``arm_desired_state`` (12, the executor's),
 ``executor_done`` (1), ``executor_progress`` (2, the executor's), ``gripper_width`` (1)
@@ -50,6 +50,7 @@ from planning import CommandKind, ExecutorCommand, GripperCommand
 from planning.system_lifetime import weak_callback
 from station.pipeline.capture import declare_camera_inputs, filtered, frame_from_inputs
 from station.pipeline.config import PipelineConfig
+from station.pipeline.judge import Judge, Whereabouts, knocked_off, transport_outcome
 from station.pipeline.planner import PipelinePlanner
 from station.pipeline.records import AttemptRecord, Outcome
 from station.pipeline.selection import GraspSelector, closing_centres, perceive
@@ -60,26 +61,6 @@ from station.pipeline.sources import GraspSource, grasps_in_world
 #: near a grasp must be to one to be avoided [m] (``PickSupervisor._fresh``).
 FAILED_MEMORY = 6
 FAILED_RADIUS = 0.04
-
-#: Half the bin's inside width [m]: an object within this of the drop point (x, y), not above
-#: it, is in the bin.
-BIN_HALF_WIDTH = 0.15
-#: The table's top outline in W [m] (x, y), as the shipped table model.
-TABLE_X = (0.15, 0.95)
-TABLE_Y = (-0.40, 0.40)
-
-
-def knocked_off(
-    at_capture: tuple[str, ...] | list[str],
-    target: str | None,
-    on_table: list[str],
-    in_bin: list[str],
-) -> list[str]:
-    """Of the objects on the table when the attempt captured (``at_capture``), those other
-    than the one it lifted (``target``) that are now neither on the table nor in the bin,
-    in capture order."""
-    gone = set(on_table) | set(in_bin)
-    return [n for n in at_capture if n != target and n not in gone]
 
 
 class Phase(enum.Enum):
@@ -146,6 +127,7 @@ class PickSupervisor(LeafSystem):
         self.camera = camera
         self.object_names = list(object_names)
         self.object_bodies = list(object_body_indices)
+        self.judge = Judge(tuple(self.object_names), np.asarray(planner.drop_W, float))
         self.robot_labels = set(robot_labels)
         self.object_labels = [set(x) for x in object_labels]
         self.cloud_config = CloudConfig(
@@ -181,7 +163,7 @@ class PickSupervisor(LeafSystem):
     def start(self, context: Context) -> None:
         """Begin the episode now (call with the supervisor's own context, after the clutter
         has settled): the objects on the table now are the ones to clear."""
-        on_table = tuple(self._on_table(self._poses(context)))
+        on_table = tuple(self.on_table(context))
         context.SetAbstractState(
             self._state, SupervisorState(phase=Phase.CAPTURE, initial_on_table=on_table)
         )
@@ -217,29 +199,16 @@ class PickSupervisor(LeafSystem):
         return [poses[i].translation() for i in self.object_bodies]
 
     # ----------------------------------------------------------------- ground truth
-    def _in_bin(self, p: np.ndarray) -> bool:
-        """Inside the bin's walls and not above the drop point: objects are judged once the
-        arm is home, so one over the bin is lying in it (on the floor, or on what lies
-        there: a pile can rise over the walls)."""
-        d = self.planner.drop_W
-        return bool(np.all(np.abs(p[:2] - d[:2]) < BIN_HALF_WIDTH) and p[2] < d[2] + 0.05)
-
-    def _on_table(self, positions: list[np.ndarray]) -> list[str]:
-        out = []
-        for name, p in zip(self.object_names, positions, strict=True):
-            over = TABLE_X[0] < p[0] < TABLE_X[1] and TABLE_Y[0] < p[1] < TABLE_Y[1]
-            if over and p[2] > -0.05 and not self._in_bin(p):
-                out.append(name)
-        return out
+    def _where(self, context: Context) -> Whereabouts:
+        return self.judge.whereabouts(self._poses(context))
 
     def in_bin(self, context: Context) -> list[str]:
         """Names of the objects in the bin now."""
-        pos = self._poses(context)
-        return [n for n, p in zip(self.object_names, pos, strict=True) if self._in_bin(p)]
+        return self._where(context).in_bin
 
     def on_table(self, context: Context) -> list[str]:
         """Names of the objects on the table now."""
-        return self._on_table(self._poses(context))
+        return self._where(context).on_table
 
     # ----------------------------------------------------------------- commands
     def _send(
@@ -335,7 +304,7 @@ class PickSupervisor(LeafSystem):
             return self._after_transport(context, s, t)
         # RETURN done: the next attempt (objects knocked off are counted now, at rest)
         target = s.current.lifted if s.current is not None else None
-        knocked = self._knocked(context, s, target)
+        knocked = self._knocked(s, target, self._where(context))
         if s.current is not None:
             s = self._finish(s, s.current.outcome, s.current.message, t, knocked_off=knocked)
         elif knocked and s.records and s.records[-1].attempt == s.attempt - 1:
@@ -360,7 +329,7 @@ class PickSupervisor(LeafSystem):
         if self._vec(context, "executor_done")[0] < 0.5:
             return s
         positions = self._poses(context)
-        on_table = self._on_table(positions)
+        on_table = self.judge.whereabouts(positions).on_table
         if not any(n in s.initial_on_table for n in on_table):
             return dataclasses.replace(s, phase=Phase.DONE, ended="table cleared")
         if s.attempt >= cfg.max_attempts:
@@ -442,30 +411,17 @@ class PickSupervisor(LeafSystem):
         fresh = d > FAILED_RADIUS
         return grasps_W[np.flatnonzero(fresh)] if fresh.any() else grasps_W
 
-    def _knocked(self, context: Context, s: SupervisorState, target: str | None) -> list[str]:
+    def _knocked(self, s: SupervisorState, target: str | None, where: Whereabouts) -> list[str]:
         """The objects on the table at this attempt's capture, other than ``target``, that
         are now neither on the table nor in the bin (ground truth, for the record)."""
-        return knocked_off(
-            s.on_table_at_capture,
-            target,
-            self._on_table(self._poses(context)),
-            self.in_bin(context),
-        )
-
-    def _lifted(self, context: Context, s: SupervisorState) -> str | None:
-        pos = self._poses(context)
-        rise = [p[2] - z0 for p, z0 in zip(pos, s.start_z, strict=True)]
-        best = int(np.argmax(rise)) if rise else -1
-        if best >= 0 and rise[best] > 0.5 * self.config.lift_height:
-            return self.object_names[best]
-        return None
+        return knocked_off(s.on_table_at_capture, target, where.on_table, where.in_bin)
 
     def _after_lift(self, context: Context, s: SupervisorState, t: float) -> SupervisorState:
         cfg = self.config
         width = self._vec(context, "gripper_width")[0]
         force = self._vec(context, "gripper_force")[0]
         held = width > cfg.hold_min_width and force >= cfg.hold_min_force
-        lifted = self._lifted(context, s)
+        lifted = self.judge.lifted(self._poses(context), s.start_z, self.config.lift_height)
         cur = dataclasses.replace(s.current, lifted=lifted, max_tracking_error=s.max_error)
         ms = dict(cur.stage_ms)
         ms["execute"] = ms.get("execute", 0.0) + 1e3 * (time.perf_counter() - s.motion_wall)
@@ -498,21 +454,8 @@ class PickSupervisor(LeafSystem):
         return self._send(context, s, CommandKind.APPEND, items, t, Phase.TRANSPORT, names)
 
     def _after_transport(self, context: Context, s: SupervisorState, t: float) -> SupervisorState:
-        pos = dict(zip(self.object_names, self._poses(context), strict=True))
         target = s.current.lifted if s.current is not None else None
-        in_bin = {n for n, p in pos.items() if self._in_bin(p)}
-        on_table = set(self._on_table(list(pos.values())))
-        knocked = self._knocked(context, s, target)
-        if target is None:  # held something (width, force) that did not rise with the lift
-            outcome, why = Outcome.MISSED, "nothing rose with the lift"
-        elif target in in_bin:
-            outcome, why = Outcome.SUCCESS, ""
-        elif target in on_table:
-            outcome, why = Outcome.SLIPPED_TRANSPORT, f"{target} fell back onto the table"
-        else:
-            outcome, why = (
-                Outcome.DROPPED_OUTSIDE,
-                f"{target} is neither in the bin nor on the table",
-            )
-        s = self._finish(s, outcome, why, t, knocked_off=knocked)
+        where = self._where(context)
+        outcome, why = transport_outcome(target, where)
+        s = self._finish(s, outcome, why, t, knocked_off=self._knocked(s, target, where))
         return dataclasses.replace(s, phase=Phase.CAPTURE)

@@ -214,7 +214,7 @@ def test_a_heavy_box_squeezed_softly_slips_in_the_lift_and_is_recorded(tmp_path,
 
 
 def test_what_an_attempt_knocks_off_the_table_is_its_own_record():
-    from station.pipeline.supervisor import knocked_off
+    from station.pipeline.judge import knocked_off
 
     at_capture = ("a", "b", "c", "d")
     # "a" was lifted (the target), "b" is in the bin, "c" still on the table: only "d" is gone

@@ -40,7 +40,7 @@ import torch
 
 from perception.cloud import in_mask, prepare_cloud
 from perception.detectors.base import StageTimer, StageTimings, check_inputs, empty_grasps
-from perception.detectors.checkpoints import load_checkpoint, load_weights
+from perception.detectors.checkpoints import load_network
 from perception.detectors.gpnet.anchors import anchor_reach, proposals
 from perception.detectors.gpnet.config import GPNetConfig, GPNetDetectorConfig, shipped_checkpoint
 from perception.detectors.gpnet.encoding import grasps_from
@@ -60,17 +60,7 @@ CENTRE_RADIUS = 0.03
 
 def load_gpnet(path: str | Path) -> tuple[GPNet, dict]:
     """The network of a gpnet checkpoint (eval mode) and its card."""
-    tensors, card = load_checkpoint(path, "gpnet")
-    arch = dict(card.get("architecture", {}))
-    if arch.pop("network", None) != "GPNet":
-        raise InvalidParameterError(f"checkpoint {str(path)!r} is not a GPNet")
-    try:
-        cfg = GPNetConfig(**arch)
-    except TypeError as e:
-        raise InvalidParameterError(f"checkpoint {str(path)!r}: bad architecture ({e})") from None
-    net = GPNet(cfg).eval()
-    load_weights(net, tensors, repr(str(path)))
-    return net, card
+    return load_network(path, "gpnet", "GPNet", GPNetConfig, GPNet)
 
 
 class GPNetDetector:

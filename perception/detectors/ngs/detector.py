@@ -37,7 +37,7 @@ from perception.detectors.base import (
     check_inputs,
     empty_grasps,
 )
-from perception.detectors.checkpoints import load_checkpoint, load_weights
+from perception.detectors.checkpoints import load_network
 from perception.detectors.ngs.config import (
     SHIPPED_HEATMAP,
     NGSDetectorConfig,
@@ -90,18 +90,7 @@ class NGSDetector:
                 f"no ngs checkpoint at {str(path)!r}: train one (pickstation train ngs ...) and "
                 "give it as checkpoint, or use the antipodal detector"
             )
-        tensors, card = load_checkpoint(path, "ngs")
-        arch = dict(card.get("architecture", {}))
-        if arch.pop("network", None) != "NGSNet":
-            raise InvalidParameterError(f"checkpoint {str(path)!r} is not an NGSNet")
-        try:
-            net_cfg = NGSNetConfig(**arch)
-        except TypeError as e:
-            raise InvalidParameterError(
-                f"checkpoint {str(path)!r}: bad architecture ({e})"
-            ) from None
-        self.net = NGSNet(net_cfg).eval()
-        load_weights(self.net, tensors, repr(str(path)))
+        self.net, card = load_network(path, "ngs", "NGSNet", NGSNetConfig, NGSNet)
         self.card = card
         self.checkpoint = path
         offset = self.config.center_depth_offset
@@ -125,7 +114,7 @@ class NGSDetector:
         if self.config.threads:  # once, here: torch's thread count is process-wide
             torch.set_num_threads(self.config.threads)
         with torch.inference_mode():  # oneDNN builds its kernels here, not in the first frame
-            s = net_cfg.patch_size
+            s = self.net.config.patch_size
             self.net(torch.zeros(self.config.num_centers, 6, s, s))
             if self.heatmap is not None:
                 d = self.heatmap.downsample

@@ -202,18 +202,9 @@ class GraspHeatmap:
     @classmethod
     def load(cls, path: str) -> "GraspHeatmap":
         """From a ``ghm`` checkpoint (safetensors + card); one-line errors otherwise."""
-        from perception.detectors.checkpoints import load_checkpoint, load_weights
+        from perception.detectors.checkpoints import load_network
 
-        tensors, card = load_checkpoint(path, "ghm")
-        arch = dict(card.get("architecture", {}))
-        if arch.pop("network", None) != "GHMNet":
-            raise InvalidParameterError(f"checkpoint {path!r} is not a GHMNet")
-        try:
-            cfg = GHMNetConfig(**arch)
-        except TypeError as e:
-            raise InvalidParameterError(f"checkpoint {path!r}: bad architecture ({e})") from None
-        net = GHMNet(cfg)
-        load_weights(net, tensors, repr(path))
+        net, card = load_network(path, "ghm", "GHMNet", GHMNetConfig, GHMNet)
         return cls(net, card)
 
     @property
