@@ -19,6 +19,7 @@ from station.pipeline.selection import (
 from station.pipeline.sources import (
     CallableSource,
     DetectorSource,
+    FallbackSource,
     FileSource,
     GraspSource,
     grasps_in_world,
@@ -31,6 +32,7 @@ __all__ = [
     "CallableSource",
     "Capture",
     "DetectorSource",
+    "FallbackSource",
     "EpisodeJob",
     "EpisodeResult",
     "FileSource",

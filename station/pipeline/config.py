@@ -28,6 +28,11 @@ class PipelineConfig:
     Attributes:
       detector: the registered detector that finds grasps (``antipodal``, ``ngs``, ...).
       detector_config: YAML over that detector's defaults ("" = its defaults).
+      fallback_detector: a registered detector that looks at the same frame when
+        ``detector`` finds no grasp, or only grasps where earlier attempts failed (its
+        defaults; "" or ``detector`` itself: none). Only a detector the pipeline builds
+        from ``detector`` falls back: a user's own detector object, grasp files and
+        callables are used alone. Each attempt records which one gave its grasps.
       camera: the scenario camera that captures (empty = the first).
       max_attempts: attempts per scene before giving up (the paper's protocol: 15).
       max_objects_tried: per attempt, the objects (grasp clusters, best grasp first) tried
@@ -56,6 +61,7 @@ class PipelineConfig:
 
     detector: str = "antipodal"
     detector_config: str = ""
+    fallback_detector: str = "antipodal"
     camera: str = ""
     max_attempts: int = 15
     max_objects_tried: int = 3
@@ -101,7 +107,7 @@ class PipelineConfig:
                 raise PipelineConfigError(
                     f"PipelineConfig.drop_position must be [x, y, z] in W [m] or null, got {p!r}"
                 )
-        for name in ("detector", "detector_config", "camera"):
+        for name in ("detector", "detector_config", "fallback_detector", "camera"):
             if not isinstance(getattr(self, name), str):
                 raise PipelineConfigError(
                     f"PipelineConfig.{name} must be a string, got {getattr(self, name)!r}"

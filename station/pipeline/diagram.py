@@ -20,7 +20,7 @@ from station.pipeline.capture import connect_camera, object_render_labels, robot
 from station.pipeline.config import PipelineConfig
 from station.pipeline.planner import PipelinePlanner
 from station.pipeline.selection import GraspSelector, ScoreSelector
-from station.pipeline.sources import DetectorSource, GraspSource
+from station.pipeline.sources import DetectorSource, FallbackSource, GraspSource
 from station.pipeline.supervisor import PickSupervisor
 from station.scenario import Scenario
 from station.station_builder import Station, initial_width, make_station
@@ -56,7 +56,8 @@ def make_pick_diagram(
     """Build the pick pipeline for ``scenario``.
 
     Grasps come from ``source``, else from ``detector``, else from the registered detector
-    ``config.detector`` built for the scenario's gripper (``station.detection``). ``selector``
+    ``config.detector`` built for the scenario's gripper (``station.detection``), with
+    ``config.fallback_detector`` behind it (``FallbackSource``). ``selector``
     defaults to :class:`ScoreSelector`; ``transit`` and ``parameterizer`` replace RRT-Connect
     and TOPP-RA (``station.pipeline.planner``).
     """
@@ -64,11 +65,15 @@ def make_pick_diagram(
     if not scenario.cameras:
         raise StationError("the pick pipeline needs a camera; add one under 'cameras'")
     if source is None:
-        if detector is None:
-            detector = scenario_detector(
-                scenario, cfg.detector, config_text=cfg.detector_config or None
+        if detector is not None:
+            source = DetectorSource(detector)
+        else:
+            source = DetectorSource(
+                scenario_detector(scenario, cfg.detector, config_text=cfg.detector_config or None)
             )
-        source = DetectorSource(detector)
+            if cfg.fallback_detector and cfg.fallback_detector != cfg.detector:
+                fallback = DetectorSource(scenario_detector(scenario, cfg.fallback_detector))
+                source = FallbackSource(source, fallback)
     selector = selector or ScoreSelector(cfg.max_objects_tried, cfg.max_grasps_per_object)
     station = make_station(scenario, meshcat=meshcat, cameras=True, base_dir=base_dir)
     spec = camera_spec(station, cfg.camera or None)

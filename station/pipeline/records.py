@@ -34,8 +34,9 @@ STAGES = ("capture", "detect", "select", "plan", "parameterize", "execute")
 class AttemptRecord:
     """One attempt: its number, outcome, a message for a person, the grasp tried (graspnetAPI
     row in W, or None), the object it lifted (station object name, or None), the objects
-    knocked off the table during it, wall-time per stage [ms], simulated time [s] and the
-    largest joint tracking error of its pick motion [rad]."""
+    knocked off the table during it, wall-time per stage [ms], simulated time [s], the
+    largest joint tracking error of its pick motion [rad] and the source of its grasps
+    (``grasps_from``: the detector's name, or its fallback's)."""
 
     attempt: int
     outcome: Outcome
@@ -46,6 +47,7 @@ class AttemptRecord:
     stage_ms: dict[str, float] = dataclasses.field(default_factory=dict)
     sim_time: float = 0.0
     max_tracking_error: float = 0.0
+    grasps_from: str = ""
 
     @property
     def success(self) -> bool:
@@ -111,8 +113,14 @@ class EpisodeResult:
 def summarize(episodes: list[EpisodeResult]) -> dict[str, Any]:
     """Totals over episodes: ``attempt_success_rate``, ``completion_rate``, ``attempts``,
     ``scenes``, ``stage_ms`` (median per stage over attempts that ran it),
-    ``wall_s_per_attempt`` and the failure counts."""
+    ``wall_s_per_attempt``, the failure counts and ``grasps_from`` (attempts per source of
+    their grasps, with their successes: a detector and its fallback)."""
     attempts = [a for e in episodes for a in e.attempts]
+    sources: dict[str, dict[str, int]] = {}
+    for a in attempts:
+        row = sources.setdefault(a.grasps_from or "?", {"attempts": 0, "successes": 0})
+        row["attempts"] += 1
+        row["successes"] += int(a.success)
     stage_ms = {}
     for s in STAGES:
         v = [a.stage_ms[s] for a in attempts if s in a.stage_ms]
@@ -132,4 +140,5 @@ def summarize(episodes: list[EpisodeResult]) -> dict[str, Any]:
         "stage_ms": stage_ms,
         "wall_s_per_attempt": wall / len(attempts) if attempts else None,
         "failures": failures,
+        "grasps_from": sources,
     }

@@ -32,6 +32,42 @@ class GraspSource(Protocol):
 
 
 @dataclasses.dataclass
+class FallbackSource:
+    """``primary``'s grasps, or ``fallback``'s when the primary finds none
+    (``PipelineConfig.fallback_detector``); ``last_used`` names the source of the latest
+    grasps. The supervisor also asks :meth:`fallback_grasps` when every primary grasp lies
+    where an earlier attempt failed."""
+
+    primary: GraspSource
+    fallback: GraspSource
+    last_used: str = ""
+
+    @property
+    def name(self) -> str:
+        return f"{self.primary.name} (fallback {self.fallback.name})"
+
+    @property
+    def timings_ms(self) -> dict[str, float]:
+        return getattr(self.primary, "timings_ms", {})
+
+    def grasps(self, frame: RgbdFrame, attempt: int, rng: np.random.Generator) -> GraspSet:
+        g = self.primary.grasps(frame, attempt, rng)
+        self.last_used = self.primary.name
+        if len(g) == 0:
+            g = self.fallback_grasps(frame, attempt, rng)
+        return g
+
+    def fallback_grasps(self, frame: RgbdFrame, attempt: int, rng: np.random.Generator) -> GraspSet:
+        self.last_used = self.fallback.name
+        return self.fallback.grasps(frame, attempt, rng)
+
+
+def used_source(source: GraspSource) -> str:
+    """The name of the source that gave ``source``'s latest grasps."""
+    return getattr(source, "last_used", "") or source.name
+
+
+@dataclasses.dataclass
 class DetectorSource:
     """Grasps from a :class:`Detector`; ``timings_ms`` holds the last detection's stages."""
 

@@ -54,7 +54,7 @@ from station.pipeline.judge import Judge, Whereabouts, knocked_off, transport_ou
 from station.pipeline.planner import PipelinePlanner
 from station.pipeline.records import AttemptRecord, Outcome
 from station.pipeline.selection import GraspSelector, closing_centres, perceive
-from station.pipeline.sources import GraspSource, grasps_in_world
+from station.pipeline.sources import GraspSource, grasps_in_world, used_source
 
 #: Places (object centres in W) where planning failed or a grasp missed that later attempts
 #: avoid while they have other grasps, and how
@@ -344,6 +344,16 @@ class PickSupervisor(LeafSystem):
         t0 = time.perf_counter()
         rng = np.random.default_rng([cfg.seed, k])
         grasps_W = grasps_in_world(self.source.grasps(cap.frame, k, rng), cap.frame)
+        fresh = self._fresh(grasps_W, s)
+        if len(grasps_W) and fresh is None and hasattr(self.source, "fallback_grasps"):
+            # every grasp lies where an attempt failed before: the fallback's, if it has
+            # fresh ones, else the same again
+            alt = grasps_in_world(self.source.fallback_grasps(cap.frame, k, rng), cap.frame)
+            if len(alt) and self._fresh(alt, s) is not None:
+                grasps_W, fresh = alt, self._fresh(alt, s)
+            else:
+                self.source.last_used = self.source.primary.name
+        rec = dataclasses.replace(rec, grasps_from=used_source(self.source))
         ms["detect"] = 1e3 * (time.perf_counter() - t0)
         s = dataclasses.replace(
             s,
@@ -357,7 +367,9 @@ class PickSupervisor(LeafSystem):
             return dataclasses.replace(s, phase=Phase.DONE, ended="no grasp found")
         t0 = time.perf_counter()
         scene = perceive(cap.frame, self.cloud_config)
-        objects = self.selector.select(self._fresh(grasps_W, s), scene, self.planner.gripper)
+        objects = self.selector.select(
+            grasps_W if fresh is None else fresh, scene, self.planner.gripper
+        )
         ms["select"] = 1e3 * (time.perf_counter() - t0)
         if not objects:
             s = dataclasses.replace(s, current=dataclasses.replace(rec, stage_ms=ms))
@@ -399,9 +411,9 @@ class PickSupervisor(LeafSystem):
         return (tuple(float(x) for x in closing_centres(g)[0]),)
 
     @staticmethod
-    def _fresh(grasps_W, s: SupervisorState):
+    def _fresh(grasps_W, s: SupervisorState) -> GraspSet | None:
         """The grasps away from where planning failed or a grasp closed on nothing before
-        (their closing centres more than ``FAILED_RADIUS`` from each such place); all of them
+        (their closing centres more than ``FAILED_RADIUS`` from each such place), or None
         when none is: an object the planner could not pick, or the gripper missed, is tried
         again only when nothing else is left, instead of failing the same way attempt after
         attempt."""
@@ -409,7 +421,7 @@ class PickSupervisor(LeafSystem):
             return grasps_W
         d, _ = cKDTree(np.asarray(s.failed_at)).query(closing_centres(grasps_W))
         fresh = d > FAILED_RADIUS
-        return grasps_W[np.flatnonzero(fresh)] if fresh.any() else grasps_W
+        return grasps_W[np.flatnonzero(fresh)] if fresh.any() else None
 
     def _knocked(self, s: SupervisorState, target: str | None, where: Whereabouts) -> list[str]:
         """The objects on the table at this attempt's capture, other than ``target``, that

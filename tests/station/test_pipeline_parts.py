@@ -165,7 +165,8 @@ def test_the_robot_filter_blanks_the_robots_pixels_and_maps_objects():
 def test_totals_count_attempts_scenes_and_reasons():
     def ep(outcomes, cleared):
         recs = [
-            AttemptRecord(k, o, stage_ms={"plan": 10.0 * (k + 1)}) for k, o in enumerate(outcomes)
+            AttemptRecord(k, o, stage_ms={"plan": 10.0 * (k + 1)}, grasps_from="ab"[k % 2])
+            for k, o in enumerate(outcomes)
         ]
         return EpisodeResult(0, recs, "x", cleared, 2, [], [], 4.0, 10.0)
 
@@ -176,6 +177,10 @@ def test_totals_count_attempts_scenes_and_reasons():
     assert t["failures"] == {"missed": 1, "no path": 1}
     assert t["stage_ms"]["plan"] == 10.0 and t["stage_ms"]["detect"] is None
     assert t["wall_s_per_attempt"] == pytest.approx(8.0 / 3)
+    assert t["grasps_from"] == {
+        "a": {"attempts": 2, "successes": 1},
+        "b": {"attempts": 1, "successes": 0},
+    }
 
 
 def test_perceived_hulls_block_the_arm_where_the_points_are():
@@ -210,3 +215,50 @@ def test_points_inside_the_held_objects_hull_are_not_obstacles():
     flat = np.c_[rng.uniform(size=(20, 2)), np.zeros(20)]  # coplanar: no volume
     assert not inside_hull(np.concatenate([flat, others]), np.r_[np.ones(20, bool),
                                                               np.zeros(3, bool)]).any()  # fmt: skip
+
+
+def test_the_fallback_source_answers_only_when_the_primary_finds_nothing():
+    from station.pipeline import FallbackSource
+    from station.pipeline.sources import used_source
+
+    frame = RgbdFrame(
+        rgb=np.zeros((4, 4, 3), np.uint8), depth=np.ones((4, 4), np.float32),
+        K=np.eye(3), X_WC=np.eye(4),
+    )  # fmt: skip
+    mine = _grasps([[0.5, 0, 0.1]], frame="camera")
+    theirs = _grasps([[0.6, 0, 0.1], [0.7, 0, 0.1]], frame="camera")
+    empty = CallableSource(lambda f, k: np.zeros((0, 17)))
+    src = FallbackSource(empty, CallableSource(lambda f, k: theirs))
+    rng = np.random.default_rng(0)
+    assert src.grasps(frame, 0, rng).allclose(theirs)
+    assert used_source(src) == src.fallback.name
+    src = FallbackSource(CallableSource(lambda f, k: mine), CallableSource(lambda f, k: theirs))
+    assert src.grasps(frame, 0, rng).allclose(mine) and used_source(src) == src.primary.name
+    assert used_source(empty) == empty.name
+
+
+def test_grasps_where_attempts_failed_are_fresh_only_when_others_are_left():
+    from station.pipeline.supervisor import FAILED_RADIUS, PickSupervisor, SupervisorState
+
+    g = _grasps([[0.5, 0.0, 0.1], [0.6, 0.0, 0.1]])
+    c = g.translations + g.depths[:, None] * g.approaches  # closing centres
+    s = SupervisorState(failed_at=(tuple(c[0]),))
+    fresh = PickSupervisor._fresh(g, s)
+    assert len(fresh) == 1 and fresh.allclose(g[1:])
+    near = tuple(c[1] + [0.5 * FAILED_RADIUS, 0.0, 0.0])
+    assert PickSupervisor._fresh(g, SupervisorState(failed_at=(tuple(c[0]), near))) is None
+    assert PickSupervisor._fresh(g, SupervisorState()).allclose(g)
+
+
+def test_the_pipeline_falls_back_only_behind_a_detector_it_builds():
+    from station.pipeline import DetectorSource, FallbackSource, make_pick_diagram
+
+    scenario = load_scenario(scenario_text="{objects: [{category: cuboid}]}")
+    pd = make_pick_diagram(scenario, PipelineConfig(detector="ngs"))
+    src = pd.supervisor.source
+    assert isinstance(src, FallbackSource) and src.fallback.name == "antipodal"
+    pd = make_pick_diagram(scenario, PipelineConfig(detector="ngs", fallback_detector=""))
+    assert isinstance(pd.supervisor.source, DetectorSource)
+    own = pd.supervisor.source.detector  # a user's detector object: used alone
+    pd = make_pick_diagram(scenario, PipelineConfig(detector="ngs"), detector=own)
+    assert isinstance(pd.supervisor.source, DetectorSource)
