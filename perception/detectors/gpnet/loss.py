@@ -62,8 +62,13 @@ def gpnet_loss(
     """The loss terms and ``total``. Validity over all M proposals (``positive`` (M,) bool);
     the regression terms over the positives (their rows of ``offset_*``, ``cs_pred``,
     ``phis``, ``phi_mask``); the confidence over the grasps regressed from the positives
-    (``confidence_logits``, ``confidence_true`` (P,))."""
-    ap = F.binary_cross_entropy_with_logits(validity_logits, positive.to(validity_logits.dtype))
+    (``confidence_logits``, ``confidence_true`` (P,)). An empty set of proposals, positives
+    or grasps gives a zero term (with a gradient of zeros), never NaN."""
+    if len(validity_logits):
+        target = positive.to(validity_logits.dtype)
+        ap = F.binary_cross_entropy_with_logits(validity_logits, target)
+    else:  # no proposal in the batch (no anchor inside its objects): no term, no NaN
+        ap = validity_logits.sum() * 0.0
     pos = positive.bool()
     centre, angle = regression_loss(
         offset_pred[pos], offset_true[pos], cs_pred[pos], phis[pos], phi_mask[pos], cell
