@@ -159,10 +159,10 @@ def _submit(lanes: list, k: int, ctx, fn, config, index: int):
     raise BatchError(f"could not start a worker process for task {index}")
 
 
-def _run_pool(fn, config, indices, workers, bar) -> list[TaskResult]:
+def _run_pool(fn, config, indices, workers, bar, fresh: bool = False) -> list[TaskResult]:
     """Run the tasks on ``workers`` lanes, each a one-process pool running one task at a
     time: a worker that dies breaks only its own lane, so exactly its task fails; the lane is
-    restarted and the other tasks go on."""
+    restarted and the other tasks go on. ``fresh``: every task in a new process."""
     out = []
     ctx = multiprocessing.get_context("spawn")
     todo = list(reversed(indices))
@@ -180,6 +180,9 @@ def _run_pool(fn, config, indices, workers, bar) -> list[TaskResult]:
                 k, i = running.pop(f)
                 try:
                     out.append(f.result())
+                    if fresh:  # the next task of this lane starts a new process
+                        lanes[k].shutdown(wait=True)
+                        lanes[k] = None
                 except BrokenProcessPool as e:
                     out.append(_worker_died(i, e))
                     lanes[k].shutdown(wait=True)
@@ -321,9 +324,14 @@ def run_batch(
     workers: int | None = None,
     progress: bool = True,
     desc: str = "tasks",
+    fresh_process: bool = False,
 ) -> BatchResult:
     """Run ``fn(config, i)`` for every task index (``tasks`` = a count n for 0..n-1, or the
-    indices); ``fn`` must be a module-level function and ``config`` picklable."""
+    indices); ``fn`` must be a module-level function and ``config`` picklable.
+
+    ``fresh_process`` (local backend): every task in a new worker process, also with one
+    worker, so that a task's result cannot depend on which tasks its process ran before
+    (numerical libraries' results can depend on a process's history: its memory layout)."""
     if backend not in BACKENDS:
         raise BatchError(f"backend {backend!r} is not known; valid: {', '.join(BACKENDS)}")
     if workers is not None and (not isinstance(workers, int) or workers < 1):
@@ -336,9 +344,9 @@ def run_batch(
     with tqdm(total=len(indices), desc=desc, unit="task", disable=not progress) as bar:
         if backend == "ray":
             results, n_workers = _run_ray(fn, config, indices, workers, bar)
-        elif n_workers == 1:
+        elif n_workers == 1 and not fresh_process:
             results = _run_inline(fn, config, indices, bar)
         else:
-            results = _run_pool(fn, config, indices, n_workers, bar)
+            results = _run_pool(fn, config, indices, n_workers, bar, fresh_process)
     results.sort(key=lambda r: r.index)
     return BatchResult(results, backend, n_workers, time.perf_counter() - t0)

@@ -76,10 +76,14 @@ def run_episodes(
 
     ``grasps``: (path, frame) of graspnetAPI files instead of ``config.detector``;
     ``workers``: processes (1 = this process; None = the CPU count). An episode that
-    raises (a bug, not a simulation error: those end the episode with a reason) is
+    raises (a bug, not a simulation error: those end the episode with a reason)
     comes back as an episode with no attempts whose ``ended`` gives the error, after the
     others ran (nothing is lost). ``progress``: a bar over the episodes (and over each
-    episode's attempts when they run in this process).
+    episode's attempts when they run in this process). Several seeds run each in a new
+    worker process (one BLAS thread), whatever ``workers``: an episode in a process that ran
+    another before could come out differently (its numerics depend on the process's
+    history), so a seed's episode is the same in any batch; one seed with one worker runs in
+    this process.
     """
     from station.runner import run_batch
 
@@ -95,7 +99,7 @@ def run_episodes(
         (str(Path(grasps[0]).resolve()), grasps[1]) if grasps else None,
         str(Path(replay_first).resolve()) if replay_first else None,
         str(Path(base_dir).resolve()) if base_dir else None,
-        progress=progress and (workers == 1),
+        progress=progress and workers == 1 and len(seeds) == 1,
     )
     batch = run_batch(
         episode_task,
@@ -105,6 +109,7 @@ def run_episodes(
         workers=workers,
         progress=progress and len(seeds) > 1,
         desc="episodes",
+        fresh_process=len(seeds) > 1,
     )
     out = []
     for r, seed in zip(batch.results, seeds, strict=True):

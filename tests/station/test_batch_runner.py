@@ -27,6 +27,24 @@ def test_inline_and_pool_give_the_same_results():
     assert [r.index for r in two.results] == [0, 1, 2, 3, 4]
 
 
+def pid_and_count(config, index):
+    """This process's id and how many tasks it ran so far (a process's history)."""
+    import station.runner as r
+
+    r._test_tasks_run = getattr(r, "_test_tasks_run", 0) + 1
+    return os.getpid(), r._test_tasks_run
+
+
+def test_fresh_processes_run_every_task_in_a_new_process():
+    for workers in (1, 2):
+        got = run_batch(pid_and_count, None, 4, workers=workers, progress=False,
+                        fresh_process=True).values()  # fmt: skip
+        assert [n for _, n in got] == [1, 1, 1, 1]  # no task saw another's process
+        assert len({pid for pid, _ in got}) == 4 and os.getpid() not in {p for p, _ in got}
+    reused = run_batch(pid_and_count, None, 4, workers=2, progress=False).values()
+    assert max(n for _, n in reused) > 1  # without: lanes run several tasks each
+
+
 def test_errors_are_collected_per_task_with_tracebacks():
     for workers in (1, 2):
         res = run_batch(fail_on_odd, None, [0, 1, 2, 3], workers=workers, progress=False)

@@ -139,18 +139,20 @@ def test_the_testing_assertions_say_what_happened(pick_episode):
 
 
 @pytest.mark.slow
-def test_one_or_two_workers_give_the_same_episodes():
+def test_one_or_two_workers_and_any_order_give_the_same_episodes():
     from station.pipeline import run_episodes
 
     sc = regression_scene("two_objects")
     cfg = PipelineConfig(max_attempts=1)
     runs = [run_episodes(sc, cfg, [3, 4], workers=w, progress=False) for w in (1, 2)]
+    runs.append(run_episodes(sc, cfg, [4, 3], workers=1, progress=False)[::-1])  # other order
     for r in runs:
         for e in r:
             e.wall_s = 0.0
             for a in e.attempts:
                 a.stage_ms = {}
     assert [e.to_json() for e in runs[0]] == [e.to_json() for e in runs[1]]
+    assert [e.to_json() for e in runs[0]] == [e.to_json() for e in runs[2]]
     assert all(len(e.attempts) == 1 for e in runs[0])
 
 
