@@ -168,11 +168,14 @@ def bench_detect(
     *,
     quick: bool = False,
     config_text: str | None = None,
+    trials: bool = True,
     log: Callable[[str], None] = lambda m: None,
 ) -> dict:
     """The benchmark (module docstring) for detectors ``names`` (default: all registered);
     ``config_text``: YAML over the defaults of the one detector named (e.g. another
-    checkpoint), recorded as ``config_text`` in the result."""
+    checkpoint), recorded as ``config_text`` in the result; ``trials`` False: no simulated
+    trials (the ``success_at_*`` keys are None; rule success, coverage, AP and collisions
+    stay), ``trials: false`` in the result."""
     import torch
 
     detectors: dict[str, Detector] = {}
@@ -198,6 +201,8 @@ def bench_detect(
     }
     if config_text is not None:
         out["config_text"] = config_text
+    if not trials:
+        out["trials"] = False
     rows: dict[str, dict[str, list[dict]]] = {n: {} for n in names}
     others: dict[tuple[str, str], Detector] = {}  # detectors for another gripper
     with tempfile.TemporaryDirectory() as tmp:
@@ -224,7 +229,8 @@ def bench_detect(
                     out["detectors"][name].update(_timing(det, scene.camera))
                 for sigma, suffix in levels:
                     frame = noisy(scene.camera, sigma, np.random.default_rng([k, int(1e4 * sigma)]))
-                    q = _quality(det, scene, frame, held.scenario.random_seed, not quick)
+                    seed = held.scenario.random_seed
+                    q = _quality(det, scene, frame, seed, trials and not quick)
                     if k == 0 and sigma == 0.0:
                         out["detectors"][name]["reproduce"] = {
                             "scene": held.name,

@@ -37,6 +37,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
         for name in args.detector or []:
             detector_entry(name)  # an unknown name: one line with the valid ones
+        if args.card and args.no_trials:
+            raise StationError("--card needs the simulated trials: drop --no-trials")
         for card in args.card or []:
             if not card.is_file():
                 raise StationError(f"--card {str(card)!r} is not a checkpoint card (JSON file)")
@@ -47,6 +49,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             args.detector,
             quick=args.quick,
             config_text=args.detector_config_text,
+            trials=not args.no_trials,
             log=lambda m: print(m, file=sys.stderr),
         )
         for card in args.card or []:
@@ -112,6 +115,11 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         default=None,
         help="detect: write the held-out figures into this checkpoint card (its .json; "
         "repeatable, one per detector measured)",
+    )
+    bench.add_argument(
+        "--no-trials",
+        action="store_true",
+        help="detect: no simulated trials (rule success, coverage, AP, collisions only)",
     )
     bench.add_argument(
         "--detector-config-text",

@@ -104,6 +104,10 @@ ROWS = [
     (["bench", "pick", "--detector", "nope"], "detector 'nope' is not registered"),
     (["bench", "detect", "--detector-config-text", "{depths: [0.01]}"], "exactly one --detector"),
     (["bench", "detect", "--card", "{tmp}/missing.json"], "is not a checkpoint card"),
+    (
+        ["bench", "detect", "--card", "{tmp}/any.json", "--no-trials"],
+        "drop --no-trials",
+    ),
     (["detect", "--config", "{tmp}/missing.yaml"], "does not exist"),
     (["detect", "--config-text", "{num_seeds: -1}"], "num_seeds must be an integer >= 1"),
     (["detect", "--config-text", "{num_seeds: [}"], "is not valid YAML"),
