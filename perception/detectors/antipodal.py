@@ -48,6 +48,7 @@ from perception.detectors.base import (
     check_inputs,
     empty_grasps,
 )
+from perception.detectors.blas import one_blas_thread
 from perception.detectors.postprocess import PostprocessConfig, PostprocessCounts, postprocess
 from perception.errors import InvalidParameterError
 from perception.frames import RgbdFrame
@@ -198,6 +199,7 @@ class AntipodalDetector:
         """Stage timings of the latest detection: cloud, seeds, hands, postprocess."""
         return self._timings
 
+    @one_blas_thread
     def detect(
         self,
         frame: RgbdFrame,

@@ -4,6 +4,7 @@ normalisation."""
 
 import numpy as np
 import pytest
+import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from synthetic_scenes import box_on_table, render
@@ -156,3 +157,12 @@ def test_bad_patch_arguments(frame, kwargs, fragment):
 def test_no_centres_no_patches(frame):
     p = extract_patches(frame, np.zeros((0, 3)), 0.17, size=8)
     assert p.data.shape == (0, 6, 8, 8) and len(p) == 0
+
+
+def test_given_points_give_the_same_patches_as_the_depth(frame):
+    """The two paths of extract_patches (the frame's depth, or a given per-pixel point map)
+    agree exactly when the map is the frame's own."""
+    centres = _centres(frame, 3)
+    a = extract_patches(frame, centres, 0.17, size=16)
+    b = extract_patches(frame, centres, 0.17, size=16, xyz=xyz_map(frame.depth, frame.K))
+    assert torch.equal(a.data, b.data) and torch.equal(a.valid, b.valid)

@@ -40,6 +40,7 @@ import torch
 
 from perception.cloud import in_mask, prepare_cloud
 from perception.detectors.base import StageTimer, StageTimings, check_inputs, empty_grasps
+from perception.detectors.blas import one_blas_thread
 from perception.detectors.checkpoints import load_network
 from perception.detectors.gpnet.anchors import anchor_reach, proposals
 from perception.detectors.gpnet.config import GPNetConfig, GPNetDetectorConfig, shipped_checkpoint
@@ -124,6 +125,7 @@ class GPNetDetector:
         objs.sort(key=len, reverse=True)
         return objs[: cfg.max_objects]
 
+    @one_blas_thread
     def detect(
         self,
         frame: RgbdFrame,

@@ -37,6 +37,7 @@ from perception.detectors.base import (
     check_inputs,
     empty_grasps,
 )
+from perception.detectors.blas import one_blas_thread
 from perception.detectors.checkpoints import load_network
 from perception.detectors.ngs.config import (
     SHIPPED_HEATMAP,
@@ -44,7 +45,7 @@ from perception.detectors.ngs.config import (
     shipped_checkpoint,
 )
 from perception.detectors.ngs.heatmap import GraspHeatmap, heatmap_peaks
-from perception.detectors.ngs.network import NGSNet, NGSNetConfig
+from perception.detectors.ngs.network import NGSNet, NGSNetConfig, for_inference
 from perception.detectors.ngs.patches import extract_patches
 from perception.detectors.ngs.targets import decode
 from perception.detectors.postprocess import PostprocessCounts, postprocess
@@ -93,6 +94,7 @@ class NGSDetector:
         self.net, card = load_network(path, "ngs", "NGSNet", NGSNetConfig, NGSNet)
         self.card = card
         self.checkpoint = path
+        self._inference_net = for_inference(self.net)  # what detect runs (same outputs)
         offset = self.config.center_depth_offset
         if offset is None:
             data = card.get("training", {}).get("data", {}) if isinstance(card, dict) else {}
@@ -115,10 +117,10 @@ class NGSDetector:
             torch.set_num_threads(self.config.threads)
         with torch.inference_mode():  # oneDNN builds its kernels here, not in the first frame
             s = self.net.config.patch_size
-            self.net(torch.zeros(self.config.num_centers, 6, s, s))
+            self._inference_net(torch.zeros(self.config.num_centers, 6, s, s))
             if self.heatmap is not None:
                 d = self.heatmap.downsample
-                self.heatmap.net(torch.zeros(1, 5, 480 // d, 640 // d))
+                self.heatmap.inference_net(torch.zeros(1, 5, 480 // d, 640 // d))
         import open3d  # noqa: F401 - loaded here (about 1.5 s), not inside the first detection
 
         self._timings = StageTimings()
@@ -170,6 +172,7 @@ class NGSDetector:
         """Stage timings of the latest detection."""
         return self._timings
 
+    @one_blas_thread
     def detect(
         self,
         frame: RgbdFrame,
@@ -207,7 +210,7 @@ class NGSDetector:
             patches = extract_patches(frame, centers_C, self.w_ref, self.net.config.patch_size)
         with timer.stage("network"):
             with torch.inference_mode():
-                out = self.net(patches.data)
+                out = self._inference_net(patches.data)
         with timer.stage("decode"):
             grasps = decode(
                 out,

@@ -196,8 +196,12 @@ class GraspHeatmap:
     """A loaded GHM: ``predict(frame)`` -> (h, w) grasp-location probabilities."""
 
     def __init__(self, net: GHMNet, card: dict) -> None:
+        from perception.detectors.fusion import folded_copy
+
         self.net = net.eval()
         self.card = card
+        #: what ``predict`` runs: ``net`` with its batch norms folded (same outputs)
+        self.inference_net = folded_copy(self.net)
 
     @classmethod
     def load(cls, path: str) -> "GraspHeatmap":
@@ -215,4 +219,4 @@ class GraspHeatmap:
         """(H / downsample, W / downsample) probabilities in [0, 1]."""
         x = ghm_input(frame, self.downsample)[None]
         with torch.inference_mode():
-            return torch.sigmoid(self.net(x))[0, 0].numpy()
+            return torch.sigmoid(self.inference_net(x))[0, 0].numpy()

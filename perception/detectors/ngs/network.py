@@ -34,6 +34,7 @@ import math
 import torch
 from torch import nn
 from torch.nn import functional as F
+from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from perception.detectors.ngs.rotations import (
     GAMMA_BETA_ANCHORS,
@@ -119,6 +120,13 @@ class BasicBlock(nn.Module):
             if (stride != 1 or cin != cout)
             else nn.Identity()
         )
+
+    def fold_batch_norms(self) -> None:
+        """Inference only: each batch norm folded into its convolution (eval statistics)."""
+        for c, b in (("conv1", "bn1"), ("conv2", "bn2")):
+            if isinstance(getattr(self, b), nn.BatchNorm2d):
+                setattr(self, c, fuse_conv_bn_eval(getattr(self, c), getattr(self, b)))
+                setattr(self, b, nn.Identity())
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         y = self.act(self.bn1(self.conv1(x)))
@@ -212,6 +220,7 @@ class NGSNet(nn.Module):
         # The (gamma, beta) anchors [rad] travel with the weights (Anchor Shifting moves them).
         self.register_buffer("gamma_anchors", torch.from_numpy(initial_anchors()))
         self.register_buffer("beta_anchors", torch.from_numpy(initial_anchors()))
+        self.patch_in: nn.Conv2d | None = None  # set by for_inference(): both inputs at once
         self._init_weights()
 
     def _init_weights(self) -> None:
@@ -228,7 +237,11 @@ class NGSNet(nn.Module):
     def features(self, patches: torch.Tensor) -> torch.Tensor:
         """(N, widths[-1]) pooled features of (N, 6, S, S) patches."""
         rgb, xyz = patches[:, :3], patches[:, 3:]
-        x = self.stem(torch.cat([self.rgb_in(rgb), self.xyz_in(xyz)], dim=1))
+        if self.patch_in is not None:
+            x = self.stem(self.patch_in(patches))
+            xyz = xyz.contiguous()
+        else:
+            x = self.stem(torch.cat([self.rgb_in(rgb), self.xyz_in(xyz)], dim=1))
         for gate, stage in zip(self.gates, self.stages, strict=True):
             g = F.interpolate(xyz, size=x.shape[-2:], mode="nearest")
             x = stage(x * gate(g))
@@ -257,6 +270,26 @@ class NGSNet(nn.Module):
         anchor_logits = self.anchor_cls(f2)
         center = torch.tanh(self.offset_reg(f2)).view(-1, ANCHORS, 3)
         return NGSOutput(theta_logits, theta_offset, width, depth, anchor_logits, center)
+
+
+def for_inference(net: NGSNet) -> NGSNet:
+    """An eval-mode copy of ``net`` for inference: batch norms folded into the convolutions
+    (``perception.detectors.fusion``) and the RGB and XYZ* input convolutions merged into one
+    block-diagonal 6-channel convolution (no concatenation of the stem's largest maps).
+    Outputs equal ``net.eval()``'s up to float rounding."""
+    from perception.detectors.fusion import folded_copy
+
+    out = folded_copy(net)
+    rgb, xyz = out.rgb_in[0], out.xyz_in[0]
+    half = rgb.out_channels
+    merged = nn.Conv2d(6, 2 * half, 1, bias=True)
+    with torch.no_grad():
+        merged.weight.zero_()
+        merged.weight[:half, :3] = rgb.weight
+        merged.weight[half:, 3:] = xyz.weight
+        merged.bias.copy_(torch.cat([rgb.bias, xyz.bias]))
+    out.patch_in = merged.eval()
+    return out.to(memory_format=torch.channels_last)  # as folded_copy: oneDNN's fast layout
 
 
 def parameter_count(model: nn.Module) -> int:

@@ -119,26 +119,37 @@ def extract_patches(
             w,
             sides,
         )
-    pts = xyz if xyz is not None else xyz_map(frame.depth, K)
     h, wid = frame.height, frame.width
-    # One gather from a per-pixel table: R, G, B in [0, 1], X, Y, Z, valid.
-    ok = (np.isfinite(frame.depth) & (frame.depth > 0)).astype(np.float32)
-    table = np.concatenate(
-        [frame.rgb.astype(np.float32) * np.float32(1 / 255), pts.astype(np.float32), ok[..., None]],
-        axis=-1,
-    ).reshape(h * wid, 7)
     u = (np.arange(size) + 0.5) / size - 0.5  # (S,) in units of the side
     ri = np.rint(pixels[:, :1] + u[None] * sides[:, None]).astype(np.int64)[:, :, None]
     ci = np.rint(pixels[:, 1:] + u[None] * sides[:, None]).astype(np.int64)[:, None, :]
     inside = (ri >= 0) & (ri < h) & (ci >= 0) & (ci < wid)  # (N, S, S)
-    flat = np.clip(ri, 0, h - 1) * wid + np.clip(ci, 0, wid - 1)
-    s_ = np.take(table, flat, axis=0)  # (N, S, S, 7)
-    valid = inside & (s_[..., 6] > 0)
-    out = s_[..., :6]
-    out[..., 3:] -= c[:, None, None, :].astype(np.float32)
-    out[..., 3:] /= w[:, None, None, None].astype(np.float32)
-    out *= valid[..., None]
-    data = torch.from_numpy(np.ascontiguousarray(out.transpose(0, 3, 1, 2)))
+    ri, ci = np.clip(ri, 0, h - 1), np.clip(ci, 0, wid - 1)
+    flat = ri * wid + ci
+    # Gather first, then compute only the N S^2 samples (not the whole frame's points).
+    depth = np.asarray(frame.depth, dtype=np.float32).reshape(-1)[flat]
+    good = np.isfinite(depth) & (depth > 0)
+    valid = inside & good
+    out = np.empty((n, CHANNELS, size, size), dtype=np.float32)  # the network's layout
+    rgb = np.asarray(frame.rgb).transpose(2, 0, 1).reshape(3, h * wid)  # channel planes
+    for k in range(3):
+        out[:, k] = rgb[k][flat]
+    out[:, :3] *= np.float32(1 / 255)
+    if xyz is None:  # the values of xyz_map, computed at the samples only
+        z = np.where(good, depth, np.float32(0.0))
+        cols = (np.arange(wid, dtype=np.float32) - np.float32(K[0, 2])) / np.float32(K[0, 0])
+        rows = (np.arange(h, dtype=np.float32) - np.float32(K[1, 2])) / np.float32(K[1, 1])
+        out[:, 3] = cols[ci] * z
+        out[:, 4] = rows[ri] * z
+        out[:, 5] = z
+    else:
+        pts = np.asarray(xyz, dtype=np.float32).reshape(h * wid, 3)
+        for k in range(3):
+            out[:, 3 + k] = pts[:, k][flat]
+    out[:, 3:] -= c.astype(np.float32)[:, :, None, None]
+    out[:, 3:] /= w.astype(np.float32)[:, None, None, None]
+    out *= valid[:, None]
+    data = torch.from_numpy(out)
     return Patches(data, torch.from_numpy(valid), c, pixels, w, sides)
 
 
