@@ -97,11 +97,20 @@ class SettleReport:
         }
 
 
+#: The bounding radius assumed for an object without collision geometry [m].
+DEFAULT_RADIUS = 0.08
+
+
+def _radius(o) -> float:
+    """An object's bounding radius [m] (``DEFAULT_RADIUS`` without geometry)."""
+    return o.geometry.bounding_radius() if o.geometry is not None else DEFAULT_RADIUS
+
+
 def place_clutter(station: Station, root: Context, rng: np.random.Generator) -> list[str]:
     """Set drop poses in ``root`` for every object the scenario did not place. Returns their
     names. The objects' bounding radii decide the spacing."""
     todo = [o for o in station.objects if o.X_WO is None]
-    radii = [o.geometry.bounding_radius() if o.geometry is not None else 0.08 for o in todo]
+    radii = [_radius(o) for o in todo]
     poses = sample_drop_poses(radii, station.scenario.clutter, rng)
     pc = station.plant_context(root)
     for o, X in zip(todo, poses, strict=True):
@@ -181,9 +190,9 @@ def redrop(
     moving = {id(o) for o in objs}
     for o in station.objects:
         if id(o) not in moving:
-            r = o.geometry.bounding_radius() if o.geometry is not None else 0.08
-            top = max(top, station.plant.EvalBodyPoseInWorld(pc, o.body).translation()[2] + 2 * r)
-    radii = [o.geometry.bounding_radius() if o.geometry is not None else 0.08 for o in objs]
+            z = station.plant.EvalBodyPoseInWorld(pc, o.body).translation()[2]
+            top = max(top, z + 2 * _radius(o))
+    radii = [_radius(o) for o in objs]
     poses = sample_drop_poses(radii, dataclasses.replace(config, drop_height=top), rng)
     from pydrake.multibody.math import SpatialVelocity
 

@@ -61,6 +61,10 @@ class FallbackSource:
         self.last_used = self.fallback.name
         return self.fallback.grasps(frame, attempt, rng)
 
+    def keep_primary(self) -> None:
+        """The primary's grasps are used after all (the fallback's were no better)."""
+        self.last_used = self.primary.name
+
 
 def used_source(source: GraspSource) -> str:
     """The name of the source that gave ``source``'s latest grasps."""

@@ -349,10 +349,11 @@ class PickSupervisor(LeafSystem):
             # every grasp lies where an attempt failed before: the fallback's, if it has
             # fresh ones, else the same again
             alt = grasps_in_world(self.source.fallback_grasps(cap.frame, k, rng), cap.frame)
-            if len(alt) and self._fresh(alt, s) is not None:
-                grasps_W, fresh = alt, self._fresh(alt, s)
+            alt_fresh = self._fresh(alt, s) if len(alt) else None
+            if alt_fresh is not None:
+                grasps_W, fresh = alt, alt_fresh
             else:
-                self.source.last_used = self.source.primary.name
+                self.source.keep_primary()
         rec = dataclasses.replace(rec, grasps_from=used_source(self.source))
         ms["detect"] = 1e3 * (time.perf_counter() - t0)
         s = dataclasses.replace(
