@@ -31,6 +31,13 @@ class TrackConfig:
       min_visible: a frame whose object shows fewer points than this share of the median
         of the last frames' (the gripper hides part of it) is left out of the object's
         track.
+      occlusion_registration: such a frame instead gives the track its visible points
+        registered (translation-only ICP) to the object's points in the last frame that
+        showed all of it.
+      max_registration_jump: a registered position further than this from the track's
+        prediction is not used [m].
+      track_while_closing: frames go on while the gripper closes (the object's track only,
+        no detection), so the servo follows the object's changes of course then too.
       max_approach_up: grasps whose approach rises more than this (z of the unit approach)
         are skipped (no grasps from below).
       hold_min_width, hold_min_force: a closed gripper reading more than these holds
@@ -50,8 +57,11 @@ class TrackConfig:
     candidates: int = 30
     max_joint_step: float = 2.0
     continuity: float = 0.02
-    velocity_window: int = 8
+    velocity_window: int = 4
     min_visible: float = 0.8
+    occlusion_registration: bool = True
+    max_registration_jump: float = 0.05
+    track_while_closing: bool = True
     max_approach_up: float = 0.3
     hold_min_width: float = 0.001
     hold_min_force: float = 1.0
@@ -60,7 +70,7 @@ class TrackConfig:
     def __post_init__(self) -> None:
         for name in ("perception_period", "pregrasp_distance", "min_distance", "min_angle",
                      "approach_speed", "close_time", "lift_height", "lift_time", "max_time",
-                     "max_joint_step", "continuity"):  # fmt: skip
+                     "max_joint_step", "continuity", "max_registration_jump"):  # fmt: skip
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise StationError(f"TrackConfig.{name} must be a finite number > 0, got {v!r}")
@@ -76,6 +86,11 @@ class TrackConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and lo <= v <= hi):
                 raise StationError(f"TrackConfig.{name} must be in [{lo}, {hi}], got {v!r}")
+        for name in ("occlusion_registration", "track_while_closing"):
+            if not isinstance(getattr(self, name), bool):
+                raise StationError(
+                    f"TrackConfig.{name} must be true or false, got {getattr(self, name)!r}"
+                )
         if not (isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0):
             raise StationError(f"TrackConfig.seed must be an integer >= 0, got {self.seed!r}")
         for name in ("hold_min_width", "hold_min_force"):

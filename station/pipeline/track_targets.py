@@ -109,3 +109,40 @@ def choose_grasp(
         if best is None or cost < best[2]:
             best = (X, float(g.scores[i]), cost)
     return None if best is None else (best[0], best[1])
+
+
+def register_translation(
+    template: np.ndarray,
+    points: np.ndarray,
+    guess: np.ndarray,
+    *,
+    max_distance: float = 0.02,
+    iterations: int = 15,
+    min_points: int = 30,
+) -> np.ndarray | None:
+    """Where the object is when part of it is hidden: the translation p (3,) [m, W] that
+    puts ``template`` ((M, 3) the object's points relative to its centroid, from a frame
+    that showed all of it) onto the visible ``points`` ((N, 3) in W), by translation-only
+    ICP from ``guess`` (the predicted centroid). Each visible point is matched to its
+    nearest template point; pairs further apart than ``max_distance`` are left out; p moves
+    by the mean residual until a step is under 0.1 mm. Matching the visible points into the
+    whole template, the hidden part does not pull the estimate as it pulls a centroid.
+    None when fewer than ``min_points`` pairs match."""
+    from scipy.spatial import cKDTree
+
+    template = np.asarray(template, float).reshape(-1, 3)
+    points = np.asarray(points, float).reshape(-1, 3)
+    if len(template) < 3 or len(points) < min_points:
+        return None
+    tree = cKDTree(template)
+    p = np.asarray(guess, float).reshape(3).copy()
+    for _ in range(iterations):
+        d, idx = tree.query(points - p, distance_upper_bound=max_distance)
+        ok = np.isfinite(d)
+        if np.count_nonzero(ok) < min_points:
+            return None
+        step = np.mean(points[ok] - p - template[idx[ok]], axis=0)
+        p += step
+        if np.linalg.norm(step) < 1e-4:
+            break
+    return p

@@ -6,8 +6,13 @@ Phases (:class:`TrackPhase`):
 - ``TRACK``: every ``perception_period`` it captures a frame (the robot filtered out),
   detects, moves the grasps to W and takes the best reachable one (:func:`choose_grasp`);
   the result is used one period later (the simulated perception latency = the period) and
-  extrapolated with the object's velocity, estimated from the motion of the perceived
-  object points (``velocity_smoothing``). The servo target is the grasp's pre-grasp
+  extrapolated with the object's velocity: the slope of a line through the object's last
+  ``velocity_window`` centroids. A frame where the gripper hides much of the object (fewer
+  points than ``min_visible`` of the recent median) gives instead its visible points
+  registered to those of the last full view (``occlusion_registration``: translation-only
+  ICP from the track's prediction, :func:`register_translation`), since the centroid of
+  what is left in view moves with what the gripper hides. The servo target is the grasp's
+  pre-grasp
   (``pregrasp_distance`` back along the approach). When the TCP is within
   ``min_distance`` (and ``min_angle``) of it for a tracked grasp: ``APPROACH``.
 - ``APPROACH``: the target slides from the pre-grasp to the grasp at ``approach_speed``,
@@ -15,7 +20,7 @@ Phases (:class:`TrackPhase`):
   only a re-measurement of the tracked grasp (within 3 cm and 0.35 rad of its prediction)
   replaces it, so the approach does not jump to another grasp.
 - ``CLOSE``: the gripper closes for ``close_time`` while the servo keeps moving with the
-  object; then, if the gripper reads a hold (width and force), the supervisor asks the mover
+  object (with ``track_while_closing`` frames go on, the object's track only); then, if the gripper reads a hold (width and force), the supervisor asks the mover
   to let go (``release_requested``; a handover hand releases, a belt has nothing to release).
 - ``LIFT``: the target rises ``lift_height`` straight up; after ``lift_time`` the outcome
   is judged from the gripper (width, force) and the object's rise.
@@ -45,7 +50,15 @@ from planning.system_lifetime import weak_callback
 from station.pipeline.capture import declare_camera_inputs, filtered, frame_from_inputs
 from station.pipeline.servo import ServoTarget, rotation_error
 from station.pipeline.sources import grasps_in_world
-from station.pipeline.track_targets import TrackConfig, choose_grasp, object_fit
+from station.pipeline.track_targets import (
+    TrackConfig,
+    choose_grasp,
+    object_fit,
+    register_translation,
+)
+
+#: At most about this many points of a full view make the object's template.
+TEMPLATE_POINTS = 3000
 
 
 class TrackPhase(enum.Enum):
@@ -98,6 +111,7 @@ class TrackState:
     centroids: tuple[tuple[float, np.ndarray], ...] = ()
     pending_centroid: tuple[float, np.ndarray] | None = None
     point_counts: tuple[tuple[int], ...] = ()
+    template: np.ndarray | None = None  # (M, 3) object points less their centroid (W)
     obj: tuple[float, np.ndarray] | None = None  # the fitted object position (t, p in W)
     frames: int = 0
     next_frame: float = 0.0
@@ -236,15 +250,30 @@ class TrackSupervisor(LeafSystem):
     def _frame(self, context: Context) -> RgbdFrame:
         return frame_from_inputs(self, context, self.K, self.camera)
 
-    def _centroid(self, frame: RgbdFrame) -> tuple[np.ndarray, int] | None:
-        """Centroid of the perceived points inside the workspace and over the surface, and
-        their count."""
+    def _centroid(self, frame: RgbdFrame) -> tuple[np.ndarray, int, np.ndarray] | None:
+        """Centroid of the perceived points inside the workspace and over the surface, their
+        count and the points (N, 3) in W."""
         p, _ = frame.points_W()
         x0, x1, y0, y1, z0, z1 = self.workspace
         m = (p[:, 0] > x0) & (p[:, 0] < x1) & (p[:, 1] > y0) & (p[:, 1] < y1)
         m &= (p[:, 2] > max(z0, 0.01)) & (p[:, 2] < z1)
         n = int(np.count_nonzero(m))
-        return (p[m].mean(axis=0), n) if n >= 30 else None
+        return (p[m].mean(axis=0), n, p[m]) if n >= 30 else None
+
+    def _hidden_centroid(self, s: TrackState, points: np.ndarray, t: float) -> np.ndarray | None:
+        """The object's centroid at ``t`` from a frame where the gripper hides part of it:
+        its visible ``points`` registered to the template of the last full view
+        (:func:`register_translation`) from the track's prediction; None without a template
+        or a track, when registration fails or when it lands further than
+        ``TrackConfig.max_registration_jump`` from the prediction."""
+        if s.template is None or s.obj is None:
+            return None
+        t_obj, p_obj = s.obj
+        guess = p_obj + s.velocity * (t - t_obj)
+        p = register_translation(s.template, points, guess)
+        if p is None or np.linalg.norm(p - guess) > self.config.max_registration_jump:
+            return None
+        return p
 
     # ------------------------------------------------------------------ events
     def _update(self, context: Context, state) -> EventStatus:
@@ -252,7 +281,10 @@ class TrackSupervisor(LeafSystem):
         if s.phase in (TrackPhase.IDLE, TrackPhase.DONE):
             return EventStatus.DidNothing()
         t = context.get_time()
-        if s.phase in (TrackPhase.TRACK, TrackPhase.APPROACH) and t >= s.next_frame - 1e-9:
+        perceiving = (TrackPhase.TRACK, TrackPhase.APPROACH) + (
+            (TrackPhase.CLOSE,) if self.config.track_while_closing else ()
+        )
+        if s.phase in perceiving and t >= s.next_frame - 1e-9:
             s = self._perceive(context, s, t)
         s = self._control(context, s, t)
         state.get_mutable_abstract_state(self._state).set_value(s)
@@ -271,7 +303,8 @@ class TrackSupervisor(LeafSystem):
                 obj, velocity = fit
         s = dataclasses.replace(s, centroids=history, obj=obj, velocity=velocity)
         tracked, streak = s.tracked, s.streak
-        if s.pending is not None:
+        closing = s.phase is TrackPhase.CLOSE  # the object's track only, no detection
+        if s.pending is not None and not closing:
             near = tracked is not None and _near(s.pending, tracked, s)
             if s.phase is TrackPhase.APPROACH:
                 # on the approach only the same grasp, re-measured, is taken: near the
@@ -283,23 +316,33 @@ class TrackSupervisor(LeafSystem):
                 tracked = s.pending
         t0 = time.perf_counter()
         cap = filtered(self._frame(context), self.robot_labels, [])
-        rng = np.random.default_rng([cfg.seed, s.frames])
-        grasps = grasps_in_world(self.detector.detect(cap.frame, rng=rng), cap.frame)
-        q_now = self._vec(context, "arm_measured_state")[:6]
-        previous = None if tracked is None else predicted(s, tracked, t)
-        choice = choose_grasp(grasps, self.gripper, self.arm, q_now, self.checker, cfg, previous)
+        choice = None
+        if not closing:
+            rng = np.random.default_rng([cfg.seed, s.frames])
+            grasps = grasps_in_world(self.detector.detect(cap.frame, rng=rng), cap.frame)
+            q_now = self._vec(context, "arm_measured_state")[:6]
+            previous = None if tracked is None else predicted(s, tracked, t)
+            choice = choose_grasp(
+                grasps, self.gripper, self.arm, q_now, self.checker, cfg, previous
+            )
         ms = 1e3 * (time.perf_counter() - t0)
         seen = self._centroid(cap.frame)
         c = None
         if seen is not None:
-            # a frame where the gripper hides much of the object moves its centroid: those
-            # are left out of the object's track (fewer points than most of the last ones)
+            # a frame where the gripper hides much of the object moves its centroid (fewer
+            # points than most of the last ones): such a frame gives the track its visible
+            # points registered to the last full view (occlusion_registration), or nothing
             counts = [n for (n,) in s.point_counts]
             if not counts or seen[1] >= cfg.min_visible * float(np.median(counts)):
                 c = seen[0]
+                keep = seen[2][:: max(1, len(seen[2]) // TEMPLATE_POINTS)]
                 s = dataclasses.replace(
-                    s, point_counts=(*s.point_counts, (seen[1],))[-cfg.velocity_window :]
+                    s,
+                    point_counts=(*s.point_counts, (seen[1],))[-cfg.velocity_window :],
+                    template=keep - c,
                 )
+            elif cfg.occlusion_registration:
+                c = self._hidden_centroid(s, seen[2], t)
         pending = None
         if choice is not None:
             offset = None if c is None else choice[0][:3, 3] - c
@@ -310,10 +353,10 @@ class TrackSupervisor(LeafSystem):
             pending=pending,
             pending_centroid=None if c is None else (t, c),
             streak=streak,
-            frames=s.frames + 1,
+            frames=s.frames + (not closing),  # detections (a closing frame has none)
             next_frame=s.next_frame + cfg.perception_period,
             frames_with_grasp=s.frames_with_grasp + (choice is not None),
-            detect_ms=(*s.detect_ms, ms),
+            detect_ms=s.detect_ms if closing else (*s.detect_ms, ms),
         )
 
     def _control(self, context: Context, s: TrackState, t: float) -> TrackState:

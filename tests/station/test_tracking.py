@@ -16,6 +16,7 @@ from station.pipeline.track_targets import (
     FLIP,
     TrackConfig,
     choose_grasp,
+    register_translation,
     velocity_from,
 )
 from station.planning_model import make_planning_model
@@ -62,6 +63,30 @@ def test_the_velocity_is_the_least_squares_slope():
     assert velocity_from(jump, prev) is prev
 
 
+def _box_surface(rng: np.random.Generator, n: int = 3000) -> np.ndarray:
+    """(n, 3) points on the faces of a 6 x 4 x 10 cm box around the origin."""
+    half = np.array([0.03, 0.02, 0.05])
+    p = rng.uniform(-half, half, (n, 3))
+    axis = rng.integers(0, 3, n)
+    p[np.arange(n), axis] = half[axis] * rng.choice([-1.0, 1.0], n)
+    return p
+
+
+def test_registration_finds_a_half_hidden_object_where_its_centroid_does_not():
+    rng = np.random.default_rng(0)
+    template = _box_surface(rng)
+    template -= template.mean(axis=0)
+    true = np.array([0.52, -0.03, 0.21])
+    seen = _box_surface(rng) - template.mean(axis=0) + true
+    seen = seen[seen[:, 2] > true[2]]  # the gripper hides the lower half
+    guess = true + np.array([0.012, -0.008, 0.01])
+    got = register_translation(template, seen, guess)
+    assert got is not None and np.linalg.norm(got - true) < 0.003
+    assert np.linalg.norm(seen.mean(axis=0) - true) > 0.015  # what a centroid would say
+    assert register_translation(template, seen[:10], guess) is None  # too few points
+    assert register_translation(template, seen + [0.2, 0, 0], guess) is None  # nothing near
+
+
 def test_the_choice_is_reachable_turned_like_the_tool_and_not_from_below(cell):
     arm, checker, gripper, q0 = cell
     cfg = TrackConfig()
@@ -90,7 +115,9 @@ def test_the_tracked_grasp_is_kept_over_a_slightly_better_far_one(cell):
 @pytest.mark.parametrize(
     "kw, fragment",
     [({"perception_period": 0.0}, "perception_period"), ({"candidates": 0}, "candidates"),
-     ({"velocity_window": 1}, "velocity_window"), ({"hold_min_force": -1.0}, "hold_min_force")],
+     ({"velocity_window": 1}, "velocity_window"), ({"hold_min_force": -1.0}, "hold_min_force"),
+     ({"occlusion_registration": "yes"}, "occlusion_registration"),
+     ({"max_registration_jump": 0.0}, "max_registration_jump")],
 )  # fmt: skip
 def test_bad_track_configs_are_refused(kw, fragment):
     with pytest.raises(StationError, match=fragment):
