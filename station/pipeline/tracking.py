@@ -20,8 +20,9 @@ Phases (:class:`TrackPhase`):
   only a re-measurement of the tracked grasp (within 3 cm and 0.35 rad of its prediction)
   replaces it, so the approach does not jump to another grasp.
 - ``CLOSE``: the gripper closes for ``close_time`` while the servo keeps moving with the
-  object (with ``track_while_closing`` frames go on, the object's track only); then, if the gripper reads a hold (width and force), the supervisor asks the mover
-  to let go (``release_requested``; a handover hand releases, a belt has nothing to release).
+  object (with ``track_while_closing`` frames go on, the object's track only); then, if
+  the gripper reads a hold (width and force), the supervisor asks the mover to let go
+  (``release_requested``; a handover hand releases, a belt has nothing to release).
 - ``LIFT``: the target rises ``lift_height`` straight up; after ``lift_time`` the outcome
   is judged from the gripper (width, force) and the object's rise.
 - ``DONE``: with a :class:`TrackOutcome` and a message.
