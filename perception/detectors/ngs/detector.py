@@ -94,7 +94,8 @@ class NGSDetector:
         self.net, card = load_network(path, "ngs", "NGSNet", NGSNetConfig, NGSNet)
         self.card = card
         self.checkpoint = path
-        self._inference_net = for_inference(self.net)  # what detect runs (same outputs)
+        #: what ``detect`` runs: ``net`` folded for inference (same outputs, for_inference)
+        self.inference_net = for_inference(self.net)
         offset = self.config.center_depth_offset
         if offset is None:
             data = card.get("training", {}).get("data", {}) if isinstance(card, dict) else {}
@@ -117,7 +118,7 @@ class NGSDetector:
             torch.set_num_threads(self.config.threads)
         with torch.inference_mode():  # oneDNN builds its kernels here, not in the first frame
             s = self.net.config.patch_size
-            self._inference_net(torch.zeros(self.config.num_centers, 6, s, s))
+            self.inference_net(torch.zeros(self.config.num_centers, 6, s, s))
             if self.heatmap is not None:
                 d = self.heatmap.downsample
                 self.heatmap.inference_net(torch.zeros(1, 5, 480 // d, 640 // d))
@@ -210,7 +211,7 @@ class NGSDetector:
             patches = extract_patches(frame, centers_C, self.w_ref, self.net.config.patch_size)
         with timer.stage("network"):
             with torch.inference_mode():
-                out = self._inference_net(patches.data)
+                out = self.inference_net(patches.data)
         with timer.stage("decode"):
             grasps = decode(
                 out,

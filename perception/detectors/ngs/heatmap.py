@@ -22,6 +22,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from perception.detectors.fusion import folded_copy
 from perception.errors import InvalidParameterError
 from perception.frames import RgbdFrame
 
@@ -196,8 +197,6 @@ class GraspHeatmap:
     """A loaded GHM: ``predict(frame)`` -> (h, w) grasp-location probabilities."""
 
     def __init__(self, net: GHMNet, card: dict) -> None:
-        from perception.detectors.fusion import folded_copy
-
         self.net = net.eval()
         self.card = card
         #: what ``predict`` runs: ``net`` with its batch norms folded (same outputs)

@@ -28,6 +28,7 @@ Outputs are a :class:`NGSOutput` of raw tensors; decoding to grasps is
 module (``gamma_anchors``, ``beta_anchors``), saved with the weights.
 """
 
+import copy
 import dataclasses
 import math
 
@@ -36,6 +37,7 @@ from torch import nn
 from torch.nn import functional as F
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
+from perception.detectors.fusion import fold_batch_norms
 from perception.detectors.ngs.rotations import (
     GAMMA_BETA_ANCHORS,
     THETA_BINS,
@@ -236,12 +238,11 @@ class NGSNet(nn.Module):
 
     def features(self, patches: torch.Tensor) -> torch.Tensor:
         """(N, widths[-1]) pooled features of (N, 6, S, S) patches."""
-        rgb, xyz = patches[:, :3], patches[:, 3:]
+        xyz = patches[:, 3:]
         if self.patch_in is not None:
             x = self.stem(self.patch_in(patches))
-            xyz = xyz.contiguous()
         else:
-            x = self.stem(torch.cat([self.rgb_in(rgb), self.xyz_in(xyz)], dim=1))
+            x = self.stem(torch.cat([self.rgb_in(patches[:, :3]), self.xyz_in(xyz)], dim=1))
         for gate, stage in zip(self.gates, self.stages, strict=True):
             g = F.interpolate(xyz, size=x.shape[-2:], mode="nearest")
             x = stage(x * gate(g))
@@ -276,10 +277,9 @@ def for_inference(net: NGSNet) -> NGSNet:
     """An eval-mode copy of ``net`` for inference: batch norms folded into the convolutions
     (``perception.detectors.fusion``) and the RGB and XYZ* input convolutions merged into one
     block-diagonal 6-channel convolution (no concatenation of the stem's largest maps).
-    Outputs equal ``net.eval()``'s up to float rounding."""
-    from perception.detectors.fusion import folded_copy
-
-    out = folded_copy(net)
+    Outputs equal ``net.eval()``'s up to float rounding. Weights channels-last, as
+    ``fusion.folded_copy``'s (oneDNN's fast layout)."""
+    out = fold_batch_norms(copy.deepcopy(net))
     rgb, xyz = out.rgb_in[0], out.xyz_in[0]
     half = rgb.out_channels
     merged = nn.Conv2d(6, 2 * half, 1, bias=True)
@@ -289,7 +289,7 @@ def for_inference(net: NGSNet) -> NGSNet:
         merged.weight[half:, 3:] = xyz.weight
         merged.bias.copy_(torch.cat([rgb.bias, xyz.bias]))
     out.patch_in = merged.eval()
-    return out.to(memory_format=torch.channels_last)  # as folded_copy: oneDNN's fast layout
+    return out.to(memory_format=torch.channels_last)
 
 
 def parameter_count(model: nn.Module) -> int:

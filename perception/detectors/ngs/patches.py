@@ -34,13 +34,20 @@ from perception.grasps.grasp_set import GraspSet
 CHANNELS = 6
 
 
+def ray_factors(K: np.ndarray, h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """float32 (W,) (u - cx) / fx per column and (H,) (v - cy) / fy per row: a pixel's point
+    in C is (cols[u] z, rows[v] z, z)."""
+    cols = (np.arange(w, dtype=np.float32) - np.float32(K[0, 2])) / np.float32(K[0, 0])
+    rows = (np.arange(h, dtype=np.float32) - np.float32(K[1, 2])) / np.float32(K[1, 1])
+    return cols, rows
+
+
 def xyz_map(depth: np.ndarray, K: np.ndarray) -> np.ndarray:
     """(H, W, 3) float32 points in C [m] of every pixel (0 or non-finite depth: zeros)."""
     h, w = depth.shape
     z = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float32)
-    cols = ((np.arange(w, dtype=np.float32) - np.float32(K[0, 2])) / np.float32(K[0, 0]))[None]
-    rows = ((np.arange(h, dtype=np.float32) - np.float32(K[1, 2])) / np.float32(K[1, 1]))[:, None]
-    return np.stack([cols * z, rows * z, z], axis=-1)
+    cols, rows = ray_factors(K, h, w)
+    return np.stack([cols[None] * z, rows[:, None] * z, z], axis=-1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -137,8 +144,7 @@ def extract_patches(
     out[:, :3] *= np.float32(1 / 255)
     if xyz is None:  # the values of xyz_map, computed at the samples only
         z = np.where(good, depth, np.float32(0.0))
-        cols = (np.arange(wid, dtype=np.float32) - np.float32(K[0, 2])) / np.float32(K[0, 0])
-        rows = (np.arange(h, dtype=np.float32) - np.float32(K[1, 2])) / np.float32(K[1, 1])
+        cols, rows = ray_factors(K, h, wid)
         out[:, 3] = cols[ci] * z
         out[:, 4] = rows[ri] * z
         out[:, 5] = z
