@@ -133,14 +133,21 @@ class TrackState:
         return self  # immutable
 
 
+def object_at(s: TrackState, t: float) -> np.ndarray | None:
+    """The object's centroid (3,) in W at time ``t``: its latest fitted position moved with
+    the estimated velocity; None before the track has one."""
+    if s.obj is None:
+        return None
+    t_obj, p_obj = s.obj
+    return p_obj + s.velocity * (t - t_obj)
+
+
 def predicted(s: TrackState, tr: Tracked, t: float) -> np.ndarray:
-    """Where the grasp ``tr`` is at time ``t`` (4, 4): with the object, from its latest
-    fitted position and velocity and the grasp's offset from it; without an offset,
-    extrapolated from its own frame."""
+    """Where the grasp ``tr`` is at time ``t`` (4, 4): with the object (``object_at``) and
+    the grasp's offset from it; without an offset, extrapolated from its own frame."""
     X = tr.X_WT.copy()
     if tr.offset is not None and s.obj is not None:
-        t_obj, p_obj = s.obj
-        X[:3, 3] = p_obj + s.velocity * (t - t_obj) + tr.offset
+        X[:3, 3] = object_at(s, t) + tr.offset
     else:
         X[:3, 3] += s.velocity * (t - tr.t_frame)
     return X
@@ -251,15 +258,14 @@ class TrackSupervisor(LeafSystem):
     def _frame(self, context: Context) -> RgbdFrame:
         return frame_from_inputs(self, context, self.K, self.camera)
 
-    def _centroid(self, frame: RgbdFrame) -> tuple[np.ndarray, int, np.ndarray] | None:
-        """Centroid of the perceived points inside the workspace and over the surface, their
-        count and the points (N, 3) in W."""
+    def _object_points(self, frame: RgbdFrame) -> np.ndarray | None:
+        """The perceived points (N, 3) in W inside the workspace and over the surface; None
+        with fewer than 30."""
         p, _ = frame.points_W()
         x0, x1, y0, y1, z0, z1 = self.workspace
         m = (p[:, 0] > x0) & (p[:, 0] < x1) & (p[:, 1] > y0) & (p[:, 1] < y1)
         m &= (p[:, 2] > max(z0, 0.01)) & (p[:, 2] < z1)
-        n = int(np.count_nonzero(m))
-        return (p[m].mean(axis=0), n, p[m]) if n >= 30 else None
+        return p[m] if np.count_nonzero(m) >= 30 else None
 
     def _hidden_centroid(self, s: TrackState, points: np.ndarray, t: float) -> np.ndarray | None:
         """The object's centroid at ``t`` from a frame where the gripper hides part of it:
@@ -267,10 +273,9 @@ class TrackSupervisor(LeafSystem):
         (:func:`register_translation`) from the track's prediction; None without a template
         or a track, when registration fails or when it lands further than
         ``TrackConfig.max_registration_jump`` from the prediction."""
-        if s.template is None or s.obj is None:
+        guess = object_at(s, t)
+        if s.template is None or guess is None:
             return None
-        t_obj, p_obj = s.obj
-        guess = p_obj + s.velocity * (t - t_obj)
         p = register_translation(s.template, points, guess)
         if p is None or np.linalg.norm(p - guess) > self.config.max_registration_jump:
             return None
@@ -327,23 +332,23 @@ class TrackSupervisor(LeafSystem):
                 grasps, self.gripper, self.arm, q_now, self.checker, cfg, previous
             )
         ms = 1e3 * (time.perf_counter() - t0)
-        seen = self._centroid(cap.frame)
+        seen = self._object_points(cap.frame)
         c = None
         if seen is not None:
             # a frame where the gripper hides much of the object moves its centroid (fewer
             # points than most of the last ones): such a frame gives the track its visible
             # points registered to the last full view (occlusion_registration), or nothing
             counts = [n for (n,) in s.point_counts]
-            if not counts or seen[1] >= cfg.min_visible * float(np.median(counts)):
-                c = seen[0]
-                keep = seen[2][:: max(1, len(seen[2]) // TEMPLATE_POINTS)]
+            if not counts or len(seen) >= cfg.min_visible * float(np.median(counts)):
+                c = seen.mean(axis=0)
+                keep = seen[:: max(1, len(seen) // TEMPLATE_POINTS)]
                 s = dataclasses.replace(
                     s,
-                    point_counts=(*s.point_counts, (seen[1],))[-cfg.velocity_window :],
+                    point_counts=(*s.point_counts, (len(seen),))[-cfg.velocity_window :],
                     template=keep - c,
                 )
             elif cfg.occlusion_registration:
-                c = self._hidden_centroid(s, seen[2], t)
+                c = self._hidden_centroid(s, seen, t)
         pending = None
         if choice is not None:
             offset = None if c is None else choice[0][:3, 3] - c
