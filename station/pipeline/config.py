@@ -38,6 +38,10 @@ class PipelineConfig:
       max_objects_tried: per attempt, the objects (grasp clusters, best grasp first) tried
         before the attempt fails for want of a plan.
       max_grasps_per_object: candidates per object given to the planner, best first.
+      max_failures_per_place: when every grasp lies where attempts failed before (missed,
+        slipped, no plan: within 4 cm of the grasp), they are tried again only where fewer
+        than this many failed; when none is left the episode ends ("no grasp"), instead of
+        failing on an object the gripper cannot hold until the attempts are spent.
       lift_height: the straight lift after closing [m].
       lift_allowance: how much deeper [m] than at the grasp the held object (the convex hull
         of its perceived points) may go into perceived obstacles it touches there during the
@@ -48,6 +52,12 @@ class PipelineConfig:
       drop_height: the TCP's height over the bin's floor when it opens [m].
       hold_min_width: a closed gripper reading more than this holds something [m].
       hold_min_force: ... and squeezes with at least this per finger [N].
+      squeeze_time: how long the width set point goes on closing, at the gripper's speed,
+        past the grasp's width (less ``planner.CLOSE_SLACK``, and not below zero) before
+        the fingers are given ``planner.FINGER_SETTLE`` to follow and the lift starts [s];
+        the close then lasts at most ``PickConfig``'s ``close_dwell`` (1 s). With the default
+        finger gains (kp 20000 N/m) and speed (0.1 m/s) the squeeze reaches the 2F-85's
+        100 N force limit in 0.1 s.
       control_period: how often the supervisor looks at the cell [s].
       settle_after_drop: time to wait after opening over the bin [s].
       motion_timeout: extra time over a plan's duration before its motion counts as stuck
@@ -66,12 +76,14 @@ class PipelineConfig:
     max_attempts: int = 15
     max_objects_tried: int = 3
     max_grasps_per_object: int = 10
+    max_failures_per_place: int = 3
     lift_height: float = 0.15
     lift_allowance: float = 0.005
     drop_position: Optional[list[float]] = None  # noqa: UP045 - pydrake's YAML reads typing.Optional
     drop_height: float = 0.30
     hold_min_width: float = 0.001
     hold_min_force: float = 1.0
+    squeeze_time: float = 0.3
     control_period: float = 0.05
     settle_after_drop: float = 0.6
     motion_timeout: float = 3.0
@@ -81,7 +93,12 @@ class PipelineConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("max_attempts", "max_objects_tried", "max_grasps_per_object"):
+        for name in (
+            "max_attempts",
+            "max_objects_tried",
+            "max_grasps_per_object",
+            "max_failures_per_place",
+        ):
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
                 raise PipelineConfigError(
@@ -94,7 +111,7 @@ class PipelineConfig:
         for name in ("lift_height", "drop_height", "control_period", "max_tracking_error",
                      "obstacle_voxel", "max_episode_time"):  # fmt: skip
             _positive(name, getattr(self, name))
-        for name in ("hold_min_width", "hold_min_force", "settle_after_drop",
+        for name in ("hold_min_width", "hold_min_force", "settle_after_drop", "squeeze_time",
                      "motion_timeout", "lift_allowance"):  # fmt: skip
             _positive(name, getattr(self, name), zero=True)
         if self.drop_position is not None:

@@ -41,6 +41,13 @@ from station.pipeline.selection import ObjectCandidates, PerceivedScene
 from station.planning_model import make_planning_model
 from station.scenario import Scenario
 
+#: The close allows for an object this much narrower than the grasp's width [m] (the
+#: detectors' width is of a partial view) before ``PipelineConfig.squeeze_time`` counts.
+CLOSE_SLACK = 0.005
+#: Time the fingers take to come to rest after their set point stops [s] (a close on
+#: nothing, a 30 mm grasp: 1.1 mm apart 0.05 s after the set point reached zero).
+FINGER_SETTLE = 0.15
+
 _STATUS_OUTCOME = {
     PickStatus.NO_REACHABLE_PREGRASP: Outcome.NO_IK,
     PickStatus.TRANSIT_FAILED: Outcome.NO_PATH,
@@ -123,6 +130,8 @@ class PipelinePlanner:
         self.arm = self.model.ur5e_arm()
         self.gripper = self.model.gripper_spec
         self.clearance = grasp_clearance(self.gripper)
+        speed = scenario.gripper.speed
+        self.close_speed = float(self.gripper.default_speed if speed is None else speed)
         self.transit = transit or rrt_transit
         base = parameterizer or parameterize
         self.parameterize_ms = 0.0  # wall time spent timing paths, accumulated
@@ -221,12 +230,33 @@ class PipelinePlanner:
                 parameterizer=self.parameterizer,
             )
             if plan.success:
+                plan = self._timed_close(plan, float(obj.widths[plan.grasp_index]))
                 ms = 1e3 * (time.perf_counter() - t0)
                 return PlannedPick(plan, obj, grasped, None, "", ms)
             failure = _STATUS_OUTCOME.get(plan.status, Outcome.NO_PATH)
             messages.append(f"object {obj.key}: {plan.status.value} ({plan.message})")
         ms = 1e3 * (time.perf_counter() - t0)
         return PlannedPick(None, objects[-1], None, failure, "; ".join(messages), ms)
+
+    def close_time(self, width: float, opening: float) -> float:
+        """How long the close of a grasp of ``width`` [m] from the approach ``opening`` [m]
+        lasts [s]: the width set point's travel, at the gripper's speed, to
+        ``squeeze_time`` of closing past ``width - CLOSE_SLACK`` (or to zero, where that is
+        nearer), then ``FINGER_SETTLE`` for the fingers to follow it; at most
+        ``PickConfig().close_dwell``. So a close on nothing ends with the fingers shut, and
+        the hold read as the lift begins is not a finger still on its way."""
+        past = width - CLOSE_SLACK - self.config.squeeze_time * self.close_speed
+        travel = max(0.0, opening - max(0.0, past)) / self.close_speed
+        return min(PickConfig().close_dwell, travel + FINGER_SETTLE)
+
+    def _timed_close(self, plan: PickPlan, width: float) -> PickPlan:
+        """``plan`` with its close (the gripper command after the approach) lasting
+        :meth:`close_time` for the chosen grasp's ``width``."""
+        items = list(plan.items)
+        opening = items[0].width  # the approach opening the plan commands first
+        k = next(i for i in range(1, len(items)) if isinstance(items[i], GripperCommand))
+        items[k] = GripperCommand(items[k].width, self.close_time(width, opening))
+        return dataclasses.replace(plan, items=items)
 
     def _timed_transit(self, q_from: np.ndarray, q_to: np.ndarray, seed: int):
         """A timed, checked transit, or (None, why)."""

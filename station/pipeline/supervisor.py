@@ -58,7 +58,9 @@ from station.pipeline.sources import GraspSource, grasps_in_world, used_source
 
 #: Places (object centres in W) where planning failed or a grasp missed that later attempts
 #: avoid while they have other grasps, and how
-#: near a grasp must be to one to be avoided [m] (``PickSupervisor._fresh``).
+#: near a grasp must be to one to be avoided [m] (``PickSupervisor._fresh``); with no other
+#: grasp left, a place is tried again until ``PipelineConfig.max_failures_per_place``
+#: attempts failed there (``PickSupervisor._retryable``).
 FAILED_MEMORY = 6
 FAILED_RADIUS = 0.04
 
@@ -354,6 +356,10 @@ class PickSupervisor(LeafSystem):
                 grasps_W, fresh = alt, alt_fresh
             else:
                 self.source.keep_primary()
+        retried = len(grasps_W) > 0 and fresh is None
+        if retried:
+            # the same places again: those where fewer than max_failures_per_place failed
+            fresh = self._retryable(grasps_W, s, cfg.max_failures_per_place)
         rec = dataclasses.replace(rec, grasps_from=used_source(self.source))
         ms["detect"] = 1e3 * (time.perf_counter() - t0)
         s = dataclasses.replace(
@@ -366,6 +372,14 @@ class PickSupervisor(LeafSystem):
             s = dataclasses.replace(s, current=dataclasses.replace(rec, stage_ms=ms))
             s = self._finish(s, Outcome.NO_GRASP, f"{self.source.name} found no grasp", t)
             return dataclasses.replace(s, phase=Phase.DONE, ended="no grasp found")
+        if retried and fresh is None:
+            s = dataclasses.replace(s, current=dataclasses.replace(rec, stage_ms=ms))
+            why = (
+                f"every grasp of {used_source(self.source)} lies where "
+                f"{cfg.max_failures_per_place} attempts failed"
+            )
+            s = self._finish(s, Outcome.NO_GRASP, why, t)
+            return dataclasses.replace(s, phase=Phase.DONE, ended="no grasp left to try")
         t0 = time.perf_counter()
         scene = perceive(cap.frame, self.cloud_config)
         objects = self.selector.select(
@@ -423,6 +437,20 @@ class PickSupervisor(LeafSystem):
         d, _ = cKDTree(np.asarray(s.failed_at)).query(closing_centres(grasps_W))
         fresh = d > FAILED_RADIUS
         return grasps_W[np.flatnonzero(fresh)] if fresh.any() else None
+
+    @staticmethod
+    def _retryable(grasps_W, s: SupervisorState, max_failures: int) -> GraspSet | None:
+        """The grasps whose closing centre has fewer than ``max_failures`` remembered failed
+        places within ``FAILED_RADIUS`` (each failed attempt left one there), or None when
+        none has: an object that the gripper missed or let slip that often is given up."""
+        if len(grasps_W) == 0:
+            return None
+        tree = cKDTree(np.asarray(s.failed_at).reshape(-1, 3))
+        counts = np.array(
+            [len(n) for n in tree.query_ball_point(closing_centres(grasps_W), FAILED_RADIUS)]
+        )
+        ok = counts < max_failures
+        return grasps_W[np.flatnonzero(ok)] if ok.any() else None
 
     def _knocked(self, s: SupervisorState, target: str | None, where: Whereabouts) -> list[str]:
         """The objects on the table at this attempt's capture, other than ``target``, that

@@ -215,6 +215,29 @@ def test_a_heavy_box_squeezed_softly_slips_in_the_lift_and_is_recorded(tmp_path,
     assert [a.outcome for a in runs["null"].attempts] == [Outcome.SUCCESS], runs["null"].attempts
 
 
+def test_an_object_that_slipped_as_often_as_allowed_is_given_up(tmp_path, pick_episode):
+    # The steel box squeezed at 5 N (above) slips in every lift; the grasp file offers only
+    # that grasp. With max_failures_per_place 1 the next capture gives up on it: the
+    # episode ends "no grasp left to try" with attempts to spare.
+    import trimesh
+
+    box = trimesh.creation.box((0.05, 0.05, 0.10))
+    box.apply_translation((0.0, 0.0, 0.05))
+    box.export(tmp_path / "steel_box.obj")
+    text = (
+        "{objects: [!MeshObject {file: " + str(tmp_path / "steel_box.obj") + ", name: steel,"
+        " density: 8000, X_WO: {translation: [0.55, 0.0, 0.0]}}], gripper: {force_limit: 5.0},"
+        " clutter: {settle_time: 1.0}}"
+    )
+    scenario = load_scenario(scenario_name="clutter", scenario_text=text)
+    grasp = _top_down_at(0.55, 0.0, 0.08, 0.07)
+    cfg = PipelineConfig(max_attempts=4, max_failures_per_place=1)
+    e = pick_episode(scenario, grasps=grasp, grasps_frame="world", config=cfg)
+    assert [a.outcome for a in e.attempts] == [Outcome.SLIPPED_LIFT, Outcome.NO_GRASP]
+    assert e.ended == "no grasp left to try" and e.on_table == ["steel"]
+    assert "lies where 1 attempts failed" in e.attempts[1].message
+
+
 def test_what_an_attempt_knocks_off_the_table_is_its_own_record():
     from station.pipeline.judge import knocked_off
 

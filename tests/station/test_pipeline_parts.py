@@ -51,6 +51,8 @@ def _grasps(t, approach=(0.0, 0.0, -1.0), scores=None, frame="world"):
         ("hold_min_force", float("nan"), "hold_min_force must be a finite number >= 0"),
         ("seed", -1, "seed must be an integer >= 0"),
         ("lift_allowance", -0.001, "lift_allowance must be a finite number >= 0"),
+        ("max_failures_per_place", 0, "max_failures_per_place must be an integer >= 1"),
+        ("squeeze_time", -0.1, "squeeze_time must be a finite number >= 0"),
     ],
 )
 def test_bad_pipeline_config_is_refused(field, value, fragment):
@@ -81,6 +83,31 @@ def test_an_object_held_off_centre_is_dropped_with_its_centre_over_the_bin():
     centred = planner.centred_drop(rng.uniform(-0.02, 0.02, size=(50, 3)))
     X0 = planner.arm.fk(planner.q_drop)
     assert np.linalg.norm(planner.arm.fk(centred)[:2, 3] - X0[:2, 3]) < 0.01
+
+
+def test_the_close_lasts_the_fingers_travel_to_the_grasp_then_the_squeeze():
+    from planning import GripperCommand, PickPlan, PickStatus
+    from station.pipeline.planner import CLOSE_SLACK, FINGER_SETTLE, PipelinePlanner
+
+    planner = PipelinePlanner(load_scenario(), PipelineConfig(squeeze_time=0.3))
+    v = planner.gripper.default_speed  # the scenario leaves the gripper's speed unset
+    t = planner.close_time(0.065, 0.085)
+    # the set point stops squeeze_time of closing past the narrowed width; then the settle
+    stop = 0.065 - CLOSE_SLACK - 0.3 * v
+    assert t == pytest.approx((0.085 - stop) / v + FINGER_SETTLE)
+    # a narrow grasp: the set point goes to zero, then the settle, at most 1 s in all
+    assert planner.close_time(0.03, 0.085) == pytest.approx(min(1.0, 0.085 / v + FINGER_SETTLE))
+    assert planner.close_time(0.005, 0.085) == 1.0
+    fast = PipelinePlanner(
+        load_scenario(scenario_text="{gripper: {speed: 0.15}}"), PipelineConfig()
+    )
+    stop = 0.065 - CLOSE_SLACK - 0.3 * 0.15
+    assert fast.close_time(0.065, 0.085) == pytest.approx((0.085 - stop) / 0.15 + FINGER_SETTLE)
+    items = ["transit", GripperCommand(0.0, 1.0), "lift"]
+    plan = PickPlan(PickStatus.SUCCESS, items=[GripperCommand(0.085, 0.0), *items])
+    timed = planner._timed_close(plan, 0.065)
+    assert timed.items[2] == GripperCommand(0.0, t) and timed.items[0] == plan.items[0]
+    assert plan.items[2].dwell == 1.0  # the given plan is not changed
 
 
 def test_file_sources_give_one_file_per_attempt_or_one_for_all(tmp_path):
@@ -248,6 +275,24 @@ def test_grasps_where_attempts_failed_are_fresh_only_when_others_are_left():
     near = tuple(c[1] + [0.5 * FAILED_RADIUS, 0.0, 0.0])
     assert PickSupervisor._fresh(g, SupervisorState(failed_at=(tuple(c[0]), near))) is None
     assert PickSupervisor._fresh(g, SupervisorState()).allclose(g)
+
+
+def test_a_place_is_retried_only_while_fewer_attempts_than_the_limit_failed_there():
+    from station.pipeline.supervisor import FAILED_RADIUS, PickSupervisor, SupervisorState
+
+    g = _grasps([[0.5, 0.0, 0.1], [0.6, 0.0, 0.1]])
+    c = g.translations + g.depths[:, None] * g.approaches  # closing centres
+    off = [0.5 * FAILED_RADIUS, 0.0, 0.0]
+    # two failures at the first grasp's place (one of them 2 cm off), one at the second's
+    failed = (tuple(c[0]), tuple(c[0] + off), tuple(c[1]), (0.9, 0.9, 0.9))
+    s = SupervisorState(failed_at=failed)
+    assert PickSupervisor._retryable(g, s, 3).allclose(g)
+    assert PickSupervisor._retryable(g, s, 2).allclose(g[1:])
+    assert PickSupervisor._retryable(g, s, 1) is None
+    # a failure just beyond the radius does not count
+    far = SupervisorState(failed_at=(tuple(c[0] + [1.01 * FAILED_RADIUS, 0.0, 0.0]),))
+    assert PickSupervisor._retryable(g, far, 1).allclose(g)
+    assert PickSupervisor._retryable(g[:0], SupervisorState(), 3) is None
 
 
 def test_the_pipeline_falls_back_only_behind_a_detector_it_builds():
