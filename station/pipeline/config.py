@@ -38,10 +38,11 @@ class PipelineConfig:
       max_objects_tried: per attempt, the objects (grasp clusters, best grasp first) tried
         before the attempt fails for want of a plan.
       max_grasps_per_object: candidates per object given to the planner, best first.
-      max_failures_per_place: when every grasp lies where attempts failed before (missed,
-        slipped, no plan: within 4 cm of the grasp), they are tried again only where fewer
-        than this many failed; when none is left the episode ends ("no grasp"), instead of
-        failing on an object the gripper cannot hold until the attempts are spent.
+      max_failures_per_object: when every grasp lies where attempts failed before (missed,
+        slipped, no plan: within 4 cm of the grasp), those on an object (a perceived
+        cluster) where fewer than this many attempts failed are tried again; when none is
+        left the episode ends ("no grasp"), instead of failing on an object the gripper
+        cannot hold until the attempts are spent.
       lift_height: the straight lift after closing [m].
       lift_allowance: how much deeper [m] than at the grasp the held object (the convex hull
         of its perceived points) may go into perceived obstacles it touches there during the
@@ -76,7 +77,7 @@ class PipelineConfig:
     max_attempts: int = 15
     max_objects_tried: int = 3
     max_grasps_per_object: int = 10
-    max_failures_per_place: int = 3
+    max_failures_per_object: int = 3
     lift_height: float = 0.15
     lift_allowance: float = 0.005
     drop_position: Optional[list[float]] = None  # noqa: UP045 - pydrake's YAML reads typing.Optional
@@ -97,7 +98,7 @@ class PipelineConfig:
             "max_attempts",
             "max_objects_tried",
             "max_grasps_per_object",
-            "max_failures_per_place",
+            "max_failures_per_object",
         ):
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):

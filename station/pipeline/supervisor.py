@@ -53,16 +53,23 @@ from station.pipeline.config import PipelineConfig
 from station.pipeline.judge import Judge, Whereabouts, knocked_off, transport_outcome
 from station.pipeline.planner import PipelinePlanner
 from station.pipeline.records import AttemptRecord, Outcome
-from station.pipeline.selection import GraspSelector, closing_centres, perceive
+from station.pipeline.selection import (
+    NEAR_RADIUS,
+    GraspSelector,
+    PerceivedScene,
+    closing_centres,
+    perceive,
+)
 from station.pipeline.sources import GraspSource, grasps_in_world, used_source
 
-#: Places (object centres in W) where planning failed or a grasp missed that later attempts
-#: avoid while they have other grasps, and how
-#: near a grasp must be to one to be avoided [m] (``PickSupervisor._fresh``); with no other
-#: grasp left, a place is tried again until ``PipelineConfig.max_failures_per_place``
-#: attempts failed there (``PickSupervisor._retryable``).
+#: Places (object centres in W) where planning failed or a grasp missed: the latest
+#: ``FAILED_MEMORY`` are avoided by later attempts while they have other grasps, within
+#: ``FAILED_RADIUS`` [m] of a grasp (``PickSupervisor._fresh``); with no other grasp left, an
+#: object is tried again until ``PipelineConfig.max_failures_per_object`` of the latest
+#: ``FAILED_HISTORY`` places lie on it (``PickSupervisor._retryable``).
 FAILED_MEMORY = 6
 FAILED_RADIUS = 0.04
+FAILED_HISTORY = 45
 
 
 class Phase(enum.Enum):
@@ -357,9 +364,11 @@ class PickSupervisor(LeafSystem):
             else:
                 self.source.keep_primary()
         retried = len(grasps_W) > 0 and fresh is None
+        scene = None
         if retried:
-            # the same places again: those where fewer than max_failures_per_place failed
-            fresh = self._retryable(grasps_W, s, cfg.max_failures_per_place)
+            # the same places again: on objects where fewer than max_failures_per_object failed
+            scene = perceive(cap.frame, self.cloud_config)
+            fresh = self._retryable(grasps_W, s, scene, cfg.max_failures_per_object)
         rec = dataclasses.replace(rec, grasps_from=used_source(self.source))
         ms["detect"] = 1e3 * (time.perf_counter() - t0)
         s = dataclasses.replace(
@@ -375,13 +384,14 @@ class PickSupervisor(LeafSystem):
         if retried and fresh is None:
             s = dataclasses.replace(s, current=dataclasses.replace(rec, stage_ms=ms))
             why = (
-                f"every grasp of {used_source(self.source)} lies where "
-                f"{cfg.max_failures_per_place} attempts failed"
+                f"every grasp of {used_source(self.source)} lies on an object where "
+                f"{cfg.max_failures_per_object} attempts failed"
             )
             s = self._finish(s, Outcome.NO_GRASP, why, t)
             return dataclasses.replace(s, phase=Phase.DONE, ended="no grasp left to try")
         t0 = time.perf_counter()
-        scene = perceive(cap.frame, self.cloud_config)
+        if scene is None:
+            scene = perceive(cap.frame, self.cloud_config)
         objects = self.selector.select(
             grasps_W if fresh is None else fresh, scene, self.planner.gripper
         )
@@ -402,7 +412,7 @@ class PickSupervisor(LeafSystem):
             s = dataclasses.replace(
                 s,
                 current=dataclasses.replace(rec, stage_ms=ms),
-                failed_at=(*s.failed_at, *failed)[-FAILED_MEMORY:],
+                failed_at=(*s.failed_at, *failed)[-FAILED_HISTORY:],
             )
             return self._finish(s, planned.failure or Outcome.NO_PATH, planned.message, t)
         target = planned.target
@@ -434,20 +444,43 @@ class PickSupervisor(LeafSystem):
         attempt."""
         if not s.failed_at or len(grasps_W) == 0:
             return grasps_W
-        d, _ = cKDTree(np.asarray(s.failed_at)).query(closing_centres(grasps_W))
+        d, _ = cKDTree(np.asarray(s.failed_at[-FAILED_MEMORY:])).query(closing_centres(grasps_W))
         fresh = d > FAILED_RADIUS
         return grasps_W[np.flatnonzero(fresh)] if fresh.any() else None
 
     @staticmethod
-    def _retryable(grasps_W, s: SupervisorState, max_failures: int) -> GraspSet | None:
-        """The grasps whose closing centre has fewer than ``max_failures`` remembered failed
-        places within ``FAILED_RADIUS`` (each failed attempt left one there), or None when
-        none has: an object that the gripper missed or let slip that often is given up."""
+    def _retryable(
+        grasps_W: GraspSet, s: SupervisorState, scene: PerceivedScene, max_failures: int
+    ) -> GraspSet | None:
+        """The grasps on objects where fewer than ``max_failures`` attempts failed, or None
+        when there is none: an object that the gripper missed, let slip or could not reach
+        that often is given up. A grasp's object is the perceived cluster of the point
+        nearest its closing centre (within ``NEAR_RADIUS``, as the selector groups them);
+        a failed place counts for the cluster with a point within ``FAILED_RADIUS`` of it,
+        wherever on the object it was (a bowl fails at one rim, then at the other). A grasp
+        near no cluster counts the failed places within ``FAILED_RADIUS`` of it."""
         if len(grasps_W) == 0:
             return None
-        tree = cKDTree(np.asarray(s.failed_at).reshape(-1, 3))
+        centres = closing_centres(grasps_W)
+        places = np.asarray(s.failed_at, float).reshape(-1, 3)
+        keys = np.full(len(grasps_W), -1)
+        per_cluster: dict[int, int] = {}
+        if len(scene.points):
+            tree = cKDTree(scene.points)
+            d, near = tree.query(centres)
+            keys = np.where(d < NEAR_RADIUS, scene.clusters[near], -1)
+            if len(places):
+                d, near = tree.query(places)
+                for k in scene.clusters[near[d < FAILED_RADIUS]]:
+                    per_cluster[int(k)] = per_cluster.get(int(k), 0) + 1
+        around = cKDTree(places).query_ball_point(centres, FAILED_RADIUS) if len(places) else None
         counts = np.array(
-            [len(n) for n in tree.query_ball_point(closing_centres(grasps_W), FAILED_RADIUS)]
+            [
+                per_cluster.get(int(k), 0)
+                if k >= 0
+                else (len(around[i]) if around is not None else 0)
+                for i, k in enumerate(keys)
+            ]
         )
         ok = counts < max_failures
         return grasps_W[np.flatnonzero(ok)] if ok.any() else None
@@ -480,7 +513,7 @@ class PickSupervisor(LeafSystem):
                 )
             s = dataclasses.replace(
                 s,
-                failed_at=(*s.failed_at, *self._grasp_centre(s.current))[-FAILED_MEMORY:],
+                failed_at=(*s.failed_at, *self._grasp_centre(s.current))[-FAILED_HISTORY:],
                 current=dataclasses.replace(s.current, outcome=outcome, message=why),
             )
             return self._go_home(context, s, t)

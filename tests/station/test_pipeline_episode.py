@@ -217,7 +217,7 @@ def test_a_heavy_box_squeezed_softly_slips_in_the_lift_and_is_recorded(tmp_path,
 
 def test_an_object_that_slipped_as_often_as_allowed_is_given_up(tmp_path, pick_episode):
     # The steel box squeezed at 5 N (above) slips in every lift; the grasp file offers only
-    # that grasp. With max_failures_per_place 1 the next capture gives up on it: the
+    # that grasp. With max_failures_per_object 1 the next capture gives up on it: the
     # episode ends "no grasp left to try" with attempts to spare.
     import trimesh
 
@@ -231,11 +231,11 @@ def test_an_object_that_slipped_as_often_as_allowed_is_given_up(tmp_path, pick_e
     )
     scenario = load_scenario(scenario_name="clutter", scenario_text=text)
     grasp = _top_down_at(0.55, 0.0, 0.08, 0.07)
-    cfg = PipelineConfig(max_attempts=4, max_failures_per_place=1)
+    cfg = PipelineConfig(max_attempts=4, max_failures_per_object=1)
     e = pick_episode(scenario, grasps=grasp, grasps_frame="world", config=cfg)
     assert [a.outcome for a in e.attempts] == [Outcome.SLIPPED_LIFT, Outcome.NO_GRASP]
     assert e.ended == "no grasp left to try" and e.on_table == ["steel"]
-    assert "lies where 1 attempts failed" in e.attempts[1].message
+    assert "lies on an object where 1 attempts failed" in e.attempts[1].message
 
 
 def test_what_an_attempt_knocks_off_the_table_is_its_own_record():

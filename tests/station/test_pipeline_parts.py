@@ -51,7 +51,7 @@ def _grasps(t, approach=(0.0, 0.0, -1.0), scores=None, frame="world"):
         ("hold_min_force", float("nan"), "hold_min_force must be a finite number >= 0"),
         ("seed", -1, "seed must be an integer >= 0"),
         ("lift_allowance", -0.001, "lift_allowance must be a finite number >= 0"),
-        ("max_failures_per_place", 0, "max_failures_per_place must be an integer >= 1"),
+        ("max_failures_per_object", 0, "max_failures_per_object must be an integer >= 1"),
         ("squeeze_time", -0.1, "squeeze_time must be a finite number >= 0"),
     ],
 )
@@ -277,22 +277,35 @@ def test_grasps_where_attempts_failed_are_fresh_only_when_others_are_left():
     assert PickSupervisor._fresh(g, SupervisorState()).allclose(g)
 
 
-def test_a_place_is_retried_only_while_fewer_attempts_than_the_limit_failed_there():
+def test_an_object_is_retried_only_while_fewer_attempts_than_the_limit_failed_on_it():
     from station.pipeline.supervisor import FAILED_RADIUS, PickSupervisor, SupervisorState
 
-    g = _grasps([[0.5, 0.0, 0.1], [0.6, 0.0, 0.1]])
+    g = _grasps([[0.5, 0.0, 0.1], [0.6, 0.0, 0.1], [0.8, 0.3, 0.1]])
     c = g.translations + g.depths[:, None] * g.approaches  # closing centres
-    off = [0.5 * FAILED_RADIUS, 0.0, 0.0]
-    # two failures at the first grasp's place (one of them 2 cm off), one at the second's
-    failed = (tuple(c[0]), tuple(c[0] + off), tuple(c[1]), (0.9, 0.9, 0.9))
+    rng = np.random.default_rng(0)
+    # object 0 a 12 cm wide disc of points around the first grasp, object 1 a small one
+    # around the second; the third grasp is on no object
+    a = c[0] + np.c_[rng.uniform(-0.06, 0.06, (200, 2)), np.zeros(200)]
+    b = c[1] + np.c_[rng.uniform(-0.01, 0.01, (50, 2)), np.zeros(50)]
+    scene = PerceivedScene(np.r_[a, b], np.r_[np.zeros(200, int), np.ones(50, int)], None)
+    # two failures on object 0 (one at its far rim, 5.5 cm from the grasp: the same object),
+    # one on object 1, one by the third grasp, one on nothing
+    failed = (
+        tuple(c[0] + [0.055, 0.0, 0.0]), tuple(c[0]), tuple(c[1]),
+        tuple(c[2] + [0.5 * FAILED_RADIUS, 0.0, 0.0]), (0.0, 0.9, 0.9),
+    )  # fmt: skip
     s = SupervisorState(failed_at=failed)
-    assert PickSupervisor._retryable(g, s, 3).allclose(g)
-    assert PickSupervisor._retryable(g, s, 2).allclose(g[1:])
-    assert PickSupervisor._retryable(g, s, 1) is None
-    # a failure just beyond the radius does not count
-    far = SupervisorState(failed_at=(tuple(c[0] + [1.01 * FAILED_RADIUS, 0.0, 0.0]),))
-    assert PickSupervisor._retryable(g, far, 1).allclose(g)
-    assert PickSupervisor._retryable(g[:0], SupervisorState(), 3) is None
+    assert PickSupervisor._retryable(g, s, scene, 3).allclose(g)
+    assert PickSupervisor._retryable(g, s, scene, 2).allclose(g[1:])
+    assert PickSupervisor._retryable(g, s, scene, 1) is None
+    # a failure beyond the radius of the object's points does not count for it
+    far = SupervisorState(failed_at=(tuple(c[0] - [0.06 + 1.01 * FAILED_RADIUS, 0.0, 0.0]),))
+    assert PickSupervisor._retryable(g, far, scene, 1).allclose(g)
+    empty = PerceivedScene(np.zeros((0, 3)), np.zeros(0, int), None)
+    # with no clusters, by place alone: one failure within the radius of each grasp
+    assert PickSupervisor._retryable(g, s, empty, 2).allclose(g)
+    assert PickSupervisor._retryable(g, s, empty, 1) is None
+    assert PickSupervisor._retryable(g[:0], SupervisorState(), scene, 3) is None
 
 
 def test_the_pipeline_falls_back_only_behind_a_detector_it_builds():
