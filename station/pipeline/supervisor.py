@@ -62,11 +62,11 @@ from station.pipeline.selection import (
 )
 from station.pipeline.sources import GraspSource, grasps_in_world, used_source
 
-#: Places (object centres in W) where planning failed or a grasp missed: the latest
-#: ``FAILED_MEMORY`` are avoided by later attempts while they have other grasps, within
-#: ``FAILED_RADIUS`` [m] of a grasp (``PickSupervisor._fresh``); with no other grasp left, an
-#: object is tried again until ``PipelineConfig.max_failures_per_object`` of the latest
-#: ``FAILED_HISTORY`` places lie on it (``PickSupervisor._retryable``).
+#: Places (object centres in W) where planning failed or a grasp missed: an object is given
+#: up once ``PipelineConfig.max_failures_per_object`` of the latest ``FAILED_HISTORY`` places
+#: lie on it (``PickSupervisor._retryable``); of the other grasps, those more than
+#: ``FAILED_RADIUS`` [m] from each of the latest ``FAILED_MEMORY`` places are preferred
+#: (``PickSupervisor._fresh``).
 FAILED_MEMORY = 6
 FAILED_RADIUS = 0.04
 FAILED_HISTORY = 45
@@ -353,24 +353,34 @@ class PickSupervisor(LeafSystem):
         t0 = time.perf_counter()
         rng = np.random.default_rng([cfg.seed, k])
         grasps_W = grasps_in_world(self.source.grasps(cap.frame, k, rng), cap.frame)
-        fresh = self._fresh(grasps_W, s)
-        if len(grasps_W) and fresh is None and hasattr(self.source, "fallback_grasps"):
-            # every grasp lies where an attempt failed before: the fallback's, if it has
-            # fresh ones, else the same again
+        scene, limit, perceive_s = None, cfg.max_failures_per_object, 0.0
+        if s.failed_at and len(grasps_W):
+            # objects where max_failures_per_object attempts failed are given up
+            tp = time.perf_counter()
+            scene = perceive(cap.frame, self.cloud_config)
+            perceive_s = time.perf_counter() - tp  # counted in "select", as without failures
+            grasps_W = self._retryable(grasps_W, s, scene, limit)
+        given_up = scene is not None and len(grasps_W) == 0  # (the fallback may still help)
+        fresh = self._fresh(grasps_W, s) if len(grasps_W) else None
+        stale = given_up or (len(grasps_W) > 0 and fresh is None)
+        if stale and hasattr(self.source, "fallback_grasps"):
+            # every grasp lies where an attempt failed before, or on an object given up:
+            # the fallback's, if it has fresh ones (or the primary has none left), else
+            # the same again
             alt = grasps_in_world(self.source.fallback_grasps(cap.frame, k, rng), cap.frame)
+            if scene is not None and len(alt):
+                alt = self._retryable(alt, s, scene, limit)
             alt_fresh = self._fresh(alt, s) if len(alt) else None
             if alt_fresh is not None:
                 grasps_W, fresh = alt, alt_fresh
+            elif given_up and len(alt):
+                grasps_W = alt
             else:
                 self.source.keep_primary()
-        retried = len(grasps_W) > 0 and fresh is None
-        scene = None
-        if retried:
-            # the same places again: on objects where fewer than max_failures_per_object failed
-            scene = perceive(cap.frame, self.cloud_config)
-            fresh = self._retryable(grasps_W, s, scene, cfg.max_failures_per_object)
+        if fresh is not None:
+            grasps_W = fresh
         rec = dataclasses.replace(rec, grasps_from=used_source(self.source))
-        ms["detect"] = 1e3 * (time.perf_counter() - t0)
+        ms["detect"] = 1e3 * (time.perf_counter() - t0 - perceive_s)
         s = dataclasses.replace(
             s,
             attempt=k + 1,
@@ -379,23 +389,20 @@ class PickSupervisor(LeafSystem):
         )
         if len(grasps_W) == 0:
             s = dataclasses.replace(s, current=dataclasses.replace(rec, stage_ms=ms))
+            if given_up:
+                why = (
+                    f"every grasp of {used_source(self.source)} lies on an object where "
+                    f"{limit} attempts failed"
+                )
+                s = self._finish(s, Outcome.NO_GRASP, why, t)
+                return dataclasses.replace(s, phase=Phase.DONE, ended="no grasp left to try")
             s = self._finish(s, Outcome.NO_GRASP, f"{self.source.name} found no grasp", t)
             return dataclasses.replace(s, phase=Phase.DONE, ended="no grasp found")
-        if retried and fresh is None:
-            s = dataclasses.replace(s, current=dataclasses.replace(rec, stage_ms=ms))
-            why = (
-                f"every grasp of {used_source(self.source)} lies on an object where "
-                f"{cfg.max_failures_per_object} attempts failed"
-            )
-            s = self._finish(s, Outcome.NO_GRASP, why, t)
-            return dataclasses.replace(s, phase=Phase.DONE, ended="no grasp left to try")
         t0 = time.perf_counter()
         if scene is None:
             scene = perceive(cap.frame, self.cloud_config)
-        objects = self.selector.select(
-            grasps_W if fresh is None else fresh, scene, self.planner.gripper
-        )
-        ms["select"] = 1e3 * (time.perf_counter() - t0)
+        objects = self.selector.select(grasps_W, scene, self.planner.gripper)
+        ms["select"] = 1e3 * (time.perf_counter() - t0 + perceive_s)
         if not objects:
             s = dataclasses.replace(s, current=dataclasses.replace(rec, stage_ms=ms))
             s = self._finish(
@@ -451,16 +458,16 @@ class PickSupervisor(LeafSystem):
     @staticmethod
     def _retryable(
         grasps_W: GraspSet, s: SupervisorState, scene: PerceivedScene, max_failures: int
-    ) -> GraspSet | None:
-        """The grasps on objects where fewer than ``max_failures`` attempts failed, or None
-        when there is none: an object that the gripper missed, let slip or could not reach
-        that often is given up. A grasp's object is the perceived cluster of the point
+    ) -> GraspSet:
+        """The grasps on objects where fewer than ``max_failures`` attempts failed (maybe
+        none): an object that the gripper missed, let slip or could not reach that often is
+        given up. A grasp's object is the perceived cluster of the point
         nearest its closing centre (within ``NEAR_RADIUS``, as the selector groups them);
         a failed place counts for the cluster with a point within ``FAILED_RADIUS`` of it,
         wherever on the object it was (a bowl fails at one rim, then at the other). A grasp
         near no cluster counts the failed places within ``FAILED_RADIUS`` of it."""
         if len(grasps_W) == 0:
-            return None
+            return grasps_W
         centres = closing_centres(grasps_W)
         places = np.asarray(s.failed_at, float).reshape(-1, 3)
         keys = np.full(len(grasps_W), -1)
@@ -482,8 +489,7 @@ class PickSupervisor(LeafSystem):
                 for i, k in enumerate(keys)
             ]
         )
-        ok = counts < max_failures
-        return grasps_W[np.flatnonzero(ok)] if ok.any() else None
+        return grasps_W[np.flatnonzero(counts < max_failures)]
 
     def _knocked(self, s: SupervisorState, target: str | None, where: Whereabouts) -> list[str]:
         """The objects on the table at this attempt's capture, other than ``target``, that

@@ -216,26 +216,38 @@ def test_a_heavy_box_squeezed_softly_slips_in_the_lift_and_is_recorded(tmp_path,
 
 
 def test_an_object_that_slipped_as_often_as_allowed_is_given_up(tmp_path, pick_episode):
-    # The steel box squeezed at 5 N (above) slips in every lift; the grasp file offers only
-    # that grasp. With max_failures_per_object 1 the next capture gives up on it: the
-    # episode ends "no grasp left to try" with attempts to spare.
+    # A 16 x 5 x 6 cm steel-dense box (3.8 kg) squeezed at 5 N per finger slips in every
+    # lift. The grasp source offers a top-down grasp at one end, then one at the other end
+    # 7 cm away (more than FAILED_RADIUS: a fresh place, on the same object). With
+    # max_failures_per_object 1 the second capture gives up on the box: the episode ends
+    # "no grasp left to try" with attempts to spare.
     import trimesh
 
-    box = trimesh.creation.box((0.05, 0.05, 0.10))
-    box.apply_translation((0.0, 0.0, 0.05))
-    box.export(tmp_path / "steel_box.obj")
+    box = trimesh.creation.box((0.16, 0.05, 0.06))
+    box.apply_translation((0.0, 0.0, 0.03))
+    box.export(tmp_path / "steel_bar.obj")
     text = (
-        "{objects: [!MeshObject {file: " + str(tmp_path / "steel_box.obj") + ", name: steel,"
+        "{objects: [!MeshObject {file: " + str(tmp_path / "steel_bar.obj") + ", name: steel,"
         " density: 8000, X_WO: {translation: [0.55, 0.0, 0.0]}}], gripper: {force_limit: 5.0},"
         " clutter: {settle_time: 1.0}}"
     )
     scenario = load_scenario(scenario_name="clutter", scenario_text=text)
-    grasp = _top_down_at(0.55, 0.0, 0.08, 0.07)
+    ends = [_top_down_at(0.515, 0.0, 0.045, 0.07), _top_down_at(0.585, 0.0, 0.045, 0.07)]
+
+    def one_end_then_the_other(frame, attempt):
+        return ends[min(attempt, 1)](frame, attempt)
+
     cfg = PipelineConfig(max_attempts=4, max_failures_per_object=1)
-    e = pick_episode(scenario, grasps=grasp, grasps_frame="world", config=cfg)
-    assert [a.outcome for a in e.attempts] == [Outcome.SLIPPED_LIFT, Outcome.NO_GRASP]
+    e = pick_episode(scenario, grasps=one_end_then_the_other, grasps_frame="world", config=cfg)
+    assert [a.outcome for a in e.attempts] == [Outcome.SLIPPED_LIFT, Outcome.NO_GRASP], e.attempts
     assert e.ended == "no grasp left to try" and e.on_table == ["steel"]
     assert "lies on an object where 1 attempts failed" in e.attempts[1].message
+    # with the default limit (3) the other end is tried next
+    e = pick_episode(
+        scenario, grasps=one_end_then_the_other, grasps_frame="world",
+        config=PipelineConfig(max_attempts=2),
+    )  # fmt: skip
+    assert [a.outcome for a in e.attempts] == [Outcome.SLIPPED_LIFT] * 2, e.attempts
 
 
 def test_what_an_attempt_knocks_off_the_table_is_its_own_record():

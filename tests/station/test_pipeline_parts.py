@@ -297,15 +297,15 @@ def test_an_object_is_retried_only_while_fewer_attempts_than_the_limit_failed_on
     s = SupervisorState(failed_at=failed)
     assert PickSupervisor._retryable(g, s, scene, 3).allclose(g)
     assert PickSupervisor._retryable(g, s, scene, 2).allclose(g[1:])
-    assert PickSupervisor._retryable(g, s, scene, 1) is None
+    assert len(PickSupervisor._retryable(g, s, scene, 1)) == 0
     # a failure beyond the radius of the object's points does not count for it
     far = SupervisorState(failed_at=(tuple(c[0] - [0.06 + 1.01 * FAILED_RADIUS, 0.0, 0.0]),))
     assert PickSupervisor._retryable(g, far, scene, 1).allclose(g)
     empty = PerceivedScene(np.zeros((0, 3)), np.zeros(0, int), None)
     # with no clusters, by place alone: one failure within the radius of each grasp
     assert PickSupervisor._retryable(g, s, empty, 2).allclose(g)
-    assert PickSupervisor._retryable(g, s, empty, 1) is None
-    assert PickSupervisor._retryable(g[:0], SupervisorState(), scene, 3) is None
+    assert len(PickSupervisor._retryable(g, s, empty, 1)) == 0
+    assert len(PickSupervisor._retryable(g[:0], SupervisorState(), scene, 3)) == 0
 
 
 def test_the_pipeline_falls_back_only_behind_a_detector_it_builds():
