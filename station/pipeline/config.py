@@ -38,11 +38,10 @@ class PipelineConfig:
       max_objects_tried: per attempt, the objects (grasp clusters, best grasp first) tried
         before the attempt fails for want of a plan.
       max_grasps_per_object: candidates per object given to the planner, best first.
-      max_failures_per_object: when every grasp lies where attempts failed before (missed,
-        slipped, no plan: within 4 cm of the grasp), those on an object (a perceived
-        cluster) where fewer than this many attempts failed are tried again; when none is
-        left the episode ends ("no grasp"), instead of failing on an object the gripper
-        cannot hold until the attempts are spent.
+      max_failures_per_object: an object (a perceived cluster) on which this many closes
+        missed or slipped is given up: its grasps are left out, and when no other grasp is
+        left the episode ends ("no grasp"), instead of spending the attempts on an object
+        the gripper cannot hold. Planning failures do not count.
       lift_height: the straight lift after closing [m].
       lift_allowance: how much deeper [m] than at the grasp the held object (the convex hull
         of its perceived points) may go into perceived obstacles it touches there during the

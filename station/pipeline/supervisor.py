@@ -62,11 +62,12 @@ from station.pipeline.selection import (
 )
 from station.pipeline.sources import GraspSource, grasps_in_world, used_source
 
-#: Places (object centres in W) where planning failed or a grasp missed: an object is given
-#: up once ``PipelineConfig.max_failures_per_object`` of the latest ``FAILED_HISTORY`` places
-#: lie on it (``PickSupervisor._retryable``); of the other grasps, those more than
-#: ``FAILED_RADIUS`` [m] from each of the latest ``FAILED_MEMORY`` places are preferred
-#: (``PickSupervisor._fresh``).
+#: Places (object centres in W) where planning failed or a grasp missed or slipped: grasps
+#: more than ``FAILED_RADIUS`` [m] from each of the latest ``FAILED_MEMORY`` are preferred
+#: (``PickSupervisor._fresh``); an object is given up once
+#: ``PipelineConfig.max_failures_per_object`` of the latest ``FAILED_HISTORY`` places where a
+#: close missed or slipped lie on it (``PickSupervisor._retryable``; planning failures do not
+#: count: they depend on the neighbours, which later attempts take away).
 FAILED_MEMORY = 6
 FAILED_RADIUS = 0.04
 FAILED_HISTORY = 45
@@ -103,6 +104,7 @@ class SupervisorState:
     ended: str = ""
     initial_on_table: tuple[str, ...] = ()
     failed_at: tuple[tuple[float, float, float], ...] = ()  # where planning failed (W)
+    lost_at: tuple[tuple[float, float, float], ...] = ()  # where a close missed or slipped (W)
     closed_on: tuple[float, float] | None = None  # gripper (width m, force N) as the lift began
 
     def __deepcopy__(self, memo: dict) -> SupervisorState:
@@ -354,7 +356,7 @@ class PickSupervisor(LeafSystem):
         rng = np.random.default_rng([cfg.seed, k])
         grasps_W = grasps_in_world(self.source.grasps(cap.frame, k, rng), cap.frame)
         scene, limit, perceive_s = None, cfg.max_failures_per_object, 0.0
-        if s.failed_at and len(grasps_W):
+        if s.lost_at and len(grasps_W):
             # objects where max_failures_per_object attempts failed are given up
             tp = time.perf_counter()
             scene = perceive(cap.frame, self.cloud_config)
@@ -419,7 +421,7 @@ class PickSupervisor(LeafSystem):
             s = dataclasses.replace(
                 s,
                 current=dataclasses.replace(rec, stage_ms=ms),
-                failed_at=(*s.failed_at, *failed)[-FAILED_HISTORY:],
+                failed_at=(*s.failed_at, *failed)[-FAILED_MEMORY:],
             )
             return self._finish(s, planned.failure or Outcome.NO_PATH, planned.message, t)
         target = planned.target
@@ -451,7 +453,7 @@ class PickSupervisor(LeafSystem):
         attempt."""
         if not s.failed_at or len(grasps_W) == 0:
             return grasps_W
-        d, _ = cKDTree(np.asarray(s.failed_at[-FAILED_MEMORY:])).query(closing_centres(grasps_W))
+        d, _ = cKDTree(np.asarray(s.failed_at)).query(closing_centres(grasps_W))
         fresh = d > FAILED_RADIUS
         return grasps_W[np.flatnonzero(fresh)] if fresh.any() else None
 
@@ -459,17 +461,17 @@ class PickSupervisor(LeafSystem):
     def _retryable(
         grasps_W: GraspSet, s: SupervisorState, scene: PerceivedScene, max_failures: int
     ) -> GraspSet:
-        """The grasps on objects where fewer than ``max_failures`` attempts failed (maybe
-        none): an object that the gripper missed, let slip or could not reach that often is
-        given up. A grasp's object is the perceived cluster of the point
+        """The grasps on objects where fewer than ``max_failures`` closes missed or slipped
+        (``s.lost_at``; maybe none): an object that the gripper missed or let slip that
+        often is given up. A grasp's object is the perceived cluster of the point
         nearest its closing centre (within ``NEAR_RADIUS``, as the selector groups them);
-        a failed place counts for the cluster with a point within ``FAILED_RADIUS`` of it,
+        a lost place counts for the cluster with a point within ``FAILED_RADIUS`` of it,
         wherever on the object it was (a bowl fails at one rim, then at the other). A grasp
-        near no cluster counts the failed places within ``FAILED_RADIUS`` of it."""
+        near no cluster counts the lost places within ``FAILED_RADIUS`` of it."""
         if len(grasps_W) == 0:
             return grasps_W
         centres = closing_centres(grasps_W)
-        places = np.asarray(s.failed_at, float).reshape(-1, 3)
+        places = np.asarray(s.lost_at, float).reshape(-1, 3)
         keys = np.full(len(grasps_W), -1)
         per_cluster: dict[int, int] = {}
         if len(scene.points):
@@ -519,7 +521,8 @@ class PickSupervisor(LeafSystem):
                 )
             s = dataclasses.replace(
                 s,
-                failed_at=(*s.failed_at, *self._grasp_centre(s.current))[-FAILED_HISTORY:],
+                failed_at=(*s.failed_at, *self._grasp_centre(s.current))[-FAILED_MEMORY:],
+                lost_at=(*s.lost_at, *self._grasp_centre(s.current))[-FAILED_HISTORY:],
                 current=dataclasses.replace(s.current, outcome=outcome, message=why),
             )
             return self._go_home(context, s, t)

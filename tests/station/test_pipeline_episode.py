@@ -165,9 +165,11 @@ def test_a_planner_that_finds_no_path_is_recorded_and_the_episode_goes_on(pick_e
         calls.append(len(goals))
         return PlanResult(PlanStatus.BUDGET_EXHAUSTED, np.zeros((0, 6)), message="a test")
 
-    e = pick_episode("two_objects", detector="antipodal", transit=no_path, max_attempts=1)
+    # planning failures do not count towards giving an object up (max_failures_per_object)
+    cfg = PipelineConfig(detector="antipodal", max_attempts=3, max_failures_per_object=1)
+    e = pick_episode("two_objects", config=cfg, transit=no_path)
     assert calls, "the user's transit planner was not called"
-    assert [a.outcome for a in e.attempts] == [Outcome.NO_PATH]
+    assert [a.outcome for a in e.attempts] == [Outcome.NO_PATH] * 3
     assert e.ended == "attempt limit reached" and len(e.on_table) == 2
 
 

@@ -294,12 +294,12 @@ def test_an_object_is_retried_only_while_fewer_attempts_than_the_limit_failed_on
         tuple(c[0] + [0.055, 0.0, 0.0]), tuple(c[0]), tuple(c[1]),
         tuple(c[2] + [0.5 * FAILED_RADIUS, 0.0, 0.0]), (0.0, 0.9, 0.9),
     )  # fmt: skip
-    s = SupervisorState(failed_at=failed)
+    s = SupervisorState(lost_at=failed)
     assert PickSupervisor._retryable(g, s, scene, 3).allclose(g)
     assert PickSupervisor._retryable(g, s, scene, 2).allclose(g[1:])
     assert len(PickSupervisor._retryable(g, s, scene, 1)) == 0
     # a failure beyond the radius of the object's points does not count for it
-    far = SupervisorState(failed_at=(tuple(c[0] - [0.06 + 1.01 * FAILED_RADIUS, 0.0, 0.0]),))
+    far = SupervisorState(lost_at=(tuple(c[0] - [0.06 + 1.01 * FAILED_RADIUS, 0.0, 0.0]),))
     assert PickSupervisor._retryable(g, far, scene, 1).allclose(g)
     empty = PerceivedScene(np.zeros((0, 3)), np.zeros(0, int), None)
     # with no clusters, by place alone: one failure within the radius of each grasp
