@@ -190,25 +190,33 @@ def _top_down_at(x: float, y: float, z: float, width: float, closing: str = "y")
     return fn
 
 
+def _box_scene(tmp_path, name, size, density, xy, extra=""):
+    """The clutter cell with one box mesh (``size`` [m], its frame at the bottom centre)
+    named ``name`` standing at ``xy`` in W; ``extra``: more YAML fields of the scenario."""
+    import trimesh
+
+    box = trimesh.creation.box(size)
+    box.apply_translation((0.0, 0.0, 0.5 * size[2]))
+    path = tmp_path / f"{name}.obj"
+    box.export(path)
+    text = (
+        "{objects: [!MeshObject {file: " + str(path) + ", name: " + name + ", density: "
+        + str(density) + ", X_WO: {translation: [" + f"{xy[0]}, {xy[1]}" + ", 0.0]}}],"
+        + extra + " clutter: {settle_time: 1.0}}"
+    )  # fmt: skip
+    return load_scenario(scenario_name="clutter", scenario_text=text)
+
+
 def test_a_heavy_box_squeezed_softly_slips_in_the_lift_and_is_recorded(tmp_path, pick_episode):
     # A 5 x 5 x 10 cm steel-dense box (2.0 kg, 19.6 N) squeezed at 5 N per finger: pad
     # friction cannot carry it, so it slides out of the fingers as they rise. The gripper
     # read a hold as the lift began and none after it: slipped in the lift, not missed.
     # The same grasp at the preset's force carries it to the bin.
-    import trimesh
-
-    box = trimesh.creation.box((0.05, 0.05, 0.10))
-    box.apply_translation((0.0, 0.0, 0.05))  # the object frame at the bottom centre
-    box.export(tmp_path / "steel_box.obj")
     grasp = _top_down_at(0.55, 0.0, 0.08, 0.07)
     runs = {}
     for force in ("5.0", "null"):
-        text = (
-            "{objects: [!MeshObject {file: " + str(tmp_path / "steel_box.obj") + ","
-            " name: steel, density: 8000, X_WO: {translation: [0.55, 0.0, 0.0]}}],"
-            " gripper: {force_limit: " + force + "}, clutter: {settle_time: 1.0}}"
-        )
-        scenario = load_scenario(scenario_name="clutter", scenario_text=text)
+        extra = " gripper: {force_limit: " + force + "},"
+        scenario = _box_scene(tmp_path, "steel", (0.05, 0.05, 0.10), 8000, (0.55, 0.0), extra)
         runs[force] = pick_episode(scenario, grasps=grasp, grasps_frame="world", max_attempts=1)
     e = runs["5.0"]
     assert [a.outcome for a in e.attempts] == [Outcome.SLIPPED_LIFT], e.attempts
@@ -223,17 +231,8 @@ def test_an_object_that_slipped_as_often_as_allowed_is_given_up(tmp_path, pick_e
     # 7 cm away (more than FAILED_RADIUS: a fresh place, on the same object). With
     # max_failures_per_object 1 the second capture gives up on the box: the episode ends
     # "no grasp left to try" with attempts to spare.
-    import trimesh
-
-    box = trimesh.creation.box((0.16, 0.05, 0.06))
-    box.apply_translation((0.0, 0.0, 0.03))
-    box.export(tmp_path / "steel_bar.obj")
-    text = (
-        "{objects: [!MeshObject {file: " + str(tmp_path / "steel_bar.obj") + ", name: steel,"
-        " density: 8000, X_WO: {translation: [0.55, 0.0, 0.0]}}], gripper: {force_limit: 5.0},"
-        " clutter: {settle_time: 1.0}}"
-    )
-    scenario = load_scenario(scenario_name="clutter", scenario_text=text)
+    extra = " gripper: {force_limit: 5.0},"
+    scenario = _box_scene(tmp_path, "steel", (0.16, 0.05, 0.06), 8000, (0.55, 0.0), extra)
     ends = [_top_down_at(0.515, 0.0, 0.045, 0.07), _top_down_at(0.585, 0.0, 0.045, 0.07)]
 
     def one_end_then_the_other(frame, attempt):
@@ -269,16 +268,7 @@ def test_a_box_pushed_off_the_table_edge_is_recorded_and_the_episode_goes_on(
     # A light 6 x 6 x 4 cm box overhangs the table's +y edge (y = 0.40 m) by 2.9 cm, its
     # centre 1 mm inside. A top-down grasp whose fingers land on the overhang tips it off:
     # the attempt misses and records the box as knocked off; nothing raises.
-    import trimesh
-
-    box = trimesh.creation.box((0.06, 0.06, 0.04))
-    box.apply_translation((0.0, 0.0, 0.02))
-    box.export(tmp_path / "ledge.obj")
-    text = (
-        "{objects: [!MeshObject {file: " + str(tmp_path / "ledge.obj") + ", name: ledge,"
-        " density: 300, X_WO: {translation: [0.55, 0.399, 0.0]}}], clutter: {settle_time: 1.0}}"
-    )
-    scenario = load_scenario(scenario_name="clutter", scenario_text=text)
+    scenario = _box_scene(tmp_path, "ledge", (0.06, 0.06, 0.04), 300, (0.55, 0.399))
     grasp = _top_down_at(0.55, 0.42, 0.03, 0.03, closing="x")
     e = pick_episode(scenario, grasps=grasp, grasps_frame="world", max_attempts=1)
     assert [a.outcome for a in e.attempts] == [Outcome.MISSED], e.attempts
