@@ -6,8 +6,10 @@ Each ``control_period`` it looks at its inputs and, by phase:
 * ``CAPTURE`` (the arm at home, the executor idle): end the episode when the table is clear
   or the attempts are spent; else render the camera (only now: images are pulled from the
   camera ports when a frame is captured), filter the robot out, get grasps from the source,
-  select, plan, and append the plan (open, transit, approach, close, lift) to the executor.
-  No grasp ends the episode; no plan ends the attempt.
+  leave out those on objects given up (``max_failures_per_object`` closes on them missed or
+  slipped), prefer those away from earlier failures (else the fallback's), select, plan,
+  and append the plan (open, transit, approach, close, lift) to the executor. No grasp
+  ends the episode; no plan ends the attempt.
 * ``PICKING``: when the executor is done, check the hold (gripper width and force). Held:
   plan to the bin, open, home (``TRANSPORT``). Not held: open and home (``RETURN``); the
   attempt slipped in the lift if the gripper read a hold as the lift began, else it missed.
@@ -357,7 +359,7 @@ class PickSupervisor(LeafSystem):
         grasps_W = grasps_in_world(self.source.grasps(cap.frame, k, rng), cap.frame)
         scene, limit, perceive_s = None, cfg.max_failures_per_object, 0.0
         if s.lost_at and len(grasps_W):
-            # objects where max_failures_per_object attempts failed are given up
+            # objects where max_failures_per_object closes missed or slipped are given up
             tp = time.perf_counter()
             scene = perceive(cap.frame, self.cloud_config)
             perceive_s = time.perf_counter() - tp  # counted in "select", as without failures
@@ -394,7 +396,7 @@ class PickSupervisor(LeafSystem):
             if given_up:
                 why = (
                     f"every grasp of {used_source(self.source)} lies on an object where "
-                    f"{limit} attempts failed"
+                    f"{limit} attempts missed or slipped"
                 )
                 s = self._finish(s, Outcome.NO_GRASP, why, t)
                 return dataclasses.replace(s, phase=Phase.DONE, ended="no grasp left to try")

@@ -242,7 +242,7 @@ def test_an_object_that_slipped_as_often_as_allowed_is_given_up(tmp_path, pick_e
     e = pick_episode(scenario, grasps=one_end_then_the_other, grasps_frame="world", config=cfg)
     assert [a.outcome for a in e.attempts] == [Outcome.SLIPPED_LIFT, Outcome.NO_GRASP], e.attempts
     assert e.ended == "no grasp left to try" and e.on_table == ["steel"]
-    assert "lies on an object where 1 attempts failed" in e.attempts[1].message
+    assert "lies on an object where 1 attempts missed or slipped" in e.attempts[1].message
     # with the default limit (3) the other end is tried next
     e = pick_episode(
         scenario, grasps=one_end_then_the_other, grasps_frame="world",
