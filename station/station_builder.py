@@ -124,6 +124,12 @@ def gripper_spec_of(scenario: Scenario) -> GripperSpec:
         ) from None
 
 
+def gripper_speed_of(scenario: Scenario, spec: GripperSpec) -> float:
+    """The gripper's closing speed [m/s]: the scenario's, else its preset's default."""
+    speed = scenario.gripper.speed
+    return float(spec.default_speed if speed is None else speed)
+
+
 def make_object_geometries(
     scenario: Scenario, base_dir: Path | None = None
 ) -> list[tuple[ObjectGeometry | ModelFileObject, RigidTransform | None]]:
@@ -256,7 +262,7 @@ def make_station(
     builder.ExportOutput(plant.get_state_output_port(arm), "arm.measured_state")
 
     # Gripper: rate-limited set point into the plant's implicit PD actuators.
-    speed = spec.default_speed if scenario.gripper.speed is None else scenario.gripper.speed
+    speed = gripper_speed_of(scenario, spec)
     interp = builder.AddSystem(GripperCommandInterpolator(spec, speed, plant.time_step(), w0))
     interp.set_name("gripper_command_interpolator")
     builder.Connect(

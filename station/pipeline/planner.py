@@ -40,6 +40,7 @@ from station.pipeline.records import Outcome
 from station.pipeline.selection import ObjectCandidates, PerceivedScene
 from station.planning_model import make_planning_model
 from station.scenario import Scenario
+from station.station_builder import gripper_speed_of
 
 #: The close allows for an object this much narrower than the grasp's width [m] (the
 #: detectors' width is of a partial view) before ``PipelineConfig.squeeze_time`` counts.
@@ -130,8 +131,7 @@ class PipelinePlanner:
         self.arm = self.model.ur5e_arm()
         self.gripper = self.model.gripper_spec
         self.clearance = grasp_clearance(self.gripper)
-        speed = scenario.gripper.speed
-        self.close_speed = float(self.gripper.default_speed if speed is None else speed)
+        self.close_speed = gripper_speed_of(scenario, self.gripper)
         self.transit = transit or rrt_transit
         base = parameterizer or parameterize
         self.parameterize_ms = 0.0  # wall time spent timing paths, accumulated

@@ -51,6 +51,15 @@ class PerceivedScene:
             return (self.clusters == key) & (d < OBJECT_RADIUS)
         return d < NEAR_RADIUS
 
+    def cluster_near(self, points: np.ndarray, radius: float = NEAR_RADIUS) -> np.ndarray:
+        """(M,) int: for each of ``points`` (M, 3) in W the cluster of the nearest scene
+        point, or -1 where none lies within ``radius`` [m] (or that point is noise)."""
+        points = np.asarray(points, float).reshape(-1, 3)
+        if len(self.points) == 0 or len(points) == 0:
+            return np.full(len(points), -1)
+        d, nearest = cKDTree(self.points).query(points)
+        return np.where(d < radius, self.clusters[nearest], -1)
+
 
 def perceive(frame: RgbdFrame, config: CloudConfig | None = None) -> PerceivedScene:
     """The frame's :class:`PerceivedScene` (cluster labels on; the robot should already be
@@ -112,11 +121,7 @@ class ScoreSelector:
             return []
         g = grasps_W[order]
         centres = closing_centres(g)
-        if len(scene.points):
-            d, nearest = cKDTree(scene.points).query(centres)
-            keys = np.where(d < NEAR_RADIUS, scene.clusters[nearest], -1)
-        else:
-            keys = np.full(len(g), -1)
+        keys = scene.cluster_near(centres)
         X = g.tcp_poses(gripper)
         out: list[ObjectCandidates] = []
         seen: dict[int, list[int]] = {}

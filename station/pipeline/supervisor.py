@@ -55,13 +55,7 @@ from station.pipeline.config import PipelineConfig
 from station.pipeline.judge import Judge, Whereabouts, knocked_off, transport_outcome
 from station.pipeline.planner import PipelinePlanner
 from station.pipeline.records import AttemptRecord, Outcome
-from station.pipeline.selection import (
-    NEAR_RADIUS,
-    GraspSelector,
-    PerceivedScene,
-    closing_centres,
-    perceive,
-)
+from station.pipeline.selection import GraspSelector, PerceivedScene, closing_centres, perceive
 from station.pipeline.sources import GraspSource, grasps_in_world, used_source
 
 #: Places (object centres in W) where planning failed or a grasp missed or slipped: grasps
@@ -474,20 +468,12 @@ class PickSupervisor(LeafSystem):
             return grasps_W
         centres = closing_centres(grasps_W)
         places = np.asarray(s.lost_at, float).reshape(-1, 3)
-        keys = np.full(len(grasps_W), -1)
-        per_cluster: dict[int, int] = {}
-        if len(scene.points):
-            tree = cKDTree(scene.points)
-            d, near = tree.query(centres)
-            keys = np.where(d < NEAR_RADIUS, scene.clusters[near], -1)
-            if len(places):
-                d, near = tree.query(places)
-                for k in scene.clusters[near[d < FAILED_RADIUS]]:
-                    per_cluster[int(k)] = per_cluster.get(int(k), 0) + 1
+        keys = scene.cluster_near(centres)
+        lost_on = scene.cluster_near(places, FAILED_RADIUS)
         around = cKDTree(places).query_ball_point(centres, FAILED_RADIUS) if len(places) else None
         counts = np.array(
             [
-                per_cluster.get(int(k), 0)
+                np.count_nonzero(lost_on == k)
                 if k >= 0
                 else (len(around[i]) if around is not None else 0)
                 for i, k in enumerate(keys)
