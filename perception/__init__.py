@@ -1,7 +1,7 @@
 """Sensor data to grasps: RGBD frames and clouds, grasp types, gripper geometry, detectors (the
 ``Detector`` protocol, the registry, ``antipodal``), the Drake ``PerceptionSystem``, evaluation."""
 
-from perception.cloud import CloudConfig, PreparedCloud, prepare_cloud
+from perception.cloud import CLUSTER_METHODS, CloudConfig, PreparedCloud, prepare_cloud
 from perception.dataset import FORMAT_VERSION as SCENE_DATASET_FORMAT_VERSION
 from perception.dataset import (
     DatasetFormatError,
@@ -100,11 +100,13 @@ from perception.grasps import (
     support_plane_collision,
     symmetric_rotation_distance,
 )
+from perception.segmentation import SegmentationConfig, segment_convex
 from perception.system import PerceptionSystem
 
 __all__ = [
     "AntipodalDetector",
     "AntipodalDetectorConfig",
+    "CLUSTER_METHODS",
     "CloudConfig",
     "Detector",
     "PerceptionSystem",
@@ -116,6 +118,8 @@ __all__ = [
     "make_detector",
     "postprocess",
     "prepare_cloud",
+    "segment_convex",
+    "SegmentationConfig",
     "register_detector",
     "InvalidFrameError",
     "LabelsRecord",

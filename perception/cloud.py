@@ -18,8 +18,10 @@ Steps (each optional where it says so; all in the camera frame C [m], SI units):
 5. Normals (open3d, hybrid radius/k-nearest search) oriented towards the camera; with
    ``normals`` off each point gets the unit vector towards the camera instead (for a
    detector that does not use them; it saves most of the preparation's time).
-6. Clusters of the foreground (open3d DBSCAN, ``cluster_eps``, ``cluster_min_points``);
-   label -1 is noise.
+6. Clusters of the foreground, label -1 noise: with ``cluster_method`` "dbscan" open3d's
+   DBSCAN (``cluster_eps``, ``cluster_min_points``: touching objects are one cluster);
+   with "convex" the segments of ``perception.segmentation.segment_convex`` (objects cut
+   apart where they meet in a concave crease or a step; needs ``normals``).
 
 Randomness: the plane fit is RANSAC; its seed comes from the ``numpy.random.Generator``
 passed in, so a seed fixes the result.
@@ -34,6 +36,7 @@ import numpy as np
 
 from perception.errors import InvalidParameterError
 from perception.frames import RgbdFrame
+from perception.segmentation import SegmentationConfig, segment_convex
 
 
 def _check(cond: bool, message: str) -> None:
@@ -46,6 +49,10 @@ def _length(name: str, v: object, *, allow_zero: bool = False) -> None:
     ok = ok and (v >= 0 if allow_zero else v > 0)
     what = "a finite length >= 0" if allow_zero else "a positive length"
     _check(ok, f"CloudConfig.{name} must be {what} [m], got {v!r}")
+
+
+#: The ways step 6 clusters the foreground.
+CLUSTER_METHODS = ("dbscan", "convex")
 
 
 @dataclasses.dataclass
@@ -68,8 +75,9 @@ class CloudConfig:
       normal_radius: neighbourhood radius of the normal estimate [m].
       normal_neighbours: at most this many neighbours per normal.
       cluster: label the foreground's clusters.
+      cluster_method: "dbscan" or "convex" (step 6).
       cluster_eps: DBSCAN neighbourhood radius [m].
-      cluster_min_points: DBSCAN core-point count.
+      cluster_min_points: DBSCAN core-point count; with "convex" the smallest segment.
     """
 
     min_depth: float = 0.1
@@ -87,6 +95,7 @@ class CloudConfig:
     normal_radius: float = 0.015
     normal_neighbours: int = 30
     cluster: bool = True
+    cluster_method: str = "dbscan"
     cluster_eps: float = 0.012
     cluster_min_points: int = 10
 
@@ -122,6 +131,15 @@ class CloudConfig:
                 "CloudConfig.workspace must be [x_min, x_max, y_min, y_max, z_min, z_max] in "
                 f"the world frame with each max > min [m], got {self.workspace!r}",
             )
+        _check(
+            self.cluster_method in CLUSTER_METHODS,
+            f"CloudConfig.cluster_method must be one of {list(CLUSTER_METHODS)}, got "
+            f"{self.cluster_method!r}",
+        )
+        _check(
+            not (self.cluster and self.cluster_method == "convex" and not self.normals),
+            'CloudConfig.cluster_method "convex" needs normals: true',
+        )
         for name in ("remove_plane", "cluster", "normals"):
             _check(
                 isinstance(getattr(self, name), bool),
@@ -256,7 +274,14 @@ def prepare_cloud(
         normals = np.empty_like(fg)
         bad = np.ones(len(fg), dtype=bool)
     normals[bad] = -fg[bad] / np.linalg.norm(fg[bad], axis=1, keepdims=True)  # face the camera
-    if cfg.cluster and len(fg) >= cfg.cluster_min_points:
+    if cfg.cluster and cfg.cluster_method == "convex":
+        # the neighbour graph reaches the next voxels (diagonals included), whatever their size
+        seg = SegmentationConfig(
+            radius=max(SegmentationConfig.radius, 1.5 * cfg.voxel_size),
+            min_points=cfg.cluster_min_points,
+        )
+        labels = segment_convex(fg, normals, seg)
+    elif cfg.cluster and len(fg) >= cfg.cluster_min_points:
         labels = np.asarray(
             pc.cluster_dbscan(eps=cfg.cluster_eps, min_points=cfg.cluster_min_points),
             dtype=np.int64,

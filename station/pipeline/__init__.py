@@ -15,6 +15,7 @@ from station.pipeline.selection import (
     ScoreSelector,
     closing_centres,
     perceive,
+    scene_cloud_config,
 )
 from station.pipeline.sources import (
     CallableSource,
@@ -59,6 +60,7 @@ __all__ = [
     "object_render_labels",
     "outcomes_picture",
     "perceive",
+    "scene_cloud_config",
     "robot_render_labels",
     "run_episode",
     "run_episodes",

@@ -1,7 +1,8 @@
 """Grasp selection: which grasps the planner tries, grouped by the object they are on.
 
 The perceived scene (:func:`perceive`) is the captured frame's cloud in W with the robot and
-the table removed, split into clusters (open3d DBSCAN; ideally one per object). A grasp is
+the table removed, split into clusters (convex segments, ``perception.segmentation``; ideally
+one per object, but coplanar touching faces stay one). A grasp is
 on the cluster of the foreground point nearest its closing centre (t + depth x). The planner
 then tries the objects in the order of their best grasp, each with its best candidates, with
 that object's points left out of the obstacles (the fingers must reach around it) and used as
@@ -22,6 +23,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from perception.cloud import CloudConfig, prepare_cloud
+from perception.errors import InvalidParameterError
 from perception.frames import RgbdFrame
 from perception.grasps.grasp_set import GraspSet
 from perception.grasps.gripper import GripperSpec
@@ -61,10 +63,22 @@ class PerceivedScene:
         return np.where(d < radius, self.clusters[nearest], -1)
 
 
+def scene_cloud_config(workspace: list[float] | None = None) -> CloudConfig:
+    """How the pipeline makes its perceived scene: 5 mm voxels from every other pixel,
+    objects as convex segments (``perception.segmentation``: touching objects apart, so the
+    held object and its neighbours are not one), cropped to ``workspace`` (W box [m])."""
+    return CloudConfig(
+        voxel_size=0.005, pixel_stride=2, normals=True, cluster=True,
+        cluster_method="convex", workspace=workspace,
+    )  # fmt: skip
+
+
 def perceive(frame: RgbdFrame, config: CloudConfig | None = None) -> PerceivedScene:
-    """The frame's :class:`PerceivedScene` (cluster labels on; the robot should already be
-    filtered out of the frame, ``station.pipeline.capture``)."""
-    cfg = config or CloudConfig(voxel_size=0.005, cluster=True, normals=False, pixel_stride=2)
+    """The frame's :class:`PerceivedScene` (``scene_cloud_config()`` by default; the robot
+    should already be filtered out of the frame, ``station.pipeline.capture``)."""
+    cfg = config or scene_cloud_config()
+    if not cfg.cluster:
+        raise InvalidParameterError("perceive needs a CloudConfig with cluster: true")
     cloud = prepare_cloud(frame, cfg)
     X = np.asarray(frame.X_WC, float)
     pts = cloud.points @ X[:3, :3].T + X[:3, 3]

@@ -46,7 +46,6 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSystem, State
 from scipy.spatial import cKDTree
 
-from perception.cloud import CloudConfig
 from perception.grasps.grasp_set import GraspSet
 from planning import CommandKind, ExecutorCommand, GripperCommand
 from planning.system_lifetime import weak_callback
@@ -55,7 +54,13 @@ from station.pipeline.config import PipelineConfig
 from station.pipeline.judge import Judge, Whereabouts, knocked_off, transport_outcome
 from station.pipeline.planner import PipelinePlanner
 from station.pipeline.records import AttemptRecord, Outcome
-from station.pipeline.selection import GraspSelector, PerceivedScene, closing_centres, perceive
+from station.pipeline.selection import (
+    GraspSelector,
+    PerceivedScene,
+    closing_centres,
+    perceive,
+    scene_cloud_config,
+)
 from station.pipeline.sources import GraspSource, grasps_in_world, used_source
 
 #: Places (object centres in W) where planning failed or a grasp missed or slipped: grasps
@@ -137,9 +142,7 @@ class PickSupervisor(LeafSystem):
         self.judge = Judge(tuple(self.object_names), np.asarray(planner.drop_W, float))
         self.robot_labels = set(robot_labels)
         self.object_labels = [set(x) for x in object_labels]
-        self.cloud_config = CloudConfig(
-            voxel_size=0.005, cluster=True, normals=False, pixel_stride=2, workspace=workspace
-        )
+        self.cloud_config = scene_cloud_config(workspace)
         self._state = self.DeclareAbstractState(AbstractValue.Make(SupervisorState()))
         self.DeclareVectorInputPort("arm_measured_state", 12)
         self.DeclareVectorInputPort("arm_desired_state", 12)

@@ -121,9 +121,15 @@ def test_project_points_inverts_back_projection(two_boxes):
         ("remove_plane", "yes", "true or false"),
         ("pixel_stride", 0, "pixel_stride must be an integer >= 1"),
         ("normals", 1, "normals must be true or false"),
+        ("cluster_method", "kmeans", "one of ['dbscan', 'convex']"),
     ],
 )
 def test_bad_cloud_config_is_refused(field, value, fragment):
     with pytest.raises(InvalidParameterError) as e:
         CloudConfig(**{field: value})
     assert fragment in str(e.value)
+
+
+def test_convex_clusters_need_normals():
+    with pytest.raises(InvalidParameterError, match='"convex" needs normals'):
+        CloudConfig(cluster_method="convex", normals=False)
