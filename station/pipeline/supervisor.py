@@ -44,34 +44,28 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSystem, State
-from scipy.spatial import cKDTree
 
-from perception.grasps.grasp_set import GraspSet
 from planning import CommandKind, ExecutorCommand, GripperCommand
 from planning.system_lifetime import weak_callback
 from station.pipeline.capture import declare_camera_inputs, filtered, frame_from_inputs
 from station.pipeline.config import PipelineConfig
+from station.pipeline.failure_memory import (
+    FAILED_HISTORY,
+    FAILED_MEMORY,
+    fresh_grasps,
+    grasp_place,
+    remembered,
+    retryable_grasps,
+)
 from station.pipeline.judge import Judge, Whereabouts, knocked_off, transport_outcome
 from station.pipeline.planner import PipelinePlanner
 from station.pipeline.records import AttemptRecord, Outcome
 from station.pipeline.selection import (
     GraspSelector,
-    PerceivedScene,
-    closing_centres,
     perceive,
     scene_cloud_config,
 )
 from station.pipeline.sources import GraspSource, grasps_in_world, used_source
-
-#: Places (object centres in W) where planning failed or a grasp missed or slipped: grasps
-#: more than ``FAILED_RADIUS`` [m] from each of the latest ``FAILED_MEMORY`` are preferred
-#: (``PickSupervisor._fresh``); an object is given up once
-#: ``PipelineConfig.max_failures_per_object`` of the latest ``FAILED_HISTORY`` places where a
-#: close missed or slipped lie on it (``PickSupervisor._retryable``; planning failures do not
-#: count: they depend on the neighbours, which later attempts take away).
-FAILED_MEMORY = 6
-FAILED_RADIUS = 0.04
-FAILED_HISTORY = 45
 
 
 class Phase(enum.Enum):
@@ -360,9 +354,9 @@ class PickSupervisor(LeafSystem):
             tp = time.perf_counter()
             scene = perceive(cap.frame, self.cloud_config)
             perceive_s = time.perf_counter() - tp  # counted in "select", as without failures
-            grasps_W = self._retryable(grasps_W, s, scene, limit)
+            grasps_W = retryable_grasps(grasps_W, s.lost_at, scene, limit)
         given_up = scene is not None and len(grasps_W) == 0  # (the fallback may still help)
-        fresh = self._fresh(grasps_W, s) if len(grasps_W) else None
+        fresh = fresh_grasps(grasps_W, s.failed_at) if len(grasps_W) else None
         stale = given_up or (len(grasps_W) > 0 and fresh is None)
         if stale and hasattr(self.source, "fallback_grasps"):
             # every grasp lies where an attempt failed before, or on an object given up:
@@ -370,8 +364,8 @@ class PickSupervisor(LeafSystem):
             # the same again
             alt = grasps_in_world(self.source.fallback_grasps(cap.frame, k, rng), cap.frame)
             if scene is not None and len(alt):
-                alt = self._retryable(alt, s, scene, limit)
-            alt_fresh = self._fresh(alt, s) if len(alt) else None
+                alt = retryable_grasps(alt, s.lost_at, scene, limit)
+            alt_fresh = fresh_grasps(alt, s.failed_at) if len(alt) else None
             if alt_fresh is not None:
                 grasps_W, fresh = alt, alt_fresh
             elif given_up and len(alt):
@@ -420,7 +414,7 @@ class PickSupervisor(LeafSystem):
             s = dataclasses.replace(
                 s,
                 current=dataclasses.replace(rec, stage_ms=ms),
-                failed_at=(*s.failed_at, *failed)[-FAILED_MEMORY:],
+                failed_at=remembered(s.failed_at, failed, FAILED_MEMORY),
             )
             return self._finish(s, planned.failure or Outcome.NO_PATH, planned.message, t)
         target = planned.target
@@ -434,55 +428,6 @@ class PickSupervisor(LeafSystem):
         return self._send(
             context, s, CommandKind.APPEND, list(planned.plan.items), t, Phase.PICKING, names
         )
-
-    @staticmethod
-    def _grasp_centre(rec: AttemptRecord | None) -> tuple[tuple[float, float, float], ...]:
-        """The closing centre (W) of the attempt's grasp, as one place to avoid."""
-        if rec is None or rec.grasp_W is None:
-            return ()
-        g = GraspSet.from_graspnet_array(np.asarray([rec.grasp_W], float), "world")
-        return (tuple(float(x) for x in closing_centres(g)[0]),)
-
-    @staticmethod
-    def _fresh(grasps_W, s: SupervisorState) -> GraspSet | None:
-        """The grasps away from where planning failed or a grasp closed on nothing before
-        (their closing centres more than ``FAILED_RADIUS`` from each such place), or None
-        when none is: an object the planner could not pick, or the gripper missed, is tried
-        again only when nothing else is left, instead of failing the same way attempt after
-        attempt."""
-        if not s.failed_at or len(grasps_W) == 0:
-            return grasps_W
-        d, _ = cKDTree(np.asarray(s.failed_at)).query(closing_centres(grasps_W))
-        fresh = d > FAILED_RADIUS
-        return grasps_W[np.flatnonzero(fresh)] if fresh.any() else None
-
-    @staticmethod
-    def _retryable(
-        grasps_W: GraspSet, s: SupervisorState, scene: PerceivedScene, max_failures: int
-    ) -> GraspSet:
-        """The grasps on objects where fewer than ``max_failures`` closes missed or slipped
-        (``s.lost_at``; maybe none): an object that the gripper missed or let slip that
-        often is given up. A grasp's object is the perceived cluster of the point
-        nearest its closing centre (within ``NEAR_RADIUS``, as the selector groups them);
-        a lost place counts for the cluster with a point within ``FAILED_RADIUS`` of it,
-        wherever on the object it was (a bowl fails at one rim, then at the other). A grasp
-        near no cluster counts the lost places within ``FAILED_RADIUS`` of it."""
-        if len(grasps_W) == 0:
-            return grasps_W
-        centres = closing_centres(grasps_W)
-        places = np.asarray(s.lost_at, float).reshape(-1, 3)
-        keys = scene.cluster_near(centres)
-        lost_on = scene.cluster_near(places, FAILED_RADIUS)
-        around = cKDTree(places).query_ball_point(centres, FAILED_RADIUS) if len(places) else None
-        counts = np.array(
-            [
-                np.count_nonzero(lost_on == k)
-                if k >= 0
-                else (len(around[i]) if around is not None else 0)
-                for i, k in enumerate(keys)
-            ]
-        )
-        return grasps_W[np.flatnonzero(counts < max_failures)]
 
     def _knocked(self, s: SupervisorState, target: str | None, where: Whereabouts) -> list[str]:
         """The objects on the table at this attempt's capture, other than ``target``, that
@@ -510,10 +455,11 @@ class PickSupervisor(LeafSystem):
                     f"held after closing ({1e3 * closed[0]:.1f} mm, {closed[1]:.1f} N), lost "
                     f"in the lift: {why}"
                 )
+            place = grasp_place(s.current.grasp_W if s.current is not None else None)
             s = dataclasses.replace(
                 s,
-                failed_at=(*s.failed_at, *self._grasp_centre(s.current))[-FAILED_MEMORY:],
-                lost_at=(*s.lost_at, *self._grasp_centre(s.current))[-FAILED_HISTORY:],
+                failed_at=remembered(s.failed_at, place, FAILED_MEMORY),
+                lost_at=remembered(s.lost_at, place, FAILED_HISTORY),
                 current=dataclasses.replace(s.current, outcome=outcome, message=why),
             )
             return self._go_home(context, s, t)

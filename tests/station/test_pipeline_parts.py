@@ -265,20 +265,19 @@ def test_the_fallback_source_answers_only_when_the_primary_finds_nothing():
 
 
 def test_grasps_where_attempts_failed_are_fresh_only_when_others_are_left():
-    from station.pipeline.supervisor import FAILED_RADIUS, PickSupervisor, SupervisorState
+    from station.pipeline.failure_memory import FAILED_RADIUS, fresh_grasps
 
     g = _grasps([[0.5, 0.0, 0.1], [0.6, 0.0, 0.1]])
     c = g.translations + g.depths[:, None] * g.approaches  # closing centres
-    s = SupervisorState(failed_at=(tuple(c[0]),))
-    fresh = PickSupervisor._fresh(g, s)
+    fresh = fresh_grasps(g, (tuple(c[0]),))
     assert len(fresh) == 1 and fresh.allclose(g[1:])
     near = tuple(c[1] + [0.5 * FAILED_RADIUS, 0.0, 0.0])
-    assert PickSupervisor._fresh(g, SupervisorState(failed_at=(tuple(c[0]), near))) is None
-    assert PickSupervisor._fresh(g, SupervisorState()).allclose(g)
+    assert fresh_grasps(g, (tuple(c[0]), near)) is None
+    assert fresh_grasps(g, ()).allclose(g)
 
 
 def test_an_object_is_retried_only_while_fewer_attempts_than_the_limit_failed_on_it():
-    from station.pipeline.supervisor import FAILED_RADIUS, PickSupervisor, SupervisorState
+    from station.pipeline.failure_memory import FAILED_RADIUS, retryable_grasps
 
     g = _grasps([[0.5, 0.0, 0.1], [0.6, 0.0, 0.1], [0.8, 0.3, 0.1]])
     c = g.translations + g.depths[:, None] * g.approaches  # closing centres
@@ -294,18 +293,17 @@ def test_an_object_is_retried_only_while_fewer_attempts_than_the_limit_failed_on
         tuple(c[0] + [0.055, 0.0, 0.0]), tuple(c[0]), tuple(c[1]),
         tuple(c[2] + [0.5 * FAILED_RADIUS, 0.0, 0.0]), (0.0, 0.9, 0.9),
     )  # fmt: skip
-    s = SupervisorState(lost_at=failed)
-    assert PickSupervisor._retryable(g, s, scene, 3).allclose(g)
-    assert PickSupervisor._retryable(g, s, scene, 2).allclose(g[1:])
-    assert len(PickSupervisor._retryable(g, s, scene, 1)) == 0
+    assert retryable_grasps(g, failed, scene, 3).allclose(g)
+    assert retryable_grasps(g, failed, scene, 2).allclose(g[1:])
+    assert len(retryable_grasps(g, failed, scene, 1)) == 0
     # a failure beyond the radius of the object's points does not count for it
-    far = SupervisorState(lost_at=(tuple(c[0] - [0.06 + 1.01 * FAILED_RADIUS, 0.0, 0.0]),))
-    assert PickSupervisor._retryable(g, far, scene, 1).allclose(g)
+    far = (tuple(c[0] - [0.06 + 1.01 * FAILED_RADIUS, 0.0, 0.0]),)
+    assert retryable_grasps(g, far, scene, 1).allclose(g)
     empty = PerceivedScene(np.zeros((0, 3)), np.zeros(0, int), None)
     # with no clusters, by place alone: one failure within the radius of each grasp
-    assert PickSupervisor._retryable(g, s, empty, 2).allclose(g)
-    assert len(PickSupervisor._retryable(g, s, empty, 1)) == 0
-    assert len(PickSupervisor._retryable(g[:0], SupervisorState(), scene, 3)) == 0
+    assert retryable_grasps(g, failed, empty, 2).allclose(g)
+    assert len(retryable_grasps(g, failed, empty, 1)) == 0
+    assert len(retryable_grasps(g[:0], (), scene, 3)) == 0
 
 
 def test_the_pipeline_falls_back_only_behind_a_detector_it_builds():
@@ -320,3 +318,16 @@ def test_the_pipeline_falls_back_only_behind_a_detector_it_builds():
     own = pd.supervisor.source.detector  # a user's detector object: used alone
     pd = make_pick_diagram(scenario, PipelineConfig(detector="ngs"), detector=own)
     assert isinstance(pd.supervisor.source, DetectorSource)
+
+
+def test_the_failure_memory_keeps_the_latest_places_and_a_grasps_closing_centre():
+    from station.pipeline.failure_memory import grasp_place, remembered
+
+    g = _grasps([[0.5, 0.0, 0.1]])
+    c = g.translations + g.depths[:, None] * g.approaches
+    (place,) = grasp_place(g.to_graspnet_array()[0])
+    assert np.allclose(place, c[0])
+    assert grasp_place(None) == ()
+    places = ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
+    assert remembered(places, ((2.0, 0.0, 0.0),), 2) == ((1.0, 0.0, 0.0), (2.0, 0.0, 0.0))
+    assert remembered(places, (), 5) == places
