@@ -11,7 +11,7 @@ from station.cli.args import add_scenario_args, load_scenario_args
 from station.errors import StationError
 from station.output_paths import check_output_file
 
-TARGETS = ("station", "planning", "data", "trials", "detect", "pick")
+TARGETS = ("station", "planning", "data", "trials", "detect", "pick", "segment")
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -75,6 +75,17 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             workers=args.workers,
             log=lambda m: print(m, file=sys.stderr),
         )
+    elif args.target == "segment":
+        from station.bench.segment import bench_segment
+
+        if args.scenes is not None and args.scenes < 1:
+            raise StationError(f"--scenes must be >= 1, got {args.scenes}")
+        result = bench_segment(
+            load_scenario_args(args),
+            scenes=args.scenes,
+            quick=args.quick,
+            log=lambda m: print(m, file=sys.stderr),
+        )
     elif args.target == "planning":
         from station.bench.planning import bench_planning
 
@@ -126,7 +137,9 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         default=None,
         help="detect: YAML over the defaults of the one --detector (e.g. '{checkpoint: FILE}')",
     )
-    bench.add_argument("--scenes", type=int, default=None, help="pick: scenes (default 10)")
+    bench.add_argument(
+        "--scenes", type=int, default=None, help="pick: scenes (default 10); segment: (16)"
+    )
     bench.add_argument("--workers", type=int, default=1, help="pick: episodes at once")
     bench.set_defaults(func=_cmd_bench)
     return bench
