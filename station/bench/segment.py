@@ -3,7 +3,8 @@
 Each seeded scene (the scenario's clutter dropped and settled, ``BENCH_SEEDS``: seeds that no
 segmentation setting was chosen on; they were chosen on seeds 300-323) is captured by the
 pipeline's camera with the robot filtered out, made into the pipeline's cloud
-(``scene_cloud_config``) and clustered by every method in ``CLUSTER_METHODS``. Each point
+(``scene_cloud_config``) and clustered by every method in ``CLUSTER_METHODS`` (the
+pipeline keeps both: DBSCAN clusters and convex segments, ``PerceivedScene``). Each point
 gets the object whose pixel it projects to (the ground-truth object ids). Per object with
 at least ``MIN_OBJECT_POINTS`` points, its main segment (the one holding most of its points)
 is *whole* when it holds more than ``WHOLE`` of the object's points and *clean* when more
@@ -121,7 +122,9 @@ def bench_segment(
     return {
         "scenes": seeds,
         "thresholds": {"whole": WHOLE, "clean": CLEAN, "min_object_points": MIN_OBJECT_POINTS},
-        "pipeline_method": base.cluster_method,
+        # the pick pipeline's perceived scene: clusters for the obstacles left out around a
+        # grasp and the selector's objects, segments for the held object and the give-up
+        "pipeline_uses": {"clusters": "dbscan", "segments": "convex"},
         "methods": totals,
         "per_scene": per_scene,
     }

@@ -38,7 +38,7 @@ class PipelineConfig:
       max_objects_tried: per attempt, the objects (grasp clusters, best grasp first) tried
         before the attempt fails for want of a plan.
       max_grasps_per_object: candidates per object given to the planner, best first.
-      max_failures_per_object: an object (a perceived cluster) on which this many closes
+      max_failures_per_object: an object (a perceived segment) on which this many closes
         missed or slipped is given up: its grasps are left out, and when no other grasp is
         left the episode ends ("no grasp"), instead of spending the attempts on an object
         the gripper cannot hold. Planning failures do not count.

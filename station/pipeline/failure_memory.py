@@ -8,7 +8,7 @@ grasp):
   (:func:`fresh_grasps`): an object the planner could not pick, or the gripper missed, is
   tried again only when nothing else is left.
 - ``lost_at``: the latest ``FAILED_HISTORY`` places where a close missed or slipped. An
-  object (a perceived cluster) holding ``PipelineConfig.max_failures_per_object`` of them is
+  object (a perceived segment) holding ``PipelineConfig.max_failures_per_object`` of them is
   given up (:func:`retryable_grasps`). Planning failures do not count: they depend on the
   neighbours, which later attempts take away.
 """
@@ -60,17 +60,18 @@ def retryable_grasps(
     grasps_W: GraspSet, lost_at: tuple[Place, ...], scene: PerceivedScene, max_failures: int
 ) -> GraspSet:
     """The grasps on objects where fewer than ``max_failures`` closes missed or slipped
-    (``lost_at``). A grasp's object is the perceived cluster of the point nearest its
-    closing centre (within ``NEAR_RADIUS``, as the selector groups them); a lost place
-    counts for the cluster with a point within ``FAILED_RADIUS`` of it, wherever on the
-    object it was (a bowl fails at one rim, then at the other). A grasp near no cluster
-    counts the lost places within ``FAILED_RADIUS`` of it."""
+    (``lost_at``). A grasp's object is the perceived segment (``PerceivedScene.segments``,
+    the clusters where there are none: touching objects apart) of the point nearest its
+    closing centre (within ``NEAR_RADIUS``); a lost place counts for the segment with a
+    point within ``FAILED_RADIUS`` of it, wherever on the object it was (a bowl fails at
+    one rim, then at the other). A grasp near no segment counts the lost places within
+    ``FAILED_RADIUS`` of it."""
     if len(grasps_W) == 0:
         return grasps_W
     centres = closing_centres(grasps_W)
     places = np.asarray(lost_at, float).reshape(-1, 3)
-    keys = scene.cluster_near(centres)
-    lost_on = scene.cluster_near(places, FAILED_RADIUS)
+    keys = scene.cluster_near(centres, segments=True)
+    lost_on = scene.cluster_near(places, FAILED_RADIUS, segments=True)
     around = cKDTree(places).query_ball_point(centres, FAILED_RADIUS) if len(places) else None
     counts = np.array(
         [

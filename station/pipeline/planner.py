@@ -58,6 +58,9 @@ _STATUS_OUTCOME = {
     PickStatus.INVALID_INPUT: Outcome.NO_IK,
 }
 
+#: How far a failed pick got: the outcome recorded is that of the try that got furthest.
+_REACH = {Outcome.NO_IK: 0, Outcome.NO_PATH: 1, Outcome.TIMING_FAILED: 2}
+
 
 def bin_drop_position(scenario: Scenario, height: float) -> np.ndarray:
     """[x, y, z] in W: ``height`` over the floor of the scenario's welded ``bin`` model."""
@@ -204,39 +207,64 @@ class PipelinePlanner:
     def pick(
         self, q: np.ndarray, objects: list[ObjectCandidates], scene: PerceivedScene, seed: int
     ) -> PlannedPick:
-        """Plan a pick of the first object (in order) that has a plan."""
+        """Plan a pick of the first object (in order) that has a plan: each object's
+        candidates grouped by the held object they would lift (``_by_held_object``), each
+        group planned with its own carried hull. Without a plan, the failure recorded is
+        the one that got furthest (no IK < no path < timing), every try's in the message."""
         t0 = time.perf_counter()
         if not objects:
             return PlannedPick(None, None, None, Outcome.NO_GRASP, "no candidates", 0.0)
         failure, messages = Outcome.NO_IK, []
         for obj in objects:
             mask = scene.object_mask(obj.key, obj.centre_W)
-            self.set_obstacles(scene, exclude=mask | inside_hull(scene.points, mask))
-            grasped = None
-            if mask.sum() >= 4:
-                try:
-                    grasped = GraspedObject(scene.points[mask])
-                except InvalidInputError:
-                    grasped = None
-            plan = plan_pick(
-                self.arm,
-                self.checker,
-                q,
-                obj.X_WT,
-                self.pick_config(obj.widths),
-                seed,
-                grasped,
-                transit=self.transit,
-                parameterizer=self.parameterizer,
-            )
-            if plan.success:
-                plan = self._timed_close(plan, float(obj.widths[plan.grasp_index]))
-                ms = 1e3 * (time.perf_counter() - t0)
-                return PlannedPick(plan, obj, grasped, None, "", ms)
-            failure = _STATUS_OUTCOME.get(plan.status, Outcome.NO_PATH)
-            messages.append(f"object {obj.key}: {plan.status.value} ({plan.message})")
+            for sub, held in self._by_held_object(obj, scene):
+                out = mask | held
+                self.set_obstacles(scene, exclude=out | inside_hull(scene.points, out))
+                grasped = None
+                if held.sum() >= 4:
+                    try:
+                        grasped = GraspedObject(scene.points[held])
+                    except InvalidInputError:
+                        grasped = None
+                plan = plan_pick(
+                    self.arm,
+                    self.checker,
+                    q,
+                    sub.X_WT,
+                    self.pick_config(sub.widths),
+                    seed,
+                    grasped,
+                    transit=self.transit,
+                    parameterizer=self.parameterizer,
+                )
+                if plan.success:
+                    plan = self._timed_close(plan, float(sub.widths[plan.grasp_index]))
+                    ms = 1e3 * (time.perf_counter() - t0)
+                    return PlannedPick(plan, sub, grasped, None, "", ms)
+                this = _STATUS_OUTCOME.get(plan.status, Outcome.NO_PATH)
+                if _REACH[this] > _REACH[failure]:  # the failure of the furthest-reaching try
+                    failure = this
+                messages.append(f"object {obj.key}: {plan.status.value} ({plan.message})")
         ms = 1e3 * (time.perf_counter() - t0)
         return PlannedPick(None, objects[-1], None, failure, "; ".join(messages), ms)
+
+    def _by_held_object(
+        self, obj: ObjectCandidates, scene: PerceivedScene
+    ) -> list[tuple[ObjectCandidates, np.ndarray]]:
+        """``obj``'s candidates grouped by what each would hold (``scene.held_mask``), in
+        the order of each group's best candidate: (the group's candidates, (N,) bool)."""
+        groups: dict[bytes, tuple[list[int], np.ndarray]] = {}
+        for k in range(len(obj.indices)):
+            held = scene.held_mask(obj.X_WT[k], float(obj.widths[k]), self.gripper)
+            groups.setdefault(np.packbits(held).tobytes(), ([], held))[0].append(k)
+        out = []
+        for ks, held in groups.values():
+            ks = np.asarray(ks)
+            sub = dataclasses.replace(
+                obj, indices=obj.indices[ks], X_WT=obj.X_WT[ks], widths=obj.widths[ks]
+            )
+            out.append((sub, held))
+        return out
 
     def close_time(self, width: float, opening: float) -> float:
         """How long the close of a grasp of ``width`` [m] from the approach ``opening`` [m]

@@ -1,12 +1,13 @@
 """Grasp selection: which grasps the planner tries, grouped by the object they are on.
 
 The perceived scene (:func:`perceive`) is the captured frame's cloud in W with the robot and
-the table removed, split into clusters (convex segments, ``perception.segmentation``; ideally
-one per object, but coplanar touching faces stay one). A grasp is
+the table removed, split into clusters (DBSCAN: touching objects share one) and into convex
+segments (``perception.segmentation``: touching objects apart, a mug in pieces). A grasp is
 on the cluster of the foreground point nearest its closing centre (t + depth x). The planner
 then tries the objects in the order of their best grasp, each with its best candidates, with
-that object's points left out of the obstacles (the fingers must reach around it) and used as
-the carried object during the lift.
+that object's cluster (near the grasp) left out of the obstacles (the fingers must reach
+around it) and the segments between the pads as the carried object (:meth:`PerceivedScene.
+held_mask`: the lift and the way to the bin carry the object, not its neighbours).
 
 The default :class:`ScoreSelector` keeps grasps whose approach does not point up (a gripper
 cannot come from under the table: approach z <= ``max_approach_up``), ranks by score and
@@ -27,6 +28,7 @@ from perception.errors import InvalidParameterError
 from perception.frames import RgbdFrame
 from perception.grasps.grasp_set import GraspSet
 from perception.grasps.gripper import GripperSpec
+from perception.segmentation import SegmentationConfig, segment_convex
 
 #: Points within this of a grasp's closing centre belong to its object when it has no
 #: cluster (a noise point was nearest) [m].
@@ -34,16 +36,30 @@ NEAR_RADIUS = 0.05
 #: An object's points are its cluster's within this of the grasp's closing centre [m]:
 #: touching objects can merge into one cluster, and the fingers hold only what they reach.
 OBJECT_RADIUS = 0.12
+#: The box between the pads that finds the held object's segments is this much larger [m].
+HELD_MARGIN = 0.004
 
 
 @dataclasses.dataclass(frozen=True)
 class PerceivedScene:
     """The captured cloud in W: ``points`` (N, 3) off the table, ``clusters`` (N,) int
-    (-1 noise), ``plane`` [a, b, c, d] of the table in W (or None)."""
+    (-1 noise: DBSCAN, touching objects share one), ``plane`` [a, b, c, d] of the table in W
+    (or None), ``segments`` (N,) int (-1 noise: convex segments, ``perception.segmentation``,
+    touching objects apart but a mug in pieces; None: the clusters).
+
+    Each has its use: a cluster is generous (what the fingers reach around is never an
+    obstacle of the approach), a segment tight (the object that rises with the lift and
+    goes to the bin, not its neighbours)."""
 
     points: np.ndarray
     clusters: np.ndarray
     plane: np.ndarray | None
+    segments: np.ndarray | None = None
+
+    @property
+    def segment_labels(self) -> np.ndarray:
+        """(N,) the segments, or the clusters where there are none."""
+        return self.clusters if self.segments is None else self.segments
 
     def object_mask(self, key: int, centre_W: np.ndarray) -> np.ndarray:
         """(N,) bool: the points of object ``key`` (a cluster) within ``OBJECT_RADIUS`` of
@@ -53,29 +69,63 @@ class PerceivedScene:
             return (self.clusters == key) & (d < OBJECT_RADIUS)
         return d < NEAR_RADIUS
 
-    def cluster_near(self, points: np.ndarray, radius: float = NEAR_RADIUS) -> np.ndarray:
-        """(M,) int: for each of ``points`` (M, 3) in W the cluster of the nearest scene
-        point, or -1 where none lies within ``radius`` [m] (or that point is noise)."""
+    def held_mask(self, X_WT: np.ndarray, width: float, gripper: GripperSpec) -> np.ndarray:
+        """(N,) bool: the object a grasp at TCP pose ``X_WT`` (4, 4) of ``width`` [m] holds:
+        every segment with a point between the pads (the pads' box, ``HELD_MARGIN`` larger,
+        at the TCP: x approach, y closing, z across), within ``OBJECT_RADIUS`` of the TCP.
+        With no point between the pads, the segment of the point nearest the TCP."""
+        X = np.asarray(X_WT, float)
+        p_T = (self.points - X[:3, 3]) @ X[:3, :3]
+        half = np.array(
+            [
+                gripper.pad_length / 2 + HELD_MARGIN,
+                width / 2 + HELD_MARGIN,
+                gripper.pad_width / 2 + HELD_MARGIN,
+            ]
+        )
+        labels = self.segment_labels
+        near = np.linalg.norm(p_T, axis=1) < OBJECT_RADIUS
+        between = np.all(np.abs(p_T) <= half, axis=1) & near
+        touched = np.unique(labels[between & (labels >= 0)])
+        if len(touched) == 0:
+            if not near.any():
+                return near
+            k = int(np.argmin(np.where(near, np.linalg.norm(p_T, axis=1), np.inf)))
+            if labels[k] < 0:
+                return between | (np.arange(len(labels)) == k)
+            touched = labels[k : k + 1]
+        return np.isin(labels, touched) & near
+
+    def cluster_near(
+        self, points: np.ndarray, radius: float = NEAR_RADIUS, *, segments: bool = False
+    ) -> np.ndarray:
+        """(M,) int: for each of ``points`` (M, 3) in W the cluster (with ``segments``: the
+        segment) of the nearest scene point, or -1 where none lies within ``radius`` [m]
+        (or that point is noise)."""
         points = np.asarray(points, float).reshape(-1, 3)
         if len(self.points) == 0 or len(points) == 0:
             return np.full(len(points), -1)
         d, nearest = cKDTree(self.points).query(points)
-        return np.where(d < radius, self.clusters[nearest], -1)
+        labels = self.segment_labels if segments else self.clusters
+        return np.where(d < radius, labels[nearest], -1)
 
 
 def scene_cloud_config(workspace: list[float] | None = None) -> CloudConfig:
-    """How the pipeline makes its perceived scene: 5 mm voxels from every other pixel,
-    objects as convex segments (``perception.segmentation``: touching objects apart, so the
-    held object and its neighbours are not one), cropped to ``workspace`` (W box [m])."""
+    """How the pipeline makes its perceived scene: 5 mm voxels from every other pixel, with
+    normals (for the segments), DBSCAN clusters, cropped to ``workspace`` (W box [m])."""
     return CloudConfig(
-        voxel_size=0.005, pixel_stride=2, normals=True, cluster=True,
-        cluster_method="convex", workspace=workspace,
-    )  # fmt: skip
+        voxel_size=0.005, pixel_stride=2, normals=True, cluster=True, workspace=workspace
+    )
 
 
-def perceive(frame: RgbdFrame, config: CloudConfig | None = None) -> PerceivedScene:
+def perceive(
+    frame: RgbdFrame,
+    config: CloudConfig | None = None,
+    segmentation: SegmentationConfig | None = None,
+) -> PerceivedScene:
     """The frame's :class:`PerceivedScene` (``scene_cloud_config()`` by default; the robot
-    should already be filtered out of the frame, ``station.pipeline.capture``)."""
+    should already be filtered out of the frame, ``station.pipeline.capture``): the cloud's
+    clusters, and its convex segments (``segmentation``; none without normals)."""
     cfg = config or scene_cloud_config()
     if not cfg.cluster:
         raise InvalidParameterError("perceive needs a CloudConfig with cluster: true")
@@ -86,7 +136,14 @@ def perceive(frame: RgbdFrame, config: CloudConfig | None = None) -> PerceivedSc
     if cloud.plane is not None:
         n_W = X[:3, :3] @ cloud.plane[:3]
         plane = np.r_[n_W, cloud.plane[3] - n_W @ X[:3, 3]]
-    return PerceivedScene(pts, np.asarray(cloud.clusters), plane)
+    segments = None
+    if cfg.normals:
+        seg = segmentation or SegmentationConfig(
+            radius=max(SegmentationConfig.radius, 1.5 * cfg.voxel_size),
+            min_points=cfg.cluster_min_points,
+        )
+        segments = segment_convex(cloud.points, cloud.normals, seg)
+    return PerceivedScene(pts, np.asarray(cloud.clusters), plane, segments)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -25,7 +25,8 @@ def test_bench_segment_quick_scores_both_methods_on_one_scene(tmp_path):
     path = tmp_path / "segment.json"
     assert main(["bench", "segment", "--quick", "--json", str(path)]) == 0
     out = json.loads(path.read_text())
-    assert out["scenes"] == [400] and out["pipeline_method"] == "convex"
+    assert out["scenes"] == [400]
+    assert out["pipeline_uses"] == {"clusters": "dbscan", "segments": "convex"}
     for method in ("dbscan", "convex"):
         m = out["methods"][method]
         assert m["objects"] >= 3 and 0.0 <= m["good_rate"] <= 1.0

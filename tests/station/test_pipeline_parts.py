@@ -331,3 +331,55 @@ def test_the_failure_memory_keeps_the_latest_places_and_a_grasps_closing_centre(
     places = ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
     assert remembered(places, ((2.0, 0.0, 0.0),), 2) == ((1.0, 0.0, 0.0), (2.0, 0.0, 0.0))
     assert remembered(places, (), 5) == places
+
+
+def _two_touching_boxes():
+    """Top faces of two boxes side by side along W's x (4 and 6 cm wide, touching at
+    x = 0.54), one DBSCAN cluster, two segments; the grasp frame closes along W's y."""
+    g = np.arange(-0.025, 0.025, 0.004)
+    a = np.array([[x, y, 0.05] for x in np.arange(0.50, 0.54, 0.004) for y in g])
+    b = np.array([[x, y, 0.08] for x in np.arange(0.54, 0.60, 0.004) for y in g])
+    points = np.r_[a, b]
+    clusters = np.zeros(len(points), int)
+    segments = np.r_[np.zeros(len(a), int), np.ones(len(b), int)]
+    return PerceivedScene(points, clusters, None, segments), len(a)
+
+
+def _tcp_at(p):
+    X = np.eye(4)
+    X[:3, :3] = np.c_[[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]]  # down, close y
+    X[:3, 3] = p
+    return X
+
+
+def test_the_held_object_is_the_segments_between_the_pads_not_the_whole_cluster():
+    scene, n_a = _two_touching_boxes()
+    spec = robotiq_2f85()
+    cluster = scene.object_mask(0, np.array([0.52, 0.0, 0.05]))
+    assert cluster.all()  # DBSCAN's object: both boxes
+    # pads straddling box a's 5 cm across y, at its top
+    held = scene.held_mask(_tcp_at([0.52, 0.0, 0.05]), 0.055, spec)
+    assert held[:n_a].all() and not held[n_a:].any()
+    # pads over the join, between the two tops (1.5 cm from each), reach both
+    both = scene.held_mask(_tcp_at([0.54, 0.0, 0.065]), 0.055, spec)
+    assert both.all()
+    # nothing between the pads (5 cm above box b): the segment of the nearest point
+    above = scene.held_mask(_tcp_at([0.57, 0.0, 0.13]), 0.055, spec)
+    assert above[n_a:].all() and not above[:n_a].any()
+    # far from everything: nothing
+    assert not scene.held_mask(_tcp_at([2.0, 0.0, 0.05]), 0.055, spec).any()
+    # without segments a scene's segments are its clusters
+    plain = PerceivedScene(scene.points, scene.clusters, None)
+    assert plain.held_mask(_tcp_at([0.52, 0.0, 0.05]), 0.055, spec).all()
+
+
+def test_objects_given_up_are_counted_per_segment_not_per_merged_cluster():
+    from station.pipeline.failure_memory import retryable_grasps
+
+    scene, _ = _two_touching_boxes()
+    g = _grasps([[0.52, 0.0, 0.07], [0.57, 0.0, 0.10]])  # closing centres on the two tops
+    c = g.translations + g.depths[:, None] * g.approaches
+    lost = (tuple(c[0]), tuple(c[0] + [0.005, 0.0, 0.0]))
+    assert retryable_grasps(g, lost, scene, 2).allclose(g[1:])  # box b is still tried
+    merged = PerceivedScene(scene.points, scene.clusters, None)
+    assert len(retryable_grasps(g, lost, merged, 2)) == 0
