@@ -275,11 +275,7 @@ def prepare_cloud(
         bad = np.ones(len(fg), dtype=bool)
     normals[bad] = -fg[bad] / np.linalg.norm(fg[bad], axis=1, keepdims=True)  # face the camera
     if cfg.cluster and cfg.cluster_method == "convex":
-        # the neighbour graph reaches the next voxels (diagonals included), whatever their size
-        seg = SegmentationConfig(
-            radius=max(SegmentationConfig.radius, 1.5 * cfg.voxel_size),
-            min_points=cfg.cluster_min_points,
-        )
+        seg = SegmentationConfig.for_voxels(cfg.voxel_size, cfg.cluster_min_points)
         labels = segment_convex(fg, normals, seg)
     elif cfg.cluster and len(fg) >= cfg.cluster_min_points:
         labels = np.asarray(

@@ -72,6 +72,12 @@ class SegmentationConfig:
     step_parallel_deg: float = 30.0
     min_points: int = 10
 
+    @classmethod
+    def for_voxels(cls, voxel_size: float, min_points: int = 10) -> SegmentationConfig:
+        """The defaults for a cloud voxelled at ``voxel_size`` [m]: the neighbour graph
+        reaches the next voxels (diagonals included), whatever their size."""
+        return cls(radius=max(cls.radius, 1.5 * voxel_size), min_points=min_points)
+
     def __post_init__(self) -> None:
         for name in ("radius", "curvature_radius", "join_reach", "step_height"):
             r = getattr(self, name)

@@ -138,10 +138,7 @@ def perceive(
         plane = np.r_[n_W, cloud.plane[3] - n_W @ X[:3, 3]]
     segments = None
     if cfg.normals:
-        seg = segmentation or SegmentationConfig(
-            radius=max(SegmentationConfig.radius, 1.5 * cfg.voxel_size),
-            min_points=cfg.cluster_min_points,
-        )
+        seg = segmentation or SegmentationConfig.for_voxels(cfg.voxel_size, cfg.cluster_min_points)
         segments = segment_convex(cloud.points, cloud.normals, seg)
     return PerceivedScene(pts, np.asarray(cloud.clusters), plane, segments)
 
