@@ -6,8 +6,9 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia, UnitInertia
-from pydrake.systems.controllers import InverseDynamicsController
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.systems.controllers import InverseDynamics, InverseDynamicsController
+from pydrake.systems.framework import BasicVector, Context, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import MatrixGain, Multiplexer
 
 from perception.grasps.gripper import GripperSpec
 from planning.system_lifetime import weak_callback
@@ -72,15 +73,59 @@ class ReferenceAcceleration(LeafSystem):
 
 def make_arm_controller(
     gripper: GripperSpec | None, kp: list[float], ki: list[float], kd: list[float]
-) -> InverseDynamicsController:
-    """An InverseDynamicsController with a reference acceleration (ports: estimated_state,
-    desired_state, desired_acceleration, generalized_force)."""
+) -> Diagram:
+    """The arm's inverse-dynamics controller: tau = ID(q, v, a_ref + kp (q_d - q) +
+    kd (v_d - v) [+ ki int (q_d - q) dt]) on the controller plant (arm plus lumped gripper).
+
+    Ports (both forms): inputs ``estimated_state`` (2n), ``desired_state`` (2n),
+    ``desired_acceleration`` (n, rad/s^2); output ``generalized_force`` (n, N m).
+
+    With every ``ki`` zero it is stateless (a gain into Drake's InverseDynamics): the same
+    torques as Drake's InverseDynamicsController, without the PID's integrator, whose
+    continuous state would make the simulator integrate between the plant's discrete steps
+    and evaluate every system upstream of the controller at each integrator stage. With an
+    integral gain it is Drake's InverseDynamicsController.
+    """
     plant = make_controller_plant(gripper)
-    controller = InverseDynamicsController(
-        plant, np.asarray(kp), np.asarray(ki), np.asarray(kd), has_reference_acceleration=True
-    )
-    controller.set_name("arm_controller")
-    return controller
+    kp_, ki_, kd_ = (np.asarray(k, dtype=float) for k in (kp, ki, kd))
+    if np.any(ki_ != 0.0):
+        controller = InverseDynamicsController(
+            plant, kp_, ki_, kd_, has_reference_acceleration=True
+        )
+        controller.set_name("arm_controller")
+        return controller
+    return StatelessArmController(plant, kp_, kd_)
+
+
+class StatelessArmController(Diagram):
+    """tau = ID(q, v, a_ref + Kp (q_d - q) + Kd (v_d - v)) with no state: a matrix gain into
+    Drake's InverseDynamics on ``plant`` (which it keeps alive). Ports as
+    :func:`make_arm_controller`'s."""
+
+    def __init__(self, plant: MultibodyPlant, kp: np.ndarray, kd: np.ndarray) -> None:
+        super().__init__()
+        self._plant = plant  # InverseDynamics holds a bare pointer to it
+        n = plant.num_velocities()
+        builder = DiagramBuilder()
+        mux = builder.AddSystem(Multiplexer([2 * n, 2 * n, n]))
+        mux.set_name("pd_inputs")
+        Kp, Kd, eye = np.diag(kp), np.diag(kd), np.eye(n)
+        # [x; x_d; a_ref] -> a_ref + Kp (q_d - q) + Kd (v_d - v)
+        gain = builder.AddSystem(MatrixGain(np.hstack([-Kp, -Kd, Kp, Kd, eye])))
+        gain.set_name("pd_acceleration")
+        inverse = builder.AddSystem(InverseDynamics(plant, InverseDynamics.kInverseDynamics))
+        inverse.set_name("inverse_dynamics")
+        builder.Connect(mux.get_output_port(0), gain.get_input_port(0))
+        builder.Connect(gain.get_output_port(0), inverse.get_input_port_desired_acceleration())
+        builder.ConnectInput(
+            builder.ExportInput(mux.get_input_port(0), "estimated_state"),
+            inverse.get_input_port_estimated_state(),
+        )
+        builder.ExportInput(mux.get_input_port(1), "desired_state")
+        builder.ExportInput(mux.get_input_port(2), "desired_acceleration")
+        builder.ExportOutput(inverse.get_output_port_generalized_force(), "generalized_force")
+        builder.BuildInto(self)
+        self.set_name("arm_controller")
 
 
 def model_fk_errors(n: int = 1000, seed: int = 0) -> tuple[float, float]:

@@ -250,13 +250,15 @@ def make_station(
     controller = builder.AddSystem(
         make_arm_controller(spec, scenario.arm.kp, scenario.arm.ki, scenario.arm.kd)
     )
-    builder.Connect(plant.get_state_output_port(arm), controller.get_input_port_estimated_state())
-    builder.Connect(controller.get_output_port_control(), plant.get_actuation_input_port(arm))
-    builder.ExportInput(controller.get_input_port_desired_state(), "arm.desired_state")
+    builder.Connect(plant.get_state_output_port(arm), controller.GetInputPort("estimated_state"))
+    builder.Connect(
+        controller.GetOutputPort("generalized_force"), plant.get_actuation_input_port(arm)
+    )
+    builder.ExportInput(controller.GetInputPort("desired_state"), "arm.desired_state")
     reference = builder.AddSystem(ReferenceAcceleration(len(ARM_JOINTS)))
     reference.set_name("arm_reference_acceleration")
     builder.Connect(
-        reference.GetOutputPort("acceleration"), controller.get_input_port_desired_acceleration()
+        reference.GetOutputPort("acceleration"), controller.GetInputPort("desired_acceleration")
     )
     builder.ExportInput(reference.GetInputPort("desired_acceleration"), "arm.desired_acceleration")
     builder.ExportOutput(plant.get_state_output_port(arm), "arm.measured_state")

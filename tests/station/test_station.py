@@ -73,10 +73,10 @@ def test_reference_acceleration_is_the_controllers_feed_forward():
     station.hold_inputs(ctx)  # desired state = the initial state
     controller = d.GetSubsystemByName("arm_controller")
     cctx = controller.GetMyContextFromRoot(ctx)
-    tau0 = controller.get_output_port_control().Eval(cctx).copy()
+    tau0 = controller.GetOutputPort("generalized_force").Eval(cctx).copy()
     a = np.array([0.5, -1.0, 2.0, 0.3, -0.7, 1.1])
     d.GetInputPort("arm.desired_acceleration").FixValue(ctx, a)
-    tau1 = controller.get_output_port_control().Eval(cctx)
+    tau1 = controller.GetOutputPort("generalized_force").Eval(cctx)
     cplant = make_controller_plant(station.gripper_spec)
     pctx = cplant.CreateDefaultContext()
     q = station.plant.GetPositions(station.plant.GetMyContextFromRoot(ctx), station.arm)
@@ -86,7 +86,7 @@ def test_reference_acceleration_is_the_controllers_feed_forward():
     assert np.abs(M @ a).max() > 0.1
     d.GetInputPort("arm.desired_acceleration").FixValue(ctx, np.full(6, np.nan))
     with pytest.raises(SimulationError, match="arm.desired_acceleration must be finite"):
-        controller.get_output_port_control().Eval(cctx)
+        controller.GetOutputPort("generalized_force").Eval(cctx)
 
 
 def test_table_depth_matches_the_plane(empty_station):
