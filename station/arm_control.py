@@ -102,6 +102,8 @@ class StatelessArmController(Diagram):
     Drake's InverseDynamics on ``plant`` (which it keeps alive). Ports as
     :func:`make_arm_controller`'s."""
 
+    __slots__ = ()  # see planning.system_lifetime: lets a deleted diagram be freed
+
     def __init__(self, plant: MultibodyPlant, kp: np.ndarray, kd: np.ndarray) -> None:
         super().__init__()
         self._plant = plant  # InverseDynamics holds a bare pointer to it
