@@ -3,7 +3,8 @@
 Each detector clears the same scenes (the scenario's clutter dropped with seeds
 ``BENCH_SEEDS``: seeds that no pipeline setting was tuned on) through the batch runner; the
 report gives the issue's totals per detector (``attempt_success_rate``, ``completion_rate``,
-``attempts``, ``scenes``, ``stage_ms``, ``wall_s_per_attempt``, failures), every scene's
+``attempts``, ``scenes``, ``stage_ms``, ``wall_s_per_attempt``, ``wall_s_per_sim_s``, failures),
+every scene's
 line (the objects left on the table, every attempt's record: outcome, reason, grasp, stage
 times), which detector did best, and the targets met or not.
 """
@@ -74,7 +75,8 @@ def bench_pick(
         log(
             f"  {name}: attempt success {totals['attempt_success_rate']}, completion "
             f"{totals['completion_rate']}, {totals['attempts']} attempts, "
-            f"{totals['wall_s_per_attempt']} s/attempt"
+            f"{totals['wall_s_per_attempt']} s/attempt ({totals['wall_s_per_sim_s']} wall s per "
+            "simulated s)"
         )
     ranked = sorted(
         out["detectors"].items(),

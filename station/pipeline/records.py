@@ -113,7 +113,9 @@ class EpisodeResult:
 def summarize(episodes: list[EpisodeResult]) -> dict[str, Any]:
     """Totals over episodes: ``attempt_success_rate``, ``completion_rate``, ``attempts``,
     ``scenes``, ``stage_ms`` (median per stage over attempts that ran it),
-    ``wall_s_per_attempt``, the failure counts and ``grasps_from`` (attempts per source of
+    ``wall_s_per_attempt``, ``sim_s_per_attempt`` and ``wall_s_per_sim_s`` (how fast the
+    machine ran the episodes: wall seconds over simulated seconds, all episodes together), the
+    failure counts and ``grasps_from`` (attempts per source of
     their grasps, with their successes: a detector and its fallback)."""
     attempts = [a for e in episodes for a in e.attempts]
     sources: dict[str, dict[str, int]] = {}
@@ -130,6 +132,7 @@ def summarize(episodes: list[EpisodeResult]) -> dict[str, Any]:
         for k, n in e.failures().items():
             failures[k] = failures.get(k, 0) + n
     wall = sum(e.wall_s for e in episodes)
+    sim = sum(e.sim_time for e in episodes)
     return {
         "scenes": len(episodes),
         "attempts": len(attempts),
@@ -139,6 +142,8 @@ def summarize(episodes: list[EpisodeResult]) -> dict[str, Any]:
         "completion_rate": (sum(e.cleared for e in episodes) / len(episodes) if episodes else None),
         "stage_ms": stage_ms,
         "wall_s_per_attempt": wall / len(attempts) if attempts else None,
+        "sim_s_per_attempt": sim / len(attempts) if attempts else None,
+        "wall_s_per_sim_s": wall / sim if sim > 0 else None,
         "failures": failures,
         "grasps_from": sources,
     }

@@ -204,6 +204,8 @@ def test_totals_count_attempts_scenes_and_reasons():
     assert t["failures"] == {"missed": 1, "no path": 1}
     assert t["stage_ms"]["plan"] == 10.0 and t["stage_ms"]["detect"] is None
     assert t["wall_s_per_attempt"] == pytest.approx(8.0 / 3)
+    assert t["sim_s_per_attempt"] == pytest.approx(20.0 / 3)
+    assert t["wall_s_per_sim_s"] == pytest.approx(8.0 / 20.0)
     assert t["grasps_from"] == {
         "a": {"attempts": 2, "successes": 1},
         "b": {"attempts": 1, "successes": 0},
