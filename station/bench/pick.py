@@ -3,10 +3,9 @@
 Each detector clears the same scenes (the scenario's clutter dropped with seeds
 ``BENCH_SEEDS``: seeds that no pipeline setting was tuned on) through the batch runner; the
 report gives the issue's totals per detector (``attempt_success_rate``, ``completion_rate``,
-``attempts``, ``scenes``, ``stage_ms``, ``wall_s_per_attempt``, ``wall_s_per_sim_s``, failures),
-every scene's
-line (the objects left on the table, every attempt's record: outcome, reason, grasp, stage
-times), which detector did best, and the targets met or not.
+``attempts``, ``scenes``, ``stage_ms``, ``wall_s_per_attempt``, ``wall_s_per_sim_s``,
+failures), every scene's line (the objects left on the table, every attempt's record:
+outcome, reason, grasp, stage times), which detector did best, and the targets met or not.
 """
 
 from __future__ import annotations
