@@ -59,7 +59,10 @@ class PipelineConfig:
         finger gains (kp 20000 N/m) and speed (0.1 m/s) the squeeze reaches the 2F-85's
         100 N force limit in 0.1 s.
       control_period: how often the supervisor looks at the cell [s].
-      settle_after_drop: time to wait after opening over the bin [s].
+      settle_after_drop: time the arm waits over the bin after the pads have let go (the
+        opening's travel past the held width comes first: ``PipelinePlanner.open_time``)
+        before it goes home [s]; the default covers the 0.25 s an object released at the
+        default ``drop_height`` takes to reach the bin's floor.
       motion_timeout: extra time over a plan's duration before its motion counts as stuck
         (a collision during execution) [s].
       max_tracking_error: a joint further than this from its command during a motion
@@ -85,7 +88,7 @@ class PipelineConfig:
     hold_min_force: float = 1.0
     squeeze_time: float = 0.3
     control_period: float = 0.05
-    settle_after_drop: float = 0.6
+    settle_after_drop: float = 0.3
     motion_timeout: float = 3.0
     max_tracking_error: float = 0.15
     obstacle_voxel: float = 0.015

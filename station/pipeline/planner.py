@@ -48,6 +48,9 @@ CLOSE_SLACK = 0.005
 #: Time the fingers take to come to rest after their set point stops [s] (a close on
 #: nothing, a 30 mm grasp: 1.1 mm apart 0.05 s after the set point reached zero).
 FINGER_SETTLE = 0.15
+#: The drop waits until the opening width set point is this much wider than the held width
+#: [m], so both pads have left the object, before ``PipelineConfig.settle_after_drop`` counts.
+RELEASE_GAP = 0.01
 
 _STATUS_OUTCOME = {
     PickStatus.NO_REACHABLE_PREGRASP: Outcome.NO_IK,
@@ -301,12 +304,18 @@ class PipelinePlanner:
         return timing, ""
 
     def transport(
-        self, q_from: np.ndarray, seed: int, carried_G: np.ndarray | None = None
+        self,
+        q_from: np.ndarray,
+        seed: int,
+        carried_G: np.ndarray | None = None,
+        held_width: float | None = None,
     ) -> tuple[list, str]:
         """Items that carry what the gripper holds to the bin, open there, and go home; or
         ([], why). The obstacles are those of the last :meth:`pick` (the picked object left
         out); ``carried_G`` (N, 3), the held object's perceived points in the TCP frame, is
-        checked with the arm on the way to the bin."""
+        checked with the arm on the way to the bin. The opening over the bin lasts
+        :meth:`open_time` of ``held_width`` [m] (the gripper's reading as the lift ended;
+        None: the whole opening)."""
         q_drop = self.q_drop
         if carried_G is not None and len(carried_G) >= 4:
             width = float(np.ptp(carried_G[:, 1]))
@@ -324,7 +333,20 @@ class PipelinePlanner:
         if home is None:
             return [], f"from the bin home: {why}"
         opening = self.gripper.max_opening
-        return [to_bin, GripperCommand(opening, self.config.settle_after_drop), home], ""
+        return [to_bin, GripperCommand(opening, self.open_time(held_width)), home], ""
+
+    def open_time(self, held_width: float | None) -> float:
+        """How long the opening over the bin lasts before the arm goes home [s]: the width
+        set point's travel, at the gripper's speed, from the close command (where the
+        squeeze left it) to ``RELEASE_GAP`` past ``held_width`` [m] (to the full opening
+        when None or wider), then ``PipelineConfig.settle_after_drop`` for the object to
+        fall clear. The set point opens at the gripper's speed, so a fixed wait let a wide
+        object (a 73 mm mug: 0.73 s of travel) be carried off by the arm still pinched."""
+        closed = PickConfig().close_width
+        release = self.gripper.max_opening
+        if held_width is not None and np.isfinite(held_width):
+            release = min(release, max(closed, float(held_width)) + RELEASE_GAP)
+        return max(0.0, release - closed) / self.close_speed + self.config.settle_after_drop
 
     def centred_drop(self, carried_G: np.ndarray) -> np.ndarray:
         """The drop configuration moved so that the held object's centre (the mean of its

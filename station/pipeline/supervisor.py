@@ -464,7 +464,9 @@ class PickSupervisor(LeafSystem):
             )
             return self._go_home(context, s, t)
         q = self._commanded_q(context)
-        items, why = self.planner.transport(q, cfg.seed + 7919 * s.attempt + 1, s.carried_G)
+        items, why = self.planner.transport(
+            q, cfg.seed + 7919 * s.attempt + 1, s.carried_G, held_width=float(width)
+        )
         if not items:
             s = dataclasses.replace(
                 s, current=dataclasses.replace(s.current, outcome=Outcome.NO_PATH, message=why)
