@@ -81,13 +81,23 @@ class Judge:
         return None
 
 
-def transport_outcome(target: str | None, where: Whereabouts) -> tuple[Outcome, str]:
+def transport_outcome(
+    target: str | None, where: Whereabouts, held_over_bin: bool | None = None
+) -> tuple[Outcome, str]:
     """How a transport of ``target`` (the lifted object; None: nothing rose) ended, and why
-    when it failed."""
+    when it failed. ``held_over_bin``: whether the gripper still held something when it
+    began to open over the bin (None: not read); an object lost before that slipped in
+    transport, wherever it came to rest."""
     if target is None:  # held something (width, force) that did not rise with the lift
         return Outcome.MISSED, "nothing rose with the lift"
     if target in where.in_bin:
         return Outcome.SUCCESS, ""
     if target in where.on_table:
         return Outcome.SLIPPED_TRANSPORT, f"{target} fell back onto the table"
+    if held_over_bin is False:
+        return (
+            Outcome.SLIPPED_TRANSPORT,
+            f"{target} left the gripper on the way to the bin and is neither in the bin nor "
+            "on the table",
+        )
     return Outcome.DROPPED_OUTSIDE, f"{target} is neither in the bin nor on the table"

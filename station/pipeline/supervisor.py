@@ -101,6 +101,7 @@ class SupervisorState:
     failed_at: tuple[tuple[float, float, float], ...] = ()  # where planning failed (W)
     lost_at: tuple[tuple[float, float, float], ...] = ()  # where a close missed or slipped (W)
     closed_on: tuple[float, float] | None = None  # gripper (width m, force N) as the lift began
+    over_bin: tuple[float, float] | None = None  # ... as the opening over the bin began
 
     def __deepcopy__(self, memo: dict) -> SupervisorState:
         return self  # immutable
@@ -301,6 +302,14 @@ class PickSupervisor(LeafSystem):
                         float(self._vec(context, "gripper_force")[0]),
                     )
                     return dataclasses.replace(s, max_error=err, closed_on=reading)
+            if s.phase is Phase.TRANSPORT and s.over_bin is None:
+                k = int(self._vec(context, "executor_progress")[0]) - s.item_offset
+                if 0 <= k < len(s.item_names) and s.item_names[k] == "open over the bin":
+                    reading = (
+                        float(self._vec(context, "gripper_width")[0]),
+                        float(self._vec(context, "gripper_force")[0]),
+                    )
+                    return dataclasses.replace(s, max_error=err, over_bin=reading)
             return dataclasses.replace(s, max_error=err) if err != s.max_error else s
         if s.phase is Phase.PICKING:
             return self._after_lift(context, s, t)
@@ -423,7 +432,7 @@ class PickSupervisor(LeafSystem):
         carried = None
         if planned.grasped is not None:
             carried = planned.grasped.in_grasp_frame(target.X_WT[planned.plan.grasp_index])
-        s = dataclasses.replace(s, current=rec, carried_G=carried, closed_on=None)
+        s = dataclasses.replace(s, current=rec, carried_G=carried, closed_on=None, over_bin=None)
         names = ("open", "transit", "approach", "close", "lift")
         return self._send(
             context, s, CommandKind.APPEND, list(planned.plan.items), t, Phase.PICKING, names
@@ -478,6 +487,10 @@ class PickSupervisor(LeafSystem):
     def _after_transport(self, context: Context, s: SupervisorState, t: float) -> SupervisorState:
         target = s.current.lifted if s.current is not None else None
         where = self._where(context)
-        outcome, why = transport_outcome(target, where)
+        held = None
+        if s.over_bin is not None:
+            w, f = s.over_bin
+            held = w > self.config.hold_min_width and f >= self.config.hold_min_force
+        outcome, why = transport_outcome(target, where, held)
         s = self._finish(s, outcome, why, t, knocked_off=self._knocked(s, target, where))
         return dataclasses.replace(s, phase=Phase.CAPTURE)

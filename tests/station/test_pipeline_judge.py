@@ -43,3 +43,7 @@ def test_transport_outcomes():
     for name in ("over_bin", "floor", "off_edge", "wall"):
         assert transport_outcome(name, w)[0] is Outcome.DROPPED_OUTSIDE, name
     assert transport_outcome(None, w)[0] is Outcome.MISSED
+    # off the table: lost on the way (the gripper empty as it began to open) or dropped
+    assert transport_outcome("floor", w, held_over_bin=False)[0] is Outcome.SLIPPED_TRANSPORT
+    assert transport_outcome("floor", w, held_over_bin=True)[0] is Outcome.DROPPED_OUTSIDE
+    assert transport_outcome("in_bin", w, held_over_bin=False) == (Outcome.SUCCESS, "")
