@@ -137,7 +137,9 @@ def perceive(
         n_W = X[:3, :3] @ cloud.plane[:3]
         plane = np.r_[n_W, cloud.plane[3] - n_W @ X[:3, 3]]
     segments = None
-    if cfg.normals:
+    if cfg.cluster_method == "convex" and segmentation is None:
+        segments = np.asarray(cloud.clusters)  # the cloud's clusters are these segments
+    elif cfg.normals:
         seg = segmentation or SegmentationConfig.for_voxels(cfg.voxel_size, cfg.cluster_min_points)
         segments = segment_convex(cloud.points, cloud.normals, seg)
     return PerceivedScene(pts, np.asarray(cloud.clusters), plane, segments)

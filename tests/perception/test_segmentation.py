@@ -147,3 +147,28 @@ def test_bad_segmentation_config_is_refused(field, value, fragment):
 def test_points_and_normals_of_different_lengths_are_refused():
     with pytest.raises(InvalidParameterError, match="same length"):
         segment_convex(np.zeros((3, 3)), np.zeros((2, 3)))
+
+
+def test_the_pipelines_scene_reuses_a_convex_clouds_segments(monkeypatch):
+    """``station.pipeline.perceive`` with a CloudConfig that already segments ("convex")
+    takes the cloud's clusters as its segments instead of segmenting the cloud again."""
+    import perception.cloud as cloud_module
+    import station.pipeline.selection as selection
+
+    calls = []
+
+    def counted(points, normals, config):
+        calls.append(len(points))
+        return segment_convex(points, normals, config)
+
+    monkeypatch.setattr(cloud_module, "segment_convex", counted)
+    monkeypatch.setattr(selection, "segment_convex", counted)
+    frame = render(TOUCHING, width=480, height=360, eye=FRONT_LEFT)
+    base = dict(voxel_size=0.004, cluster=True, normals=True)
+    scene = selection.perceive(frame, CloudConfig(cluster_method="convex", **base))
+    assert len(calls) == 1
+    np.testing.assert_array_equal(scene.segments, scene.clusters)
+    assert len(np.unique(scene.segments[scene.segments >= 0])) >= 2
+    calls.clear()
+    scene = selection.perceive(frame, CloudConfig(cluster_method="dbscan", **base))
+    assert len(calls) == 1 and scene.segments is not None  # dbscan clusters, then segments
