@@ -11,7 +11,9 @@ Per update, with T the gripper TCP and the target X_WT* (t) = (R*, p* + v_ff (t 
   qdot* = J^T (J J^T + lambda^2 I)^-1 V*, scaled so every |qdot*_i| <= v_max_i
   v <- v + clip(qdot* - v, +-a_max dt);   q <- q + v dt (+ a dt^2 / 2)
 and the move is refused (the arm brakes at a_max instead) when the configuration a short
-look-ahead along v would collide with the cell, or leave the joint limits.
+look-ahead along v would collide with the cell (and what the checker was given besides: the
+tracked object), or leave the joint limits; unless the arm is in collision already and the
+move goes no deeper (it backs out of what came into it).
 """
 
 from __future__ import annotations
@@ -203,6 +205,17 @@ class GraspServo(LeafSystem):
             return False
         return self._checker is None or self._checker.config_free(q)
 
+    def _backing_out(self, q: np.ndarray, q_ahead: np.ndarray) -> bool:
+        """Whether a move from ``q``, already in collision (something came into the arm's
+        padding: a moving object the look-ahead was given), to ``q_ahead`` (within the
+        joint limits) goes no deeper (its smallest signed distance does not fall): such a
+        move is let through, or the arm would stay frozen where it was touched."""
+        if self._checker is None or not self._checker.in_limits(q_ahead):
+            return False
+        if self._checker.config_free(q):
+            return False
+        return self._checker.clearance(q_ahead) >= self._checker.clearance(q)
+
     def _update(self, context: Context, state) -> EventStatus:
         x = context.get_discrete_state(self._state).get_value()
         q, v = x[:N], x[N : 2 * N]
@@ -216,7 +229,7 @@ class GraspServo(LeafSystem):
         v_new = v + dv
         blocked = 0.0
         q_ahead = q + v_new * (dt + self._lim.lookahead)
-        if np.any(v_new != 0.0) and not self._ok(q_ahead):
+        if np.any(v_new != 0.0) and not self._ok(q_ahead) and not self._backing_out(q, q_ahead):
             # brake at the acceleration limit instead
             dv = np.clip(-v, -self._amax * dt, self._amax * dt)
             v_new = v + dv

@@ -1,7 +1,7 @@
 """The closed loop's differential-IK servo, alone with fixed inputs: the maths (rotation
 error, the damped least-squares step against finite differences of the FK), limits sampled
 at every update, continuity of the command, convergence to a fixed and a moving target,
-and the collision check holding it back."""
+the collision check holding it back, and letting an arm in collision back out (not in)."""
 
 import numpy as np
 import pytest
@@ -107,6 +107,29 @@ def test_the_collision_check_stops_the_arm_before_the_table(cell):
     Q = np.array([o[0] for o in out])
     assert np.all(checker.configs_free(Q))  # every commanded configuration is free
     assert servo.tool_pose(ctx)[2, 3] > 0.0
+
+
+def test_an_arm_something_came_into_backs_out_but_goes_no_deeper(cell):
+    arm, checker, q0 = cell
+    X0 = arm.fk(q0)
+    tips = X0[:3, 3] + 0.019 * X0[:3, 0]  # the fingertips, along the approach from the TCP
+    # a box the fingertips have gone 1 cm into (as if an object came up into them)
+    checker.set_perceived_boxes((tips + 0.09 * X0[:3, 0])[None], np.full((1, 3), 0.2))
+    try:
+        assert not checker.config_free(q0)
+        c0 = checker.clearance(q0)
+        for back, out_of_it in ((0.1, True), (-0.1, False)):
+            servo = GraspServo(arm, q0, ServoLimits(), checker)
+            X = X0.copy()
+            X[:3, 3] -= back * X0[:3, 0]  # back along the approach, or on into the box
+            ctx, out = _run(servo, ServoTarget(X), 1.0)
+            assert min(checker.clearance(o[0]) for o in out) >= c0 - 1e-9  # never deeper
+            if out_of_it:  # backed out: let through
+                assert checker.config_free(out[-1][0])
+            else:  # further in: refused, the arm stays where it was touched
+                assert np.linalg.norm(out[-1][0] - q0) < 0.02
+    finally:
+        checker.clear_perceived()
 
 
 def test_no_target_brakes_to_rest(cell):
