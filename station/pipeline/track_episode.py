@@ -123,9 +123,10 @@ def make_track_diagram(
 @dataclasses.dataclass
 class TrackResult:
     """One closed-loop trial: its outcome and message, the carried object, when the gripper
-    closed (simulated s after the start), the perception rate and latency (simulated), the
-    detector's wall time per frame, the servo's largest joint speed and acceleration as a
-    share of their limits, wall and simulated time."""
+    closed (simulated s after the start; the last close), the perception rate and latency
+    (simulated), the detector's wall time per frame, the servo's largest joint speed and
+    acceleration as a share of their limits, wall and simulated time, the detector's name and
+    how many times the gripper closed (a failed close is retried, ``TrackConfig.retries``)."""
 
     seed: int
     kind: str
@@ -143,6 +144,7 @@ class TrackResult:
     wall_s: float
     sim_time: float
     detector: str = ""
+    closes: int = 0
 
     @classmethod
     def failed(
@@ -249,7 +251,8 @@ def run_track_trial(
         object=st.objects[0].name,
         t_grasp=s.t_grasp,
         frames=len(s.detect_ms),  # detections (frames during the close track the object only)
-        perception_hz=len(s.detect_ms) / min(tracked_s, s.t_grasp or tracked_s),
+        # detections per simulated second spent detecting (a close has none)
+        perception_hz=len(s.detect_ms) / max(min(s.detect_time, tracked_s), 1e-9),
         latency_s=cfg.perception_period,
         detect_ms_median=float(np.median(s.detect_ms)) if s.detect_ms else None,
         max_v_ratio=s.max_v_ratio,
@@ -257,6 +260,7 @@ def run_track_trial(
         wall_s=time.perf_counter() - t_wall,
         sim_time=root.get_time(),
         detector=td.supervisor.detector.name,
+        closes=s.closes,
     )
     if meshcat is not None:
         from station.replay import write_html_replay

@@ -1,9 +1,12 @@
 """What the closed loop servoes to: its config (:class:`TrackConfig`), the best reachable grasp
-of a frame (:func:`choose_grasp`) and the object's track from its perceived centroids
-(:func:`object_fit`, :func:`velocity_from`). Used by ``station.pipeline.tracking``."""
+of a frame (:func:`choose_grasp`), the object's track from its perceived centroids
+(:func:`object_fit`, :func:`velocity_from`), the way round the object to a pre-grasp on
+another side of it (:func:`around_object`) and what a close came to (:func:`close_verdict`).
+Used by ``station.pipeline.tracking``."""
 
 from __future__ import annotations
 
+import enum
 import math
 
 import numpy as np
@@ -11,10 +14,25 @@ import numpy as np
 from perception.grasps.grasp_set import GraspSet
 from perception.grasps.gripper import GripperSpec
 from planning import ArmCollisionChecker, UR5eArm
+from station.errors import StationError
+from station.pipeline.servo import rotation_error
 from station.pipeline.track_config import TrackConfig
 
 #: R -> R diag(1, -1, -1): the same parallel-jaw grasp turned half a turn about its approach.
 FLIP = np.diag([1.0, -1.0, -1.0])
+#: The opening's rate of change is measured over this last stretch of a close [s].
+SETTLE_WINDOW = 0.1
+#: A TCP nearer an object's centre than this share of the pre-grasp's distance from it is
+#: among the object (:func:`around_object` backs it out first).
+INSIDE = 0.8
+
+
+class CloseVerdict(enum.Enum):
+    """What a close came to so far (:func:`close_verdict`)."""
+
+    WAIT = "wait"  # not yet decided: the fingers are still moving
+    HELD = "held"  # the gripper holds something and its opening has settled
+    FAILED = "failed"  # the fingers met, or never settled: nothing held to hand over
 
 
 def object_fit(
@@ -65,8 +83,11 @@ def choose_grasp(
     parallel-jaw grasp is the same half a turn round); skipped when approaching from below, when
     the grasp or its pre-grasp has no IK solution within ``max_joint_step`` of ``q_now``, or
     when that configuration collides with the cell. Cost = -score (normalized to the best)
-    + distance to ``previous`` (the tracked TCP pose, extrapolated) / ``continuity`` + the IK
-    configuration's largest joint step / pi."""
+    + distance to ``previous`` (the tracked TCP pose, extrapolated) / ``continuity`` + the
+    turn from ``previous``'s orientation / ``continuity_angle`` + the IK configuration's
+    largest joint step / pi + the share of ``clearance`` the jaws' spare opening
+    (``gripper.max_opening`` less the grasp's width) falls short of (a wide grasp leaves
+    the fingers little room for the moving object's prediction error)."""
     if len(grasps_W) == 0:
         return None
     g = grasps_W.sorted_by_score()[: config.candidates]
@@ -104,8 +125,13 @@ def choose_grasp(
             continue
         X = poses[2 * k + 1]
         cost = -float(g.scores[i]) / top + max(steps) / math.pi
+        if config.clearance > 0:
+            spare = gripper.max_opening - float(g.widths[i])
+            cost += max(0.0, config.clearance - spare) / config.clearance
         if previous is not None:
             cost += float(np.linalg.norm(X[:3, 3] - previous[:3, 3])) / config.continuity
+            turn = float(np.linalg.norm(rotation_error(X[:3, :3], previous[:3, :3])))
+            cost += turn / config.continuity_angle
         if best is None or cost < best[2]:
             best = (X, float(g.scores[i]), cost)
     return None if best is None else (best[0], best[1])
@@ -146,3 +172,84 @@ def register_translation(
         if np.linalg.norm(step) < 1e-4:
             break
     return p
+
+
+def close_verdict(
+    widths: tuple[tuple[float, float], ...], force: float, waited: float, config: TrackConfig
+) -> CloseVerdict:
+    """Whether a close ``close_time`` or more ago holds the object, from the gripper alone.
+
+    ``widths``: the (time [s], opening [m]) readings of the close, oldest first (at least
+    the last ``SETTLE_WINDOW`` of it); ``force``: the squeeze now [N per finger];
+    ``waited``: seconds past ``close_time`` [s]. ``HELD`` when the opening exceeds
+    ``hold_min_width``, the force reaches ``hold_min_force`` and the opening changed slower
+    than ``settle_rate`` over the last ``SETTLE_WINDOW`` (fingers that still close, on an
+    object squeezed out between them, read a force but hold nothing); ``FAILED`` when the
+    fingers met (the opening at or under ``hold_min_width``) or ``waited`` reached
+    ``settle_time`` without a hold; else ``WAIT``."""
+    if not widths:
+        raise StationError("close_verdict needs the close's gripper readings (none given)")
+    if not (math.isfinite(force) and math.isfinite(waited) and waited >= 0):
+        raise StationError(f"close_verdict needs a finite force and waited >= 0, got "
+                           f"{force!r}, {waited!r}")  # fmt: skip
+    t_now, w_now = widths[-1]
+    if w_now <= config.hold_min_width:
+        return CloseVerdict.FAILED
+    recent = [(t, w) for t, w in widths if t >= t_now - SETTLE_WINDOW - 1e-9]
+    t0, w0 = recent[0]
+    span = t_now - t0
+    settled = span >= 0.5 * SETTLE_WINDOW and abs(w_now - w0) <= config.settle_rate * span
+    if settled and force >= config.hold_min_force:
+        return CloseVerdict.HELD
+    return CloseVerdict.FAILED if waited >= config.settle_time else CloseVerdict.WAIT
+
+
+def around_object(
+    X_tcp: np.ndarray, X_goal: np.ndarray, centre: np.ndarray, max_turn: float
+) -> np.ndarray:
+    """Where to servo next (a (4, 4) TCP pose in W) on the way from the TCP at ``X_tcp``
+    (4, 4) to the pre-grasp ``X_goal`` (4, 4) without passing through the object round
+    ``centre`` (3,) [m, W]. With rb the goal's distance from ``centre`` (its standoff):
+
+    - ``X_goal`` itself when the straight way there keeps ``INSIDE`` rb from ``centre``, or
+      the TCP already lies within ``max_turn`` [rad] of the goal as seen from ``centre``;
+    - else, with the TCP nearer the centre than ``INSIDE`` rb (its fingers round the
+      object, after a failed close): straight back along its own approach to rb, its
+      orientation kept;
+    - else ``X_goal``'s orientation at rb from ``centre``, turned ``max_turn`` from the TCP
+      toward the goal: an arc at the pre-grasp's standoff, not the chord through the
+      object.
+
+    A moving object is not in the cell the servo's collision look-ahead knows, so the
+    supervisor keeps the gripper off it while it picks a grasp."""
+    X_tcp = np.asarray(X_tcp, float)
+    X_goal = np.asarray(X_goal, float)
+    centre = np.asarray(centre, float).reshape(3)
+    if X_tcp.shape != (4, 4) or X_goal.shape != (4, 4):
+        raise StationError(f"around_object needs (4, 4) poses, got {X_tcp.shape}, {X_goal.shape}")
+    if not (math.isfinite(max_turn) and max_turn > 0):
+        raise StationError(f"around_object needs max_turn > 0, got {max_turn!r}")
+    a, b = X_tcp[:3, 3] - centre, X_goal[:3, 3] - centre
+    ra, rb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+    if rb < 1e-9:
+        return X_goal.copy()
+    d = b - a  # the straight way, TCP to goal: its nearest point to the centre
+    s = float(np.clip(-(a @ d) / max(float(d @ d), 1e-12), 0.0, 1.0))
+    ub = b / rb
+    ua = a / ra if ra > 1e-9 else -X_tcp[:3, 0]
+    angle = math.atan2(float(np.linalg.norm(np.cross(ua, ub))), float(ua @ ub))
+    if np.linalg.norm(a + s * d) >= INSIDE * rb or angle <= max_turn:
+        return X_goal.copy()
+    if ra < INSIDE * rb:
+        X = X_tcp.copy()
+        X[:3, 3] -= (rb - ra) * X_tcp[:3, 0]
+        return X
+    axis = np.cross(ua, ub)
+    if np.linalg.norm(axis) < 1e-9:  # right behind the object: round any perpendicular
+        axis = np.cross(ua, [1.0, 0.0, 0.0] if abs(ua[0]) < 0.9 else [0.0, 1.0, 0.0])
+    axis /= np.linalg.norm(axis)
+    # Rodrigues: ua turned max_turn about axis (perpendicular to ua)
+    u = ua * math.cos(max_turn) + np.cross(axis, ua) * math.sin(max_turn)
+    X = X_goal.copy()
+    X[:3, 3] = centre + rb * u
+    return X

@@ -12,17 +12,26 @@ Phases (:class:`TrackPhase`):
   registered to those of the last full view (``occlusion_registration``: translation-only
   ICP from the track's prediction, :func:`register_translation`), since the centroid of
   what is left in view moves with what the gripper hides. The servo target is the grasp's
-  pre-grasp
-  (``pregrasp_distance`` back along the approach). When the TCP is within
-  ``min_distance`` (and ``min_angle``) of it for a tracked grasp: ``APPROACH``.
+  pre-grasp (``pregrasp_distance`` back along the approach); one on another side of the
+  object is reached round it (``transit_turn``, :func:`around_object`), and the servo's
+  collision look-ahead, which knows the cell, also gets the object as last seen (its hull
+  grown by ``object_margin``): an arm swinging to a new pre-grasp knocked the object in the
+  hand's compliant grip, or pinned it to the table. When the TCP is within
+  ``min_distance`` (and ``min_angle``) of it for a grasp tracked over two frames, and the
+  gripper is open: ``APPROACH``.
 - ``APPROACH``: the target slides from the pre-grasp to the grasp at ``approach_speed``,
   moving with the estimated velocity; perception goes on (the velocity keeps updating) but
   only a re-measurement of the tracked grasp (within 3 cm and 0.35 rad of its prediction)
   replaces it, so the approach does not jump to another grasp.
 - ``CLOSE``: the gripper closes for ``close_time`` while the servo keeps moving with the
-  object (with ``track_while_closing`` frames go on, the object's track only); then, if
-  the gripper reads a hold (width and force), the supervisor asks the mover to let go
-  (``release_requested``; a handover hand releases, a belt has nothing to release).
+  object (with ``track_while_closing`` frames go on, the object's track only); then, once
+  the gripper reads a hold whose opening has settled (:func:`close_verdict`), the
+  supervisor asks the mover to let go (``release_requested``; a handover hand releases, a
+  belt has nothing to release). A close that failed (the fingers met, or the opening never
+  settled within ``settle_time``) opens the gripper and goes back to ``TRACK`` (the
+  servo backs off to the pre-grasp; the next approach waits for the gripper to be open
+  and the grasp to be seen twice again), ``retries`` times; the last one lifts anyway
+  and is judged.
 - ``LIFT``: the target rises ``lift_height`` straight up; after ``lift_time`` the outcome
   is judged from the gripper (width, force) and the object's rise.
 - ``DONE``: with a :class:`TrackOutcome` and a message.
@@ -47,19 +56,33 @@ from perception.detectors import Detector
 from perception.frames import RgbdFrame
 from perception.grasps.gripper import GripperSpec
 from planning import ArmCollisionChecker, UR5eArm
+from planning.collision import CollisionSetupError
 from planning.system_lifetime import weak_callback
 from station.pipeline.capture import declare_camera_inputs, filtered, frame_from_inputs
 from station.pipeline.servo import ServoTarget, rotation_error
 from station.pipeline.sources import grasps_in_world
 from station.pipeline.track_targets import (
+    SETTLE_WINDOW,
+    CloseVerdict,
     TrackConfig,
+    around_object,
     choose_grasp,
+    close_verdict,
     object_fit,
     register_translation,
 )
 
 #: At most about this many points of a full view make the object's template.
 TEMPLATE_POINTS = 3000
+#: An approach starts only with the gripper open to at least this share of its opening.
+OPEN_SHARE = 0.95
+#: At most about this many template points make the object's hull in the look-ahead.
+KEEP_OFF_POINTS = 300
+#: Within this of its pre-grasp the TCP is left to the servo's look-ahead of the cell [m].
+KEEP_OFF_NEAR = 0.05
+#: The track extrapolates the object at most this long past its last measurement [s]
+#: (three frame periods at 5 Hz: the latency, a frame between and one lost).
+EXTRAPOLATION_LIMIT = 0.6
 
 
 class TrackPhase(enum.Enum):
@@ -120,7 +143,12 @@ class TrackState:
     detect_ms: tuple[float, ...] = ()
     streak: int = 0
     width_cmd: float = 0.1
+    open_width: float = 0.1  # the gripper's opening while tracking [m]
+    widths: tuple[tuple[float, float], ...] = ()  # (t, opening) readings of this close
+    closes: int = 0  # closes so far (a failed one is retried, TrackConfig.retries)
+    detect_time: float = 0.0  # simulated seconds spent detecting (TRACK, APPROACH) [s]
     release_requested: bool = False
+    keep_off: bool = False  # the object is in the servo's collision look-ahead now
     lift_from: np.ndarray | None = None
     object_z_at_close: float = 0.0
     outcome: TrackOutcome | None = None
@@ -135,21 +163,23 @@ class TrackState:
 
 def object_at(s: TrackState, t: float) -> np.ndarray | None:
     """The object's centroid (3,) in W at time ``t``: its latest fitted position moved with
-    the estimated velocity; None before the track has one."""
+    the estimated velocity for at most ``EXTRAPOLATION_LIMIT`` (frames that show no object
+    do not let the prediction run off); None before the track has one."""
     if s.obj is None:
         return None
     t_obj, p_obj = s.obj
-    return p_obj + s.velocity * (t - t_obj)
+    return p_obj + s.velocity * min(t - t_obj, EXTRAPOLATION_LIMIT)
 
 
 def predicted(s: TrackState, tr: Tracked, t: float) -> np.ndarray:
     """Where the grasp ``tr`` is at time ``t`` (4, 4): with the object (``object_at``) and
-    the grasp's offset from it; without an offset, extrapolated from its own frame."""
+    the grasp's offset from it; without an offset, extrapolated from its own frame (for at
+    most ``EXTRAPOLATION_LIMIT``)."""
     X = tr.X_WT.copy()
     if tr.offset is not None and s.obj is not None:
         X[:3, 3] = object_at(s, t) + tr.offset
     else:
-        X[:3, 3] += s.velocity * (t - tr.t_frame)
+        X[:3, 3] += s.velocity * min(t - tr.t_frame, EXTRAPOLATION_LIMIT)
     return X
 
 
@@ -230,7 +260,14 @@ class TrackSupervisor(LeafSystem):
         t = context.get_time()
         self._set(
             context,
-            TrackState(TrackPhase.TRACK, t, t, width_cmd=float(open_width), next_frame=t),
+            TrackState(
+                TrackPhase.TRACK,
+                t,
+                t,
+                width_cmd=float(open_width),
+                open_width=float(open_width),
+                next_frame=t,
+            ),  # fmt: skip
         )
 
     def finished(self, context: Context) -> bool:
@@ -290,11 +327,46 @@ class TrackSupervisor(LeafSystem):
         perceiving = (TrackPhase.TRACK, TrackPhase.APPROACH) + (
             (TrackPhase.CLOSE,) if self.config.track_while_closing else ()
         )
-        if s.phase in perceiving and t >= s.next_frame - 1e-9:
+        framed = s.phase in perceiving and t >= s.next_frame - 1e-9
+        if framed:
             s = self._perceive(context, s, t)
+        if s.phase in (TrackPhase.TRACK, TrackPhase.APPROACH):
+            s = dataclasses.replace(s, detect_time=s.detect_time + self._control_period)
         s = self._control(context, s, t)
+        if self.checker is not None and self.config.object_margin > 0:
+            if s.phase is TrackPhase.TRACK and framed:
+                s = self._keep_off(context, s, t)
+            elif s.phase is not TrackPhase.TRACK and s.keep_off:
+                self.checker.clear_perceived()
+                s = dataclasses.replace(s, keep_off=False)
         state.get_mutable_abstract_state(self._state).set_value(s)
         return EventStatus.Succeeded()
+
+    def _keep_off(self, context: Context, s: TrackState, t: float) -> TrackState:
+        """Put the object as last seen into the servo's collision look-ahead (the shared
+        checker's perceived shapes): the convex hull of its template at the position
+        predicted half a frame period on, grown by ``object_margin``; none without a
+        template or a track, nor with the TCP within ``KEEP_OFF_NEAR`` of its pre-grasp
+        (the last centimetres to a pre-grasp beside the object, which its grown hull would
+        refuse). An arm already in it (the fingers round the object after a failed close,
+        or the object carried into the arm) may still move to gain clearance
+        (``GraspServo``), not deeper."""
+        self.checker.clear_perceived()
+        centre = object_at(s, t + 0.5 * self.config.perception_period)
+        if s.template is None or centre is None or s.tracked is None:
+            return dataclasses.replace(s, keep_off=False)
+        gap = self._pregrasp(s, t)[:3, 3] - self._tool(context)[:3, 3]
+        if np.linalg.norm(gap) < KEEP_OFF_NEAR:
+            return dataclasses.replace(s, keep_off=False)
+        P = s.template[:: max(1, len(s.template) // KEEP_OFF_POINTS)]
+        r = np.linalg.norm(P, axis=1, keepdims=True)
+        P = P + self.config.object_margin * P / np.maximum(r, 1e-9) + centre
+        try:
+            self.checker.set_perceived_hulls([P])
+        except CollisionSetupError:  # a view that spans no volume: voxels would be worse
+            self.checker.clear_perceived()
+            return dataclasses.replace(s, keep_off=False)
+        return dataclasses.replace(s, keep_off=True)
 
     def _perceive(self, context: Context, s: TrackState, t: float) -> TrackState:
         cfg = self.config
@@ -324,6 +396,11 @@ class TrackSupervisor(LeafSystem):
         cap = filtered(self._frame(context), self.robot_labels, [])
         choice = None
         if not closing:
+            if self.checker is not None and s.keep_off:
+                # the grasp's own configuration reaches round the object: checked against
+                # the cell only (the look-ahead's object comes back after the choice)
+                self.checker.clear_perceived()
+                s = dataclasses.replace(s, keep_off=False)
             rng = np.random.default_rng([cfg.seed, s.frames])
             grasps = grasps_in_world(self.detector.detect(cap.frame, rng=rng), cap.frame)
             q_now = self._vec(context, "arm_measured_state")[:6]
@@ -378,6 +455,9 @@ class TrackSupervisor(LeafSystem):
         if t - s.t_start > cfg.max_time and s.phase in (TrackPhase.TRACK, TrackPhase.APPROACH):
             if s.frames_with_grasp == 0:
                 outcome, why = TrackOutcome.NO_GRASP, f"no reachable grasp in {s.frames} frames"
+            elif s.closes > 0:
+                outcome = TrackOutcome.MISSED
+                why = f"{s.closes} close(s) held nothing in {cfg.max_time:.0f} s"
             else:
                 outcome = TrackOutcome.NOT_REACHED
                 why = f"the grasp was not reached in {cfg.max_time:.0f} s ({s.phase.name.lower()})"
@@ -387,7 +467,8 @@ class TrackSupervisor(LeafSystem):
             X = self._tool(context)
             d = float(np.linalg.norm(goal[:3, 3] - X[:3, 3]))
             ang = float(np.linalg.norm(rotation_error(goal[:3, :3], X[:3, :3])))
-            if d < cfg.min_distance and ang < cfg.min_angle:
+            is_open = self._vec(context, "gripper_width")[0] >= OPEN_SHARE * s.open_width
+            if d < cfg.min_distance and ang < cfg.min_angle and is_open:
                 new = dataclasses.replace(s, phase=TrackPhase.APPROACH, t_phase=t, anchor=s.tracked)
         elif s.phase is TrackPhase.APPROACH:
             if self._approach_offset(s, t) <= 0.0:
@@ -396,18 +477,11 @@ class TrackSupervisor(LeafSystem):
                 if np.linalg.norm(goal[:3, 3] - X[:3, 3]) < 0.006 or t - s.t_phase > 3.0:
                     z = float(self._object_position(context)[2])
                     new = dataclasses.replace(
-                        s, phase=TrackPhase.CLOSE, t_phase=t, width_cmd=0.0,
-                        object_z_at_close=z, t_grasp=t - s.t_start,
+                        s, phase=TrackPhase.CLOSE, t_phase=t, width_cmd=0.0, widths=(),
+                        object_z_at_close=z, t_grasp=t - s.t_start, closes=s.closes + 1,
                     )  # fmt: skip
-        elif s.phase is TrackPhase.CLOSE and t - s.t_phase >= cfg.close_time:
-            X = self._tool(context)
-            width = self._vec(context, "gripper_width")[0]
-            force = self._vec(context, "gripper_force")[0]
-            held = width > cfg.hold_min_width and force >= cfg.hold_min_force
-            # the hand lets go only when the gripper holds the object
-            new = dataclasses.replace(
-                s, phase=TrackPhase.LIFT, t_phase=t, release_requested=held, lift_from=X
-            )
+        elif s.phase is TrackPhase.CLOSE:
+            new = self._closing(context, s, t)
         elif s.phase is TrackPhase.LIFT and t - s.t_phase >= cfg.lift_time:
             width = self._vec(context, "gripper_width")[0]
             force = self._vec(context, "gripper_force")[0]
@@ -422,6 +496,34 @@ class TrackSupervisor(LeafSystem):
                 outcome, why = TrackOutcome.MISSED, f"nothing held ({reading})"
             new = dataclasses.replace(s, phase=TrackPhase.DONE, outcome=outcome, message=why)
         return new
+
+    def _closing(self, context: Context, s: TrackState, t: float) -> TrackState:
+        """A step of ``CLOSE``: the opening logged; from ``close_time`` on, a settled hold
+        lifts (and asks the hand to let go), a failed close opens and tracks again (or,
+        with no retries left, lifts anyway to be judged)."""
+        cfg = self.config
+        width = float(self._vec(context, "gripper_width")[0])
+        force = float(self._vec(context, "gripper_force")[0])
+        keep = t - SETTLE_WINDOW - 2 * self._control_period
+        widths = (*(x for x in s.widths if x[0] >= keep), (t, width))
+        s = dataclasses.replace(s, widths=widths)
+        waited = t - s.t_phase - cfg.close_time
+        if waited < -1e-9:
+            return s
+        verdict = close_verdict(widths, force, max(waited, 0.0), cfg)
+        if verdict is CloseVerdict.WAIT:
+            return s
+        if verdict is CloseVerdict.FAILED and s.closes <= cfg.retries:
+            # the hand still holds the object: open, back off to the pre-grasp, track again
+            return dataclasses.replace(
+                s, phase=TrackPhase.TRACK, t_phase=t, width_cmd=s.open_width, widths=(),
+                streak=0, anchor=None,
+            )  # fmt: skip
+        # the hand lets go only when the gripper holds the object
+        return dataclasses.replace(
+            s, phase=TrackPhase.LIFT, t_phase=t, lift_from=self._tool(context),
+            release_requested=verdict is CloseVerdict.HELD,
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ targets
     def _grasp_pose(self, s: TrackState, t: float) -> np.ndarray:
@@ -452,7 +554,12 @@ class TrackSupervisor(LeafSystem):
             X[2, 3] += self.config.lift_height
             out.set_value(ServoTarget(X, np.zeros(3), t))
         else:
-            out.set_value(ServoTarget(self._pregrasp(s, t), s.velocity.copy(), t))
+            X = self._pregrasp(s, t)
+            centre = object_at(s, t)
+            if s.phase is TrackPhase.TRACK and self.config.transit_turn > 0 and centre is not None:
+                # round the object, not through it, to a pre-grasp on another side
+                X = around_object(self._tool(context), X, centre, self.config.transit_turn)
+            out.set_value(ServoTarget(X, s.velocity.copy(), t))
 
     def _calc_gripper(self, context: Context, out: BasicVector) -> None:
         out.SetFromVector([self.state(context).width_cmd])

@@ -1,8 +1,11 @@
-"""The closed loop's tracking: the velocity estimate, the grasp choice (reachable, the
-gripper's nearer turn, no grasps from below, continuity with the tracked grasp), the
-config checks, the CLI's bad inputs, and (slow) a conveyor and a handover trial grasped
-and lifted, the same way twice."""
+"""The closed loop's tracking: the velocity estimate and how far it is extrapolated, the
+grasp choice (reachable, the gripper's nearer turn, no grasps from below, continuity with
+the tracked grasp in place and orientation, spare opening), the way round the object to a
+pre-grasp on its other side, the verdict on a close (a settled hold, fingers that met, an
+opening that never settles), the config checks, the CLI's bad inputs, and (slow) a conveyor
+and a handover trial grasped and lifted, the same way twice."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -14,8 +17,11 @@ from station.errors import StationError
 from station.pipeline.servo import rotation_error
 from station.pipeline.track_targets import (
     FLIP,
+    CloseVerdict,
     TrackConfig,
+    around_object,
     choose_grasp,
+    close_verdict,
     register_translation,
     velocity_from,
 )
@@ -61,6 +67,16 @@ def test_the_velocity_is_the_least_squares_slope():
     assert velocity_from(hist[:1], prev) is prev
     jump = (hist[0], (0.2, hist[0][1] + [1.0, 0.0, 0.0]))  # 5 m/s: a segmentation change
     assert velocity_from(jump, prev) is prev
+
+
+def test_the_object_is_extrapolated_only_so_far_past_its_last_measurement():
+    from station.pipeline.tracking import EXTRAPOLATION_LIMIT, TrackState, object_at
+
+    p, v = np.array([0.5, 0.0, 0.25]), np.array([0.1, 0.0, 0.0])
+    s = TrackState(obj=(1.0, p), velocity=v)
+    assert np.allclose(object_at(s, 1.2), p + 0.2 * v)
+    assert np.allclose(object_at(s, 9.0), p + EXTRAPOLATION_LIMIT * v)  # frames lost
+    assert object_at(TrackState(), 1.0) is None
 
 
 def _box_surface(rng: np.random.Generator, n: int = 3000) -> np.ndarray:
@@ -112,12 +128,101 @@ def test_the_tracked_grasp_is_kept_over_a_slightly_better_far_one(cell):
     assert score == 0.95
 
 
+def test_the_tracked_grasp_is_kept_over_a_better_one_from_another_side(cell):
+    arm, checker, gripper, q0 = cell
+    p = [[0.5, 0.1, 0.05]]
+    g = GraspSet.concatenate([_down(p, yaw=np.pi / 2, scores=[1.0]),
+                              _down(p, yaw=np.pi / 2 - 0.6, scores=[0.9])])  # fmt: skip
+    assert choose_grasp(g, gripper, arm, q0, checker, TrackConfig())[1] == 1.0  # untracked
+    prev = choose_grasp(g[1:], gripper, arm, q0, checker, TrackConfig())[0]  # its turn
+    X, score = choose_grasp(g, gripper, arm, q0, checker, TrackConfig(), prev)
+    assert score == 0.9  # the same place, but the better one is turned 0.6 rad away
+    assert np.linalg.norm(rotation_error(X[:3, :3], prev[:3, :3])) < 1e-6
+    loose = TrackConfig(continuity_angle=100.0)  # orientation costs nothing: the better one
+    assert choose_grasp(g, gripper, arm, q0, checker, loose, prev)[1] == 1.0
+
+
+def test_a_narrower_grasp_is_kept_for_its_spare_opening(cell):
+    arm, checker, gripper, q0 = cell
+    p = [[0.5, 0.1, 0.05], [0.5, 0.1, 0.05]]
+    g = dataclasses.replace(_down(p, yaw=np.pi / 2, scores=[1.0, 0.8]),
+                            widths=np.array([0.08, 0.045]))  # fmt: skip
+    assert choose_grasp(g, gripper, arm, q0, checker, TrackConfig())[1] == 0.8
+    assert choose_grasp(g, gripper, arm, q0, checker, TrackConfig(clearance=0.0))[1] == 1.0
+
+
+def _tool_at(p, approach):
+    """A TCP pose (4, 4) at ``p`` approaching along the unit ``approach``."""
+    x = np.asarray(approach, float)
+    y = np.cross([0.0, 0.0, 1.0], x) if abs(x[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    y /= np.linalg.norm(y)
+    X = np.eye(4)
+    X[:3, :3] = np.column_stack([x, y, np.cross(x, y)])
+    X[:3, 3] = p
+    return X
+
+
+def test_a_pregrasp_on_the_other_side_is_reached_round_the_object():
+    c = np.array([0.5, 0.0, 0.25])
+    goal = _tool_at(c + [0.1, 0.0, 0.0], [-1.0, 0.0, 0.0])  # on +x, approaching along -x
+    near = _tool_at(c + [0.09, 0.02, 0.0], [-1.0, 0.0, 0.0])
+    assert np.array_equal(around_object(near, goal, c, 0.4), goal)  # the same side: straight
+    clear = _tool_at(c + [0.0, 0.4, 0.0], [0.0, -1.0, 0.0])  # far off: the chord misses it
+    assert np.array_equal(around_object(clear, goal, c, 0.4), goal)
+    tcp = _tool_at(c + [-0.12, 0.0, 0.01], [1.0, 0.0, 0.0])  # the far side
+    path = [tcp[:3, 3]]
+    for _ in range(20):  # follow the waypoints: every one outside the goal's standoff
+        X = around_object(_tool_at(path[-1], [1.0, 0.0, 0.0]), goal, c, 0.4)
+        assert np.linalg.norm(X[:3, 3] - c) >= 0.1 - 1e-9
+        assert np.allclose(X[:3, :3], goal[:3, :3])  # turning to the goal's orientation
+        if np.array_equal(X, goal):
+            break
+        path.append(X[:3, 3])
+    else:
+        pytest.fail("the waypoints never reached the goal")
+    assert 3 <= len(path) <= 10  # round in steps of 0.4 rad (pi in all)
+    among = _tool_at(c + [0.0, 0.03, 0.0], [0.0, -1.0, 0.0])  # fingers round the object
+    X = around_object(among, goal, c, 0.4)
+    assert np.allclose(X[:3, 3], c + [0.0, 0.1, 0.0]) and np.allclose(X[:3, :3], among[:3, :3])
+    with pytest.raises(StationError, match="max_turn"):
+        around_object(tcp, goal, c, 0.0)
+    with pytest.raises(StationError, match="poses"):
+        around_object(tcp[:3], goal, c, 0.4)
+
+
+def _close(widths, dt=0.02):
+    """(t, opening) readings every ``dt`` from t = 0."""
+    return tuple((k * dt, w) for k, w in enumerate(widths))
+
+
+def test_a_close_is_held_only_once_its_opening_settles():
+    cfg = TrackConfig()
+    held = _close([0.0621, 0.0620, 0.0620, 0.0620, 0.0620, 0.0620])
+    assert close_verdict(held, 100.0, 0.0, cfg) is CloseVerdict.HELD
+    assert close_verdict(held, 0.2, 0.0, cfg) is CloseVerdict.WAIT  # no squeeze yet
+    # an object squeezed out between the pads: the force is there, the opening still falls
+    sliding = _close([0.018, 0.0165, 0.015, 0.0135, 0.012, 0.0105])
+    assert close_verdict(sliding, 74.0, 0.0, cfg) is CloseVerdict.WAIT
+    assert close_verdict(sliding, 74.0, cfg.settle_time, cfg) is CloseVerdict.FAILED
+    met = _close([0.004, 0.002, 0.0008])  # the fingers met: nothing between them
+    assert close_verdict(met, 0.1, 0.0, cfg) is CloseVerdict.FAILED
+    assert close_verdict(held[-1:], 100.0, 0.0, cfg) is CloseVerdict.WAIT  # one reading
+    with pytest.raises(StationError, match="readings"):
+        close_verdict((), 100.0, 0.0, cfg)
+    with pytest.raises(StationError, match="waited"):
+        close_verdict(held, 100.0, -1.0, cfg)
+
+
 @pytest.mark.parametrize(
     "kw, fragment",
     [({"perception_period": 0.0}, "perception_period"), ({"candidates": 0}, "candidates"),
      ({"velocity_window": 1}, "velocity_window"), ({"hold_min_force": -1.0}, "hold_min_force"),
      ({"occlusion_registration": "yes"}, "occlusion_registration"),
-     ({"max_registration_jump": 0.0}, "max_registration_jump")],
+     ({"max_registration_jump": 0.0}, "max_registration_jump"),
+     ({"continuity_angle": 0.0}, "continuity_angle"), ({"settle_rate": -1.0}, "settle_rate"),
+     ({"settle_time": float("nan")}, "settle_time"), ({"retries": -1}, "retries"),
+     ({"retries": 1.5}, "retries"), ({"transit_turn": -0.1}, "transit_turn"),
+     ({"clearance": -0.01}, "clearance")],
 )  # fmt: skip
 def test_bad_track_configs_are_refused(kw, fragment):
     with pytest.raises(StationError, match=fragment):
