@@ -102,6 +102,7 @@ def make_track_diagram(
             checker=checker,
             v_max=np.asarray(lim.v_max),
             a_max=np.asarray(lim.a_max),
+            hands_over=scenario.mover.kind == "handover",
         )
     )
     sup.set_name("track_supervisor")

@@ -27,7 +27,8 @@ Phases (:class:`TrackPhase`):
   object (with ``track_while_closing`` frames go on, the object's track only); then, once
   the gripper reads a hold whose opening has settled (:func:`close_verdict`), the
   supervisor asks the mover to let go (``release_requested``; a handover hand releases, a
-  belt has nothing to release). A close that failed (the fingers met, or the opening never
+  belt has nothing to release, and with ``hands_over`` false any hold read at
+  ``close_time`` lifts). A close that failed (the fingers met, or the opening never
   settled within ``settle_time``) opens the gripper and goes back to ``TRACK`` (the
   servo backs off to the pre-grasp; the next approach waits for the gripper to be open
   and the grasp to be seen twice again), ``retries`` times; the last one lifts anyway
@@ -214,6 +215,7 @@ class TrackSupervisor(LeafSystem):
         v_max: np.ndarray | None = None,
         a_max: np.ndarray | None = None,
         control_period: float = 0.02,
+        hands_over: bool = True,
     ) -> None:
         super().__init__()
         self.detector = detector
@@ -228,6 +230,7 @@ class TrackSupervisor(LeafSystem):
         self.checker = checker
         self.v_max = np.ones(6) if v_max is None else np.asarray(v_max, float)
         self.a_max = np.ones(6) if a_max is None else np.asarray(a_max, float)
+        self.hands_over = bool(hands_over)
         self._state = self.DeclareAbstractState(AbstractValue.Make(TrackState()))
         declare_camera_inputs(self)
         self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
@@ -500,7 +503,9 @@ class TrackSupervisor(LeafSystem):
     def _closing(self, context: Context, s: TrackState, t: float) -> TrackState:
         """A step of ``CLOSE``: the opening logged; from ``close_time`` on, a settled hold
         lifts (and asks the hand to let go), a failed close opens and tracks again (or,
-        with no retries left, lifts anyway to be judged)."""
+        with no retries left, lifts anyway to be judged). Without a hand to let go
+        (``hands_over`` false: a belt) any hold the gripper reads at ``close_time`` lifts,
+        and the lift judges it."""
         cfg = self.config
         width = float(self._vec(context, "gripper_width")[0])
         force = float(self._vec(context, "gripper_force")[0])
@@ -510,7 +515,11 @@ class TrackSupervisor(LeafSystem):
         waited = t - s.t_phase - cfg.close_time
         if waited < -1e-9:
             return s
-        verdict = close_verdict(widths, force, max(waited, 0.0), cfg)
+        if self.hands_over:
+            verdict = close_verdict(widths, force, max(waited, 0.0), cfg)
+        else:  # nothing lets go of the object (a belt): the lift judges the hold
+            held = width > cfg.hold_min_width and force >= cfg.hold_min_force
+            verdict = CloseVerdict.HELD if held else CloseVerdict.FAILED
         if verdict is CloseVerdict.WAIT:
             return s
         if verdict is CloseVerdict.FAILED and s.closes <= cfg.retries:
