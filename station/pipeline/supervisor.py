@@ -199,6 +199,25 @@ class PickSupervisor(LeafSystem):
     def _vec(self, context: Context, name: str) -> np.ndarray:
         return np.asarray(self.GetInputPort(name).Eval(context), float)
 
+    def _gripper(self, context: Context) -> tuple[float, float]:
+        """The gripper's reading now: (width m, force N)."""
+        return float(self._vec(context, "gripper_width")[0]), float(
+            self._vec(context, "gripper_force")[0]
+        )
+
+    def _holds(self, reading: tuple[float, float] | None) -> bool:
+        """Whether a gripper reading (width m, force N) holds something."""
+        return (
+            reading is not None
+            and reading[0] > self.config.hold_min_width
+            and reading[1] >= self.config.hold_min_force
+        )
+
+    def _item(self, context: Context, s: SupervisorState) -> tuple[int, str | None]:
+        """The executor's item in the last command: (its index there, its name or None)."""
+        k = int(self._vec(context, "executor_progress")[0]) - s.item_offset
+        return k, s.item_names[k] if 0 <= k < len(s.item_names) else None
+
     def _poses(self, context: Context) -> list[np.ndarray]:
         poses = self.GetInputPort("body_poses").Eval(context)
         return [poses[i].translation() for i in self.object_bodies]
@@ -280,8 +299,8 @@ class PickSupervisor(LeafSystem):
                     if err > self.config.max_tracking_error
                     else "the motion did not finish in time"
                 )
-                k = int(self._vec(context, "executor_progress")[0]) - s.item_offset
-                where = s.item_names[k] if 0 <= k < len(s.item_names) else f"item {k}"
+                k, name = self._item(context, s)
+                where = name if name is not None else f"item {k}"
                 msg = f"{s.phase.name.lower()} ({where}): {why}"
                 cur = s.current or AttemptRecord(s.attempt, Outcome.COLLISION)
                 cur = dataclasses.replace(cur, max_tracking_error=err)
@@ -294,22 +313,13 @@ class PickSupervisor(LeafSystem):
                 return s
             return self._go_home(context, s, t, recover=True)
         if not done:
+            # the gripper's reading as the lift begins, and as the opening over the bin does
             if s.phase is Phase.PICKING and s.closed_on is None:
-                k = int(self._vec(context, "executor_progress")[0]) - s.item_offset
-                if 0 <= k < len(s.item_names) and s.item_names[k] == "lift":
-                    reading = (
-                        float(self._vec(context, "gripper_width")[0]),
-                        float(self._vec(context, "gripper_force")[0]),
-                    )
-                    return dataclasses.replace(s, max_error=err, closed_on=reading)
+                if self._item(context, s)[1] == "lift":
+                    return dataclasses.replace(s, max_error=err, closed_on=self._gripper(context))
             if s.phase is Phase.TRANSPORT and s.over_bin is None:
-                k = int(self._vec(context, "executor_progress")[0]) - s.item_offset
-                if 0 <= k < len(s.item_names) and s.item_names[k] == "open over the bin":
-                    reading = (
-                        float(self._vec(context, "gripper_width")[0]),
-                        float(self._vec(context, "gripper_force")[0]),
-                    )
-                    return dataclasses.replace(s, max_error=err, over_bin=reading)
+                if self._item(context, s)[1] == "open over the bin":
+                    return dataclasses.replace(s, max_error=err, over_bin=self._gripper(context))
             return dataclasses.replace(s, max_error=err) if err != s.max_error else s
         if s.phase is Phase.PICKING:
             return self._after_lift(context, s, t)
@@ -445,9 +455,8 @@ class PickSupervisor(LeafSystem):
 
     def _after_lift(self, context: Context, s: SupervisorState, t: float) -> SupervisorState:
         cfg = self.config
-        width = self._vec(context, "gripper_width")[0]
-        force = self._vec(context, "gripper_force")[0]
-        held = width > cfg.hold_min_width and force >= cfg.hold_min_force
+        width, force = self._gripper(context)
+        held = self._holds((width, force))
         lifted = self.judge.lifted(self._poses(context), s.start_z, self.config.lift_height)
         cur = dataclasses.replace(s.current, lifted=lifted, max_tracking_error=s.max_error)
         ms = dict(cur.stage_ms)
@@ -455,8 +464,7 @@ class PickSupervisor(LeafSystem):
         s = dataclasses.replace(s, current=dataclasses.replace(cur, stage_ms=ms))
         if not held:
             closed = s.closed_on
-            had = closed is not None and closed[0] > cfg.hold_min_width
-            had = had and closed[1] >= cfg.hold_min_force
+            had = self._holds(closed)
             outcome = Outcome.SLIPPED_LIFT if had or lifted else Outcome.MISSED
             why = f"after the lift the gripper reads {1e3 * width:.1f} mm, {force:.1f} N"
             if had:
@@ -474,7 +482,7 @@ class PickSupervisor(LeafSystem):
             return self._go_home(context, s, t)
         q = self._commanded_q(context)
         items, why = self.planner.transport(
-            q, cfg.seed + 7919 * s.attempt + 1, s.carried_G, held_width=float(width)
+            q, cfg.seed + 7919 * s.attempt + 1, s.carried_G, held_width=width
         )
         if not items:
             s = dataclasses.replace(
@@ -487,10 +495,7 @@ class PickSupervisor(LeafSystem):
     def _after_transport(self, context: Context, s: SupervisorState, t: float) -> SupervisorState:
         target = s.current.lifted if s.current is not None else None
         where = self._where(context)
-        held = None
-        if s.over_bin is not None:
-            w, f = s.over_bin
-            held = w > self.config.hold_min_width and f >= self.config.hold_min_force
+        held = None if s.over_bin is None else self._holds(s.over_bin)
         outcome, why = transport_outcome(target, where, held)
         s = self._finish(s, outcome, why, t, knocked_off=self._knocked(s, target, where))
         return dataclasses.replace(s, phase=Phase.CAPTURE)
