@@ -57,6 +57,7 @@ from station.pipeline.failure_memory import (
     remembered,
     retryable_grasps,
 )
+from station.pipeline.hold import gripper_holds
 from station.pipeline.judge import Judge, Whereabouts, knocked_off, transport_outcome
 from station.pipeline.planner import PipelinePlanner
 from station.pipeline.records import AttemptRecord, Outcome
@@ -207,10 +208,8 @@ class PickSupervisor(LeafSystem):
 
     def _holds(self, reading: tuple[float, float] | None) -> bool:
         """Whether a gripper reading (width m, force N) holds something."""
-        return (
-            reading is not None
-            and reading[0] > self.config.hold_min_width
-            and reading[1] >= self.config.hold_min_force
+        return reading is not None and gripper_holds(
+            reading[0], reading[1], self.config.hold_min_width, self.config.hold_min_force
         )
 
     def _item(self, context: Context, s: SupervisorState) -> tuple[int, str | None]:

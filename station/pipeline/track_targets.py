@@ -1,8 +1,9 @@
 """What the closed loop servoes to: its config (:class:`TrackConfig`), the best reachable grasp
 of a frame (:func:`choose_grasp`), the object's track from its perceived centroids
 (:func:`object_fit`, :func:`velocity_from`), the way round the object to a pre-grasp on
-another side of it (:func:`around_object`) and what a close came to (:func:`close_verdict`).
-Used by ``station.pipeline.tracking``."""
+another side of it (:func:`around_object`), the object as the servo's look-ahead keeps off it
+(:func:`grown_template`), what a close came to (:func:`close_verdict`) and what follows it
+(:func:`after_close`). Used by ``station.pipeline.tracking``."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from perception.grasps.grasp_set import GraspSet
 from perception.grasps.gripper import GripperSpec
 from planning import ArmCollisionChecker, UR5eArm
 from station.errors import StationError
+from station.pipeline.hold import gripper_holds
 from station.pipeline.servo import rotation_error
 from station.pipeline.track_config import TrackConfig
 
@@ -33,6 +35,15 @@ class CloseVerdict(enum.Enum):
     WAIT = "wait"  # not yet decided: the fingers are still moving
     HELD = "held"  # the gripper holds something and its opening has settled
     FAILED = "failed"  # the fingers met, or never settled: nothing held to hand over
+
+
+class AfterClose(enum.Enum):
+    """What the closed loop does next after a step of a close (:func:`after_close`)."""
+
+    WAIT = "wait"  # go on closing
+    RETRY = "retry"  # open, back off to the pre-grasp and track again
+    LIFT_HELD = "lift held"  # lift; a hand holding the object may let go
+    LIFT_UNHELD = "lift unheld"  # lift to be judged (no retries left); nothing lets go
 
 
 def object_fit(
@@ -199,9 +210,65 @@ def close_verdict(
     t0, w0 = recent[0]
     span = t_now - t0
     settled = span >= 0.5 * SETTLE_WINDOW and abs(w_now - w0) <= config.settle_rate * span
-    if settled and force >= config.hold_min_force:
+    if settled and gripper_holds(w_now, force, config.hold_min_width, config.hold_min_force):
         return CloseVerdict.HELD
     return CloseVerdict.FAILED if waited >= config.settle_time else CloseVerdict.WAIT
+
+
+def after_close(
+    widths: tuple[tuple[float, float], ...],
+    force: float,
+    since_close: float,
+    closes: int,
+    config: TrackConfig,
+    hands_over: bool = True,
+) -> AfterClose:
+    """What follows a step of a close begun ``since_close`` [s] ago, the ``closes``-th of
+    the trial (1 = the first), with the close's ``widths`` readings ((time s, opening m),
+    oldest first) and the squeeze ``force`` now [N per finger].
+
+    Before ``close_time``: ``WAIT``. Then, with ``hands_over`` (a hand that lets go only
+    when asked), the :func:`close_verdict`: ``HELD`` lifts and the hand may let go, ``WAIT``
+    waits; without (a belt: nothing to let go), any hold the gripper reads lifts and the
+    lift judges it. A failed close is retried while ``closes`` <= ``retries``, else lifted
+    to be judged (nothing lets go)."""
+    if not widths:
+        raise StationError("after_close needs the close's gripper readings (none given)")
+    waited = since_close - config.close_time
+    if waited < -1e-9:
+        return AfterClose.WAIT
+    if hands_over:
+        verdict = close_verdict(widths, force, max(waited, 0.0), config)
+    else:
+        held = gripper_holds(widths[-1][1], force, config.hold_min_width, config.hold_min_force)
+        verdict = CloseVerdict.HELD if held else CloseVerdict.FAILED
+    if verdict is CloseVerdict.WAIT:
+        return AfterClose.WAIT
+    if verdict is CloseVerdict.HELD:
+        return AfterClose.LIFT_HELD
+    return AfterClose.RETRY if closes <= config.retries else AfterClose.LIFT_UNHELD
+
+
+def grown_template(
+    template: np.ndarray, centre: np.ndarray, margin: float, max_points: int
+) -> np.ndarray:
+    """The object as the servo's look-ahead keeps off it: about ``max_points`` of
+    ``template`` ((M, 3) its points relative to its centroid [m]), each moved ``margin``
+    [m] further out from the centroid, placed at ``centre`` (3,) [m, W]: (K, 3) points whose
+    convex hull is the object's grown by about ``margin``."""
+    P = np.asarray(template, float)
+    c = np.asarray(centre, float)
+    if P.ndim != 2 or P.shape[1] != 3 or len(P) == 0 or c.shape != (3,):
+        raise StationError(
+            f"grown_template needs (M, 3) points and a (3,) centre, got {P.shape}, {c.shape}"
+        )
+    if not (math.isfinite(margin) and margin >= 0 and max_points >= 1):
+        raise StationError(
+            f"grown_template needs margin >= 0 and max_points >= 1, got {margin}, {max_points}"
+        )
+    P = P[:: max(1, len(P) // int(max_points))]
+    r = np.linalg.norm(P, axis=1, keepdims=True)
+    return P + margin * P / np.maximum(r, 1e-9) + c
 
 
 def around_object(

@@ -60,15 +60,17 @@ from planning import ArmCollisionChecker, UR5eArm
 from planning.collision import CollisionSetupError
 from planning.system_lifetime import weak_callback
 from station.pipeline.capture import declare_camera_inputs, filtered, frame_from_inputs
+from station.pipeline.hold import gripper_holds
 from station.pipeline.servo import ServoTarget, rotation_error
 from station.pipeline.sources import grasps_in_world
 from station.pipeline.track_targets import (
     SETTLE_WINDOW,
-    CloseVerdict,
+    AfterClose,
     TrackConfig,
+    after_close,
     around_object,
     choose_grasp,
-    close_verdict,
+    grown_template,
     object_fit,
     register_translation,
 )
@@ -361,9 +363,7 @@ class TrackSupervisor(LeafSystem):
         gap = self._pregrasp(s, t)[:3, 3] - self._tool(context)[:3, 3]
         if np.linalg.norm(gap) < KEEP_OFF_NEAR:
             return dataclasses.replace(s, keep_off=False)
-        P = s.template[:: max(1, len(s.template) // KEEP_OFF_POINTS)]
-        r = np.linalg.norm(P, axis=1, keepdims=True)
-        P = P + self.config.object_margin * P / np.maximum(r, 1e-9) + centre
+        P = grown_template(s.template, centre, self.config.object_margin, KEEP_OFF_POINTS)
         try:
             self.checker.set_perceived_hulls([P])
         except CollisionSetupError:  # a view that spans no volume: voxels would be worse
@@ -489,7 +489,7 @@ class TrackSupervisor(LeafSystem):
             width = self._vec(context, "gripper_width")[0]
             force = self._vec(context, "gripper_force")[0]
             rise = float(self._object_position(context)[2]) - s.object_z_at_close
-            held = width > cfg.hold_min_width and force >= cfg.hold_min_force
+            held = gripper_holds(width, force, cfg.hold_min_width, cfg.hold_min_force)
             reading = f"{1e3 * width:.1f} mm, {force:.1f} N, object rose {1e3 * rise:.0f} mm"
             if held and rise > 0.5 * cfg.lift_height:
                 outcome, why = TrackOutcome.SUCCESS, f"lifted ({reading})"
@@ -505,24 +505,16 @@ class TrackSupervisor(LeafSystem):
         lifts (and asks the hand to let go), a failed close opens and tracks again (or,
         with no retries left, lifts anyway to be judged). Without a hand to let go
         (``hands_over`` false: a belt) any hold the gripper reads at ``close_time`` lifts,
-        and the lift judges it."""
-        cfg = self.config
+        and the lift judges it (:func:`after_close`)."""
         width = float(self._vec(context, "gripper_width")[0])
         force = float(self._vec(context, "gripper_force")[0])
         keep = t - SETTLE_WINDOW - 2 * self._control_period
         widths = (*(x for x in s.widths if x[0] >= keep), (t, width))
         s = dataclasses.replace(s, widths=widths)
-        waited = t - s.t_phase - cfg.close_time
-        if waited < -1e-9:
+        step = after_close(widths, force, t - s.t_phase, s.closes, self.config, self.hands_over)
+        if step is AfterClose.WAIT:
             return s
-        if self.hands_over:
-            verdict = close_verdict(widths, force, max(waited, 0.0), cfg)
-        else:  # nothing lets go of the object (a belt): the lift judges the hold
-            held = width > cfg.hold_min_width and force >= cfg.hold_min_force
-            verdict = CloseVerdict.HELD if held else CloseVerdict.FAILED
-        if verdict is CloseVerdict.WAIT:
-            return s
-        if verdict is CloseVerdict.FAILED and s.closes <= cfg.retries:
+        if step is AfterClose.RETRY:
             # the hand still holds the object: open, back off to the pre-grasp, track again
             return dataclasses.replace(
                 s, phase=TrackPhase.TRACK, t_phase=t, width_cmd=s.open_width, widths=(),
@@ -531,7 +523,7 @@ class TrackSupervisor(LeafSystem):
         # the hand lets go only when the gripper holds the object
         return dataclasses.replace(
             s, phase=TrackPhase.LIFT, t_phase=t, lift_from=self._tool(context),
-            release_requested=verdict is CloseVerdict.HELD,
+            release_requested=step is AfterClose.LIFT_HELD,
         )  # fmt: skip
 
     # ------------------------------------------------------------------ targets

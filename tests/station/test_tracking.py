@@ -14,14 +14,18 @@ import pytest
 from perception.grasps.grasp_set import GraspSet
 from station.cli.main import main
 from station.errors import StationError
+from station.pipeline.hold import gripper_holds
 from station.pipeline.servo import rotation_error
 from station.pipeline.track_targets import (
     FLIP,
+    AfterClose,
     CloseVerdict,
     TrackConfig,
+    after_close,
     around_object,
     choose_grasp,
     close_verdict,
+    grown_template,
     register_translation,
     velocity_from,
 )
@@ -211,6 +215,65 @@ def test_a_close_is_held_only_once_its_opening_settles():
         close_verdict((), 100.0, 0.0, cfg)
     with pytest.raises(StationError, match="waited"):
         close_verdict(held, 100.0, -1.0, cfg)
+
+
+def test_after_a_close_a_hand_is_asked_to_let_go_only_of_a_settled_hold():
+    """A handover (``hands_over``) waits for the opening to settle and retries a close
+    that failed, ``retries`` times; a belt (nothing lets go) lifts any hold the gripper
+    reads at ``close_time``, settled or not, and retries only closes on nothing."""
+    cfg = TrackConfig(retries=2)
+    t = cfg.close_time
+    held = _close([0.0621, 0.0620, 0.0620, 0.0620, 0.0620, 0.0620])
+    sliding = _close([0.018, 0.0165, 0.015, 0.0135, 0.012, 0.0105])
+    met = _close([0.004, 0.002, 0.0008])
+    assert after_close(held, 100.0, t - 0.1, 1, cfg) is AfterClose.WAIT  # still closing
+    assert after_close(held, 100.0, t, 1, cfg) is AfterClose.LIFT_HELD
+    assert after_close(held, 100.0, t, 3, cfg) is AfterClose.LIFT_HELD  # last close too
+    assert after_close(sliding, 74.0, t, 1, cfg) is AfterClose.WAIT
+    assert after_close(sliding, 74.0, t + cfg.settle_time + 0.01, 1, cfg) is AfterClose.RETRY
+    assert after_close(met, 0.1, t, 2, cfg) is AfterClose.RETRY
+    assert after_close(met, 0.1, t, 3, cfg) is AfterClose.LIFT_UNHELD  # no retries left
+    # a belt: the lift judges any hold read at close_time, and nothing is let go of early
+    assert after_close(held, 100.0, t - 0.1, 1, cfg, False) is AfterClose.WAIT
+    assert after_close(sliding, 74.0, t, 1, cfg, False) is AfterClose.LIFT_HELD
+    assert after_close(held, 0.2, t, 1, cfg, False) is AfterClose.RETRY  # no squeeze
+    assert after_close(met, 50.0, t, 1, cfg, False) is AfterClose.RETRY  # fingers met
+    assert after_close(met, 0.1, t, 3, cfg, False) is AfterClose.LIFT_UNHELD
+    with pytest.raises(StationError, match="readings"):
+        after_close((), 100.0, t, 1, cfg)
+
+
+def test_the_hold_rule_needs_an_opening_and_a_squeeze():
+    assert gripper_holds(0.03, 50.0, 0.001, 1.0)
+    assert not gripper_holds(0.0008, 50.0, 0.001, 1.0)  # the fingers met
+    assert not gripper_holds(0.03, 0.5, 0.001, 1.0)  # open, no squeeze
+    assert gripper_holds(0.03, 1.0, 0.001, 1.0)  # the force bound is included
+    assert not gripper_holds(float("nan"), 50.0, 0.001, 1.0)
+    assert not gripper_holds(0.03, float("inf"), 0.001, 1.0)
+    with pytest.raises(StationError, match="min_width"):
+        gripper_holds(0.03, 50.0, -0.001, 1.0)
+
+
+def test_the_look_ahead_keeps_off_the_object_grown_by_the_margin():
+    """The template's points pushed out from its centroid by the margin, at the centre:
+    every point (and so the hull) lies the margin further out, in the same direction."""
+    rng = np.random.default_rng(3)
+    template = rng.normal(size=(1000, 3)) * [0.03, 0.02, 0.05]
+    centre = np.array([0.5, -0.1, 0.2])
+    P = grown_template(template, centre, 0.03, 300)
+    assert 300 <= len(P) <= 334
+    kept = template[:: len(template) // 300]
+    r_in = np.linalg.norm(kept, axis=1)
+    r_out = np.linalg.norm(P - centre, axis=1)
+    np.testing.assert_allclose(r_out, r_in + 0.03, atol=1e-12)
+    u_in = kept / r_in[:, None]
+    u_out = (P - centre) / r_out[:, None]
+    np.testing.assert_allclose(u_out, u_in, atol=1e-12)
+    np.testing.assert_allclose(grown_template(template, centre, 0.0, 5000), template + centre)
+    for bad in (dict(template=template[:, :2]), dict(margin=-0.01), dict(max_points=0)):
+        args = dict(template=template, centre=centre, margin=0.03, max_points=300) | bad
+        with pytest.raises(StationError, match="grown_template"):
+            grown_template(**args)
 
 
 @pytest.mark.parametrize(
