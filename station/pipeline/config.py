@@ -29,8 +29,8 @@ class PipelineConfig:
       detector: the registered detector that finds grasps (``antipodal``, ``ngs``, ...).
       detector_config: YAML over that detector's defaults ("" = its defaults).
       fallback_detector: a registered detector that looks at the same frame when
-        ``detector`` finds no grasp, or only grasps where earlier attempts failed (its
-        defaults; "" or ``detector`` itself: none). Only a detector the pipeline builds
+        ``detector`` finds no grasp, only grasps where earlier attempts failed, or none
+        that the planner can plan (its defaults; "" or ``detector`` itself: none). Only a detector the pipeline builds
         from ``detector`` falls back: a user's own detector object, grasp files and
         callables are used alone. Each attempt records which one gave its grasps.
       camera: the scenario camera that captures (empty = the first).

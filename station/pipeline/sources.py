@@ -36,7 +36,7 @@ class FallbackSource:
     """``primary``'s grasps, or ``fallback``'s when the primary finds none
     (``PipelineConfig.fallback_detector``); ``last_used`` names the source of the latest
     grasps. The supervisor also asks :meth:`fallback_grasps` when every primary grasp lies
-    where an earlier attempt failed."""
+    where an earlier attempt failed, and when none of them has a plan."""
 
     primary: GraspSource
     fallback: GraspSource

@@ -39,6 +39,7 @@ import dataclasses
 import enum
 import math
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -67,6 +68,12 @@ from station.pipeline.selection import (
     scene_cloud_config,
 )
 from station.pipeline.sources import GraspSource, grasps_in_world, used_source
+
+if TYPE_CHECKING:
+    from perception.frames import RgbdFrame
+    from perception.grasps.grasp_set import GraspSet
+    from station.pipeline.planner import PlannedPick
+    from station.pipeline.selection import PerceivedScene
 
 
 class Phase(enum.Enum):
@@ -425,8 +432,26 @@ class PickSupervisor(LeafSystem):
         q = self._commanded_q(context)
         param0 = getattr(self.planner, "parameterize_ms", 0.0)
         planned = self.planner.pick(q, objects, scene, cfg.seed + 7919 * k)
+        plan_ms = planned.plan_ms
+        fallback = getattr(self.source, "fallback", None)
+        if (
+            planned.plan is None
+            and fallback is not None
+            and used_source(self.source) != fallback.name
+        ):
+            # none of the primary's grasps has a plan: the fallback's, in the same frame
+            alt, fallback_ms = self._fallback_pick(cap.frame, k, rng, scene, s, q)
+            ms["detect"] += fallback_ms
+            if alt is not None:
+                plan_ms += alt[0].plan_ms
+                if alt[0].plan is not None:
+                    planned, grasps_W = alt
+                    rec = dataclasses.replace(rec, grasps_from=used_source(self.source))
+                else:
+                    why = f"{planned.message}; fallback {fallback.name}: {alt[0].message}"
+                    planned = dataclasses.replace(planned, message=why)
         ms["parameterize"] = getattr(self.planner, "parameterize_ms", 0.0) - param0
-        ms["plan"] = planned.plan_ms - ms["parameterize"]
+        ms["plan"] = plan_ms - ms["parameterize"]
         if planned.plan is None:
             failed = tuple(tuple(float(x) for x in o.centre_W) for o in objects)
             s = dataclasses.replace(
@@ -446,6 +471,37 @@ class PickSupervisor(LeafSystem):
         return self._send(
             context, s, CommandKind.APPEND, list(planned.plan.items), t, Phase.PICKING, names
         )
+
+    def _fallback_pick(
+        self,
+        frame: RgbdFrame,
+        k: int,
+        rng: np.random.Generator,
+        scene: PerceivedScene,
+        s: SupervisorState,
+        q: np.ndarray,
+    ) -> tuple[tuple[PlannedPick, GraspSet] | None, float]:
+        """After no plan for any of the primary's grasps in attempt ``k``: the fallback
+        detector's grasps of the same ``frame`` (those on objects not given up, the fresh
+        ones where any are), selected and planned from ``q`` (6,). Returns ((its plan or
+        failure, the grasps in W its indices refer to), or None when the selector kept
+        none of them; the wall time of the fallback's detection [ms]). The source names
+        the primary again unless the fallback's plan is used."""
+        t0 = time.perf_counter()
+        alt = grasps_in_world(self.source.fallback_grasps(frame, k, rng), frame)
+        if len(alt) and s.lost_at:
+            alt = retryable_grasps(alt, s.lost_at, scene, self.config.max_failures_per_object)
+        fresh = fresh_grasps(alt, s.failed_at) if len(alt) else None
+        alt = fresh if fresh is not None else alt
+        detect_ms = 1e3 * (time.perf_counter() - t0)
+        objects = self.selector.select(alt, scene, self.planner.gripper) if len(alt) else []
+        if not objects:
+            self.source.keep_primary()
+            return None, detect_ms
+        planned = self.planner.pick(q, objects, scene, self.config.seed + 7919 * k + 1)
+        if planned.plan is None:
+            self.source.keep_primary()
+        return (planned, alt), detect_ms
 
     def _knocked(self, s: SupervisorState, target: str | None, where: Whereabouts) -> list[str]:
         """The objects on the table at this attempt's capture, other than ``target``, that

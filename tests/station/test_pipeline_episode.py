@@ -251,6 +251,27 @@ def test_an_object_that_slipped_as_often_as_allowed_is_given_up(tmp_path, pick_e
     assert [a.outcome for a in e.attempts] == [Outcome.SLIPPED_LIFT] * 2, e.attempts
 
 
+def test_when_no_grasp_of_the_primary_has_a_plan_the_fallback_plans_in_the_same_attempt(
+    tmp_path, pick_episode
+):
+    """A primary source whose only grasp no IK reaches, and a fallback with a top-down
+    grasp of the box: the first attempt picks the box with the fallback's grasp (one
+    attempt, no failure recorded). With an unreachable fallback too, the attempt fails
+    once, the primary's failure kept and the fallback's in its message."""
+    from station.pipeline.sources import CallableSource, FallbackSource
+
+    scenario = _box_scene(tmp_path, "box", (0.05, 0.05, 0.10), 500, (0.55, 0.0))
+    far = CallableSource(_far_away, "world", "far")
+    near = CallableSource(_top_down_at(0.55, 0.0, 0.08, 0.07), "world", "near")
+    e = pick_episode(scenario, grasps=FallbackSource(far, near), max_attempts=1)
+    assert [a.outcome for a in e.attempts] == [Outcome.SUCCESS], e.attempts
+    assert e.attempts[0].grasps_from == "near" and e.in_bin == ["box"]
+    far_too = CallableSource(_far_away, "world", "far too")
+    e = pick_episode(scenario, grasps=FallbackSource(far, far_too), max_attempts=1)
+    assert [a.outcome for a in e.attempts] == [Outcome.NO_IK], e.attempts
+    assert e.attempts[0].grasps_from == "far" and "fallback far too" in e.attempts[0].message
+
+
 def test_what_an_attempt_knocks_off_the_table_is_its_own_record():
     from station.pipeline.judge import knocked_off
 
