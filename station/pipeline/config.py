@@ -30,9 +30,10 @@ class PipelineConfig:
       detector_config: YAML over that detector's defaults ("" = its defaults).
       fallback_detector: a registered detector that looks at the same frame when
         ``detector`` finds no grasp, only grasps where earlier attempts failed, or none
-        that the planner can plan (its defaults; "" or ``detector`` itself: none). Only a detector the pipeline builds
-        from ``detector`` falls back: a user's own detector object, grasp files and
-        callables are used alone. Each attempt records which one gave its grasps.
+        that the planner can plan (its defaults; "" or ``detector`` itself: none). Only a
+        detector the pipeline builds from ``detector`` falls back: a user's own detector
+        object, grasp files and callables are used alone. Each attempt records which one
+        gave its grasps.
       camera: the scenario camera that captures (empty = the first).
       max_attempts: attempts per scene before giving up (the paper's protocol: 15).
       max_objects_tried: per attempt, the objects (grasp clusters, best grasp first) tried

@@ -66,6 +66,11 @@ class TrackConfig:
       retries: failed closes after which the gripper opens, backs off to the pre-grasp and
         tracks again (the hand still holds the object); one more failed close ends the
         trial.
+      lost_time: while it tracks, after this long without a frame that gave a reachable
+        grasp (the arm itself may hide the object from the camera: the robot is filtered
+        out of the frame, and what it covers is not seen), the servo takes the arm back to
+        its start pose, from where the camera sees the workspace, until a frame gives one
+        again; 0: it stays on the last grasp [s].
       seed: seeds the detector (with the frame number).
     """
 
@@ -96,6 +101,7 @@ class TrackConfig:
     settle_rate: float = 0.015
     settle_time: float = 0.6
     retries: int = 3
+    lost_time: float = 1.0
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -129,6 +135,7 @@ class TrackConfig:
                 )
         if not (isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0):
             raise StationError(f"TrackConfig.seed must be an integer >= 0, got {self.seed!r}")
-        for name in ("hold_min_width", "hold_min_force", "clearance", "object_margin"):
+        for name in ("hold_min_width", "hold_min_force", "clearance", "object_margin",
+                     "lost_time"):  # fmt: skip
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise StationError(f"TrackConfig.{name} must be >= 0, got {getattr(self, name)!r}")

@@ -103,6 +103,7 @@ def make_track_diagram(
             v_max=np.asarray(lim.v_max),
             a_max=np.asarray(lim.a_max),
             hands_over=scenario.mover.kind == "handover",
+            look_q=np.asarray(scenario.arm.initial_q, float),
         )
     )
     sup.set_name("track_supervisor")

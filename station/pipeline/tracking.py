@@ -150,6 +150,7 @@ class TrackState:
     widths: tuple[tuple[float, float], ...] = ()  # (t, opening) readings of this close
     closes: int = 0  # closes so far (a failed one is retried, TrackConfig.retries)
     detect_time: float = 0.0  # simulated seconds spent detecting (TRACK, APPROACH) [s]
+    t_seen: float = 0.0  # the time of the last frame that gave a reachable grasp [s]
     release_requested: bool = False
     keep_off: bool = False  # the object is in the servo's collision look-ahead now
     lift_from: np.ndarray | None = None
@@ -218,6 +219,7 @@ class TrackSupervisor(LeafSystem):
         a_max: np.ndarray | None = None,
         control_period: float = 0.02,
         hands_over: bool = True,
+        look_q: np.ndarray | None = None,
     ) -> None:
         super().__init__()
         self.detector = detector
@@ -233,6 +235,9 @@ class TrackSupervisor(LeafSystem):
         self.v_max = np.ones(6) if v_max is None else np.asarray(v_max, float)
         self.a_max = np.ones(6) if a_max is None else np.asarray(a_max, float)
         self.hands_over = bool(hands_over)
+        # where the arm goes while the track is lost (TrackConfig.lost_time): the TCP pose
+        # (4, 4) of look_q (6,), the start pose from where the camera sees the workspace
+        self.X_look = None if look_q is None else arm.fk(np.asarray(look_q, float))
         self._state = self.DeclareAbstractState(AbstractValue.Make(TrackState()))
         declare_camera_inputs(self)
         self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
@@ -272,6 +277,7 @@ class TrackSupervisor(LeafSystem):
                 width_cmd=float(open_width),
                 open_width=float(open_width),
                 next_frame=t,
+                t_seen=t,
             ),  # fmt: skip
         )
 
@@ -442,6 +448,7 @@ class TrackSupervisor(LeafSystem):
             frames=s.frames + (not closing),  # detections (a closing frame has none)
             next_frame=s.next_frame + cfg.perception_period,
             frames_with_grasp=s.frames_with_grasp + (choice is not None),
+            t_seen=t if choice is not None else s.t_seen,
             detect_ms=s.detect_ms if closing else (*s.detect_ms, ms),
         )
 
@@ -554,6 +561,8 @@ class TrackSupervisor(LeafSystem):
             X = s.lift_from.copy()
             X[2, 3] += self.config.lift_height
             out.set_value(ServoTarget(X, np.zeros(3), t))
+        elif s.phase is TrackPhase.TRACK and self._lost(s, t):
+            out.set_value(ServoTarget(self.X_look.copy(), np.zeros(3), t))  # back to look
         else:
             X = self._pregrasp(s, t)
             centre = object_at(s, t)
@@ -561,6 +570,12 @@ class TrackSupervisor(LeafSystem):
                 # round the object, not through it, to a pre-grasp on another side
                 X = around_object(self._tool(context), X, centre, self.config.transit_turn)
             out.set_value(ServoTarget(X, s.velocity.copy(), t))
+
+    def _lost(self, s: TrackState, t: float) -> bool:
+        """Whether the track has gone ``TrackConfig.lost_time`` without a frame that gave
+        a reachable grasp (and the arm has a pose to look from)."""
+        lost = self.config.lost_time
+        return self.X_look is not None and lost > 0 and t - s.t_seen > lost + 1e-9
 
     def _calc_gripper(self, context: Context, out: BasicVector) -> None:
         out.SetFromVector([self.state(context).width_cmd])
