@@ -276,6 +276,45 @@ def test_the_look_ahead_keeps_off_the_object_grown_by_the_margin():
             grown_template(**args)
 
 
+def test_a_lost_track_sends_the_arm_back_to_look_until_a_grasp_is_seen(cell):
+    """The supervisor alone, its state fixed: tracking a grasp seen at t = 0, the servo
+    target is its pre-grasp until lost_time has passed without a frame that gave a
+    reachable grasp, then the arm's start pose; with lost_time 0, or without a pose to
+    look from, it stays on the grasp."""
+    from pydrake.systems.framework import BasicVector
+
+    from station.pipeline.tracking import Tracked, TrackPhase, TrackState, TrackSupervisor
+
+    arm, checker, gripper, q0 = cell
+
+    def servo_target(config, t, look_q=q0):
+        sup = TrackSupervisor(
+            object(), arm, gripper, config, K=np.eye(3), camera="c", robot_labels=set(),
+            carried_body_index=0, workspace=[0, 1, -1, 1, 0, 1], look_q=look_q,
+        )  # fmt: skip
+        ctx = sup.CreateDefaultContext()
+        sup.GetInputPort("arm_measured_state").FixValue(ctx, BasicVector(np.r_[q0, np.zeros(6)]))
+        X = arm.fk(q0)
+        X[:3, 3] += [0.1, 0.0, -0.2]
+        grasp = Tracked(X, 1.0, 0.0)
+        state = TrackState(TrackPhase.TRACK, 0.0, 0.0, tracked=grasp, streak=2, t_seen=0.0)
+        ctx.get_mutable_abstract_state(0).set_value(state)
+        ctx.SetTime(t)
+        return sup.GetOutputPort("servo_target").Eval(ctx).X_WT, X
+
+    cfg = TrackConfig(transit_turn=0.0)
+    target, grasp = servo_target(cfg, 0.5)
+    pre = grasp.copy()
+    pre[:3, 3] -= cfg.pregrasp_distance * grasp[:3, 0]
+    np.testing.assert_allclose(target, pre, atol=1e-12)  # seen 0.5 s ago: on the grasp
+    target, _ = servo_target(cfg, cfg.lost_time + 0.1)
+    np.testing.assert_allclose(target, arm.fk(q0), atol=1e-12)  # lost: back to look
+    target, _ = servo_target(dataclasses.replace(cfg, lost_time=0.0), 5.0)
+    np.testing.assert_allclose(target, pre, atol=1e-12)
+    target, _ = servo_target(cfg, 5.0, look_q=None)
+    np.testing.assert_allclose(target, pre, atol=1e-12)
+
+
 @pytest.mark.parametrize(
     "kw, fragment",
     [({"perception_period": 0.0}, "perception_period"), ({"candidates": 0}, "candidates"),
@@ -285,7 +324,7 @@ def test_the_look_ahead_keeps_off_the_object_grown_by_the_margin():
      ({"continuity_angle": 0.0}, "continuity_angle"), ({"settle_rate": -1.0}, "settle_rate"),
      ({"settle_time": float("nan")}, "settle_time"), ({"retries": -1}, "retries"),
      ({"retries": 1.5}, "retries"), ({"transit_turn": -0.1}, "transit_turn"),
-     ({"clearance": -0.01}, "clearance")],
+     ({"clearance": -0.01}, "clearance"), ({"lost_time": -1.0}, "lost_time")],
 )  # fmt: skip
 def test_bad_track_configs_are_refused(kw, fragment):
     with pytest.raises(StationError, match=fragment):
