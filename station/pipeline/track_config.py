@@ -66,11 +66,11 @@ class TrackConfig:
       retries: failed closes after which the gripper opens, backs off to the pre-grasp and
         tracks again (the hand still holds the object); one more failed close ends the
         trial.
-      lost_time: while it tracks, after this long without a frame that gave a reachable
-        grasp (the arm itself may hide the object from the camera: the robot is filtered
-        out of the frame, and what it covers is not seen), the servo takes the arm back to
-        its start pose, from where the camera sees the workspace, until a frame gives one
-        again; 0: it stays on the last grasp [s].
+      lost_time: while it tracks, after this long without a frame that showed the object
+        (the arm itself may hide it from the camera: the robot is filtered out of the
+        frame, and what it covers is not seen), the servo takes the arm back to its start
+        pose, from where the camera sees the workspace, until a frame shows it again; 0:
+        it stays on the last grasp [s].
       seed: seeds the detector (with the frame number).
     """
 

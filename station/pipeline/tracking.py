@@ -150,7 +150,7 @@ class TrackState:
     widths: tuple[tuple[float, float], ...] = ()  # (t, opening) readings of this close
     closes: int = 0  # closes so far (a failed one is retried, TrackConfig.retries)
     detect_time: float = 0.0  # simulated seconds spent detecting (TRACK, APPROACH) [s]
-    t_seen: float = 0.0  # the time of the last frame that gave a reachable grasp [s]
+    t_seen: float = 0.0  # the time of the last frame that showed the object [s]
     release_requested: bool = False
     keep_off: bool = False  # the object is in the servo's collision look-ahead now
     lift_from: np.ndarray | None = None
@@ -448,7 +448,7 @@ class TrackSupervisor(LeafSystem):
             frames=s.frames + (not closing),  # detections (a closing frame has none)
             next_frame=s.next_frame + cfg.perception_period,
             frames_with_grasp=s.frames_with_grasp + (choice is not None),
-            t_seen=t if choice is not None else s.t_seen,
+            t_seen=t if c is not None else s.t_seen,
             detect_ms=s.detect_ms if closing else (*s.detect_ms, ms),
         )
 
@@ -572,8 +572,8 @@ class TrackSupervisor(LeafSystem):
             out.set_value(ServoTarget(X, s.velocity.copy(), t))
 
     def _lost(self, s: TrackState, t: float) -> bool:
-        """Whether the track has gone ``TrackConfig.lost_time`` without a frame that gave
-        a reachable grasp (and the arm has a pose to look from)."""
+        """Whether the track has gone ``TrackConfig.lost_time`` without a frame that showed
+        the object (and the arm has a pose to look from)."""
         lost = self.config.lost_time
         return self.X_look is not None and lost > 0 and t - s.t_seen > lost + 1e-9
 
