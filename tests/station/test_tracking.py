@@ -276,11 +276,11 @@ def test_the_look_ahead_keeps_off_the_object_grown_by_the_margin():
             grown_template(**args)
 
 
-def test_a_lost_track_sends_the_arm_back_to_look_until_a_grasp_is_seen(cell):
-    """The supervisor alone, its state fixed: tracking a grasp seen at t = 0, the servo
-    target is its pre-grasp until lost_time has passed without a frame that gave a
-    frame that showed the object, then the arm's start pose; with lost_time 0, or without a pose to
-    look from, it stays on the grasp."""
+def test_a_lost_track_sends_the_arm_back_to_look_until_the_object_is_seen(cell):
+    """The supervisor alone, its state fixed: tracking a grasp on an object last seen at
+    t = 0, the servo target is the grasp's pre-grasp until lost_time has passed without a
+    frame that showed the object, then the arm's start pose; with lost_time 0, or without
+    a pose to look from, it stays on the grasp."""
     from pydrake.systems.framework import BasicVector
 
     from station.pipeline.tracking import Tracked, TrackPhase, TrackState, TrackSupervisor
