@@ -87,7 +87,8 @@ class PickConfig:
     which must come close to the table (the transit keeps the checker's own padding);
     close_width: gripper command at the grasp [m] (0: squeeze with the force limit);
     close_dwell: time to close [s]; vel_limits / acc_limits: joint limits for transit
-    [rad/s, rad/s^2]; slow_factor: share of those limits for the approach and the lift;
+    [rad/s, rad/s^2]; slow_factor: share of those limits for the approach; lift_factor:
+    share of them for the lift;
     check_step: the largest joint change [rad, Euclidean] between consecutive samples of a
     timed trajectory, each pair and the edge between them checked;
     max_attempts: reached pre-grasps tried before giving up on the approach;
@@ -116,6 +117,7 @@ class PickConfig:
     vel_limits: float = np.pi
     acc_limits: float = 5.0
     slow_factor: float = 0.25
+    lift_factor: float = 0.25
     check_step: float = 0.01
     max_attempts: int = 6
     carry_allowance: float = 0.001
@@ -132,10 +134,13 @@ class PickConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise InvalidInputError(f"PickConfig.{name} must be finite and > 0, got {v!r}")
-        if not 0 < self.slow_factor <= 1 or self.max_attempts < 1:
+        for name in ("slow_factor", "lift_factor"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and 0 < v <= 1):
+                raise InvalidInputError(f"PickConfig.{name} must be in (0, 1], got {v!r}")
+        if not (isinstance(self.max_attempts, int) and self.max_attempts >= 1):
             raise InvalidInputError(
-                "PickConfig needs 0 < slow_factor <= 1 and max_attempts >= 1, got "
-                f"{self.slow_factor}, {self.max_attempts}"
+                f"PickConfig.max_attempts must be an integer >= 1, got {self.max_attempts!r}"
             )
 
 
@@ -257,6 +262,7 @@ def _plan(
         )
     Q, I = goals.q, goals.pose_index
     slow_v, slow_a = config.vel_limits * config.slow_factor, config.acc_limits * config.slow_factor
+    lift_v, lift_a = config.vel_limits * config.lift_factor, config.acc_limits * config.lift_factor
     refused: list[str] = []
     last_status, last_stage = PickStatus.APPROACH_FAILED, PickStage.APPROACH
     for attempt in range(config.max_attempts):
@@ -295,7 +301,7 @@ def _plan(
         for name, stage, path, v, a in (
             ("transit", PickStage.TRANSIT, transit.path, config.vel_limits, config.acc_limits),
             ("approach", PickStage.APPROACH, approach.path, slow_v, slow_a),
-            ("lift", PickStage.LIFT, lift.path, slow_v, slow_a),
+            ("lift", PickStage.LIFT, lift.path, lift_v, lift_a),
         ):
             with contextlib.ExitStack() as stack:
                 if name != "transit":

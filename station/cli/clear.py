@@ -2,7 +2,8 @@
 
 ```
 pickstation clear [--scenario-...] [--detector NAME | --grasps PATH [--grasps-frame F]]
-                  [--detector-config-text YAML] [--scenes N] [--seed S] [--max-attempts K]
+                  [--detector-config-text YAML] [--pipeline-config-text YAML]
+                  [--scenes N] [--seed S] [--max-attempts K]
                   [--workers N] [--backend local|ray] [--json PATH] [--out DIR]
                   [--no-replay] [--quiet]
 ```
@@ -14,7 +15,9 @@ chosen grasp and timings, and the totals; ``--out`` (default ``out/clear``) gets
 (every attempt's outcome per scene and the median stage times) and the first scene's
 ``replay.html`` (a Meshcat animation of the episode). Without ``--detector`` or
 ``--grasps`` the detector is ``DEFAULT_DETECTOR``, the best shipped one in ``pickstation
-bench pick`` (README, Benchmarks).
+bench pick`` (README, Benchmarks). ``--pipeline-config-text`` is YAML over the
+:class:`~station.pipeline.PipelineConfig` defaults (``--detector``,
+``--detector-config-text`` and ``--max-attempts`` over it).
 """
 
 from __future__ import annotations
@@ -77,11 +80,24 @@ def _cmd_clear(args: argparse.Namespace) -> int:
         from perception.detectors import detector_entry
 
         detector_entry(args.detector)  # an unknown name: one line with the valid ones
-    config = PipelineConfig(
-        detector=args.detector or DEFAULT_DETECTOR,
-        detector_config=args.detector_config_text or "",
-        max_attempts=args.max_attempts,
-    )
+    import dataclasses
+
+    from perception.config_io import rebuilt
+    from station.config_io import load_typed
+
+    config = PipelineConfig(detector=DEFAULT_DETECTOR)
+    if args.pipeline_config_text:
+        config = load_typed(
+            PipelineConfig, "pipeline config", data=args.pipeline_config_text, defaults=config
+        )
+    over = {}
+    if args.max_attempts is not None:
+        over["max_attempts"] = args.max_attempts
+    if args.detector is not None:
+        over["detector"] = args.detector
+    if args.detector_config_text is not None:
+        over["detector_config"] = args.detector_config_text
+    config = rebuilt(dataclasses.replace(config, **over))  # every field's checks
     base = load_scenario_args(args)
     first = base.random_seed if args.seed is None else args.seed
     seeds = list(range(first, first + args.scenes))
@@ -136,6 +152,11 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     )
     p.add_argument("--detector-config-text", default=None, help="YAML over its defaults")
     p.add_argument(
+        "--pipeline-config-text",
+        default=None,
+        help="YAML over the PipelineConfig defaults, e.g. '{lift_factor: 0.5}'",
+    )
+    p.add_argument(
         "--grasps",
         type=Path,
         default=None,
@@ -146,7 +167,7 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     )
     p.add_argument("--scenes", type=int, default=1, help="episodes (seeds seed, seed + 1, ...)")
     p.add_argument("--seed", type=int, default=None, help="first seed (default: the scenario's)")
-    p.add_argument("--max-attempts", type=int, default=15, help="attempts per scene")
+    p.add_argument("--max-attempts", type=int, default=None, help="attempts per scene (default 15)")
     p.add_argument(
         "--workers", type=int, default=None, help="episodes at once, one process each (default 1)"
     )

@@ -44,6 +44,9 @@ class PipelineConfig:
         left the episode ends ("no grasp"), instead of spending the attempts on an object
         the gripper cannot hold. Planning failures do not count.
       lift_height: the straight lift after closing [m].
+      lift_factor: the lift's share of the planner's joint velocity and acceleration
+        limits (``PickConfig.vel_limits``, ``acc_limits``; the transit and the transport
+        take all of them, the approach ``PickConfig.slow_factor``), in (0, 1].
       lift_allowance: how much deeper [m] than at the grasp the held object (the convex hull
         of its perceived points) may go into perceived obstacles it touches there during the
         lift (a hull of a partial view is not the object: its slanted faces slide into
@@ -82,6 +85,7 @@ class PipelineConfig:
     max_grasps_per_object: int = 10
     max_failures_per_object: int = 3
     lift_height: float = 0.15
+    lift_factor: float = 0.25
     lift_allowance: float = 0.005
     drop_position: Optional[list[float]] = None  # noqa: UP045 - pydrake's YAML reads typing.Optional
     drop_height: float = 0.30
@@ -118,6 +122,9 @@ class PipelineConfig:
         for name in ("hold_min_width", "hold_min_force", "settle_after_drop", "squeeze_time",
                      "motion_timeout", "lift_allowance"):  # fmt: skip
             _positive(name, getattr(self, name), zero=True)
+        lf = self.lift_factor
+        if not (isinstance(lf, (int, float)) and not isinstance(lf, bool) and 0 < lf <= 1):
+            raise PipelineConfigError(f"PipelineConfig.lift_factor must be in (0, 1], got {lf!r}")
         if self.drop_position is not None:
             p = self.drop_position
             if not (

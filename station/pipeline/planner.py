@@ -184,6 +184,7 @@ class PipelinePlanner:
         return PickConfig(
             **self.clearance.pick_parameters(float(np.max(widths))),
             lift_height=self.config.lift_height,
+            lift_factor=self.config.lift_factor,
             carry_allowance=self.config.lift_allowance,
         )
 

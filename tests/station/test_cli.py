@@ -102,6 +102,8 @@ def test_bench_planning_quick_json(tmp_path):
             ["scene", "--scenario-text", "{objects: [!MeshObject {file: a.obj, scale: -1}]}"],
             "scale",
         ),
+        (["clear", "--pipeline-config-text", "{lift_factr: 0.5}"], "lift_factr"),
+        (["clear", "--pipeline-config-text", "{lift_factor: 2}"], "lift_factor must be in"),
         (["bench", "planets"], "invalid choice"),
         (["dance"], "invalid choice"),
     ],

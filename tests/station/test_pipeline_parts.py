@@ -1,6 +1,8 @@
 """The pick pipeline's parts alone: config checks, the bin's drop point, grasp sources, the
 selector's grouping and order, the robot self-filter, the records' totals."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -53,10 +55,12 @@ def _grasps(t, approach=(0.0, 0.0, -1.0), scores=None, frame="world"):
         ("lift_allowance", -0.001, "lift_allowance must be a finite number >= 0"),
         ("max_failures_per_object", 0, "max_failures_per_object must be an integer >= 1"),
         ("squeeze_time", -0.1, "squeeze_time must be a finite number >= 0"),
+        ("lift_factor", 1.5, "lift_factor must be in (0, 1]"),
+        ("lift_factor", 0, "lift_factor must be in (0, 1]"),
     ],
 )
 def test_bad_pipeline_config_is_refused(field, value, fragment):
-    with pytest.raises(PipelineConfigError, match=fragment.replace("[", r"\[")):
+    with pytest.raises(PipelineConfigError, match=re.escape(fragment)):
         PipelineConfig(**{field: value})
 
 

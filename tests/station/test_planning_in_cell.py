@@ -378,3 +378,23 @@ def test_timing_failures_name_their_stage(cell, monkeypatch, stage):
     assert plan.status is PickStatus.TIMING_FAILED
     assert plan.stage is PickStage(stage)
     assert f"{stage} timing: forced" in plan.message
+
+
+def test_the_lift_keeps_to_its_own_share_of_the_limits(cell):
+    scenario, _, checker, arm = cell
+    home = np.asarray(scenario.arm.initial_q)
+    _, G = _box_pick()
+    plans = {f: plan_pick(arm, checker, home, G, PickConfig(lift_factor=f)) for f in (0.25, 1.0)}
+    for f, plan in plans.items():
+        assert plan.success, plan.message
+        lift, approach = plan.timings["lift"], plan.timings["approach"]
+        ts = np.linspace(0.0, lift.duration, 200)
+        v = np.array([lift.trajectory.state_at(t)[1] for t in ts])
+        assert np.abs(v).max() <= f * PickConfig().vel_limits * (1 + 1e-6)
+        # the approach keeps slow_factor whatever the lift's share
+        va = np.array([approach.trajectory.state_at(t)[1] for t in np.linspace(0, 1, 50)])
+        assert np.abs(va).max() <= 0.25 * PickConfig().vel_limits * (1 + 1e-6)
+    # the same path, four times the limits: at least a third faster
+    assert plans[1.0].timings["lift"].duration < 0.67 * plans[0.25].timings["lift"].duration
+    with pytest.raises(Exception, match=r"lift_factor must be in \(0, 1\]"):
+        PickConfig(lift_factor=0.0)
