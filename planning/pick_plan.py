@@ -136,7 +136,7 @@ class PickConfig:
                 raise InvalidInputError(f"PickConfig.{name} must be finite and > 0, got {v!r}")
         for name in ("slow_factor", "lift_factor"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and 0 < v <= 1):
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v <= 1):
                 raise InvalidInputError(f"PickConfig.{name} must be in (0, 1], got {v!r}")
         if not (isinstance(self.max_attempts, int) and self.max_attempts >= 1):
             raise InvalidInputError(
