@@ -4,7 +4,9 @@ Keys: ``fk_max_error_m`` and ``fk_max_rotation_error_rad`` (plant FK of tool0 ag
 UR5e DH forward kinematics over random joint angles), ``settle_drift_m`` (largest object
 displacement in 5 s at rest after the default clutter settles), ``realtime_factor``
 (simulated / wall seconds of the default clutter scene with the arm tracking a motion, no
-rendering), ``render_ms`` (median time of one 640x480 RGB + depth frame), ``objects``
+rendering), ``realtime_factor_by_objects`` (the same with only the first n settled objects
+taking part, keyed by n: none, one, half, all; none and all with ``quick``), ``render_ms``
+(median time of one 640x480 RGB + depth frame), ``objects``
 (count); ``drop_max_energy_gain``, ``drop_max_rebound_ratio``, ``drop_max_rest_penetration_m``
 and ``bin_rest_penetration_m`` (the drop-test matrix, ``station.drop_test``);
 ``clutter_seeds_unstable`` and ``clutter_seeds_unsettled`` (of ``clutter_seeds``
@@ -55,6 +57,33 @@ def settle_drift(scenario: Scenario, hold_s: float = 5.0) -> tuple[float, int, b
 
 def realtime_factor(scenario: Scenario, sim_s: float = 5.0) -> float:
     """Simulated seconds per wall second with the arm tracking a joint-space motion."""
+    _, _, _, report = settled_clutter(scenario, cameras=False)
+    return _tracking_motion_rate(scenario, report, sim_s)
+
+
+def realtime_by_objects(
+    scenario: Scenario, counts: list[int] | None = None, sim_s: float = 5.0
+) -> dict[str, float]:
+    """:func:`realtime_factor` with only the first n of the settled objects taking part, for
+    each n in ``counts`` (default: none, one, half, all), keyed by n: what the settled
+    clutter's contacts cost the simulation. The other objects are moved under the cell and
+    locked (no contact, no dynamics)."""
+    _, _, _, report = settled_clutter(scenario, cameras=False)
+    n_all = len(report.poses)
+    if counts is None:
+        counts = sorted({0, min(1, n_all), n_all // 2, n_all})
+    bad = [n for n in counts if not (isinstance(n, int) and 0 <= n <= n_all)]
+    if bad:
+        raise ValueError(f"object counts must be integers in [0, {n_all}], got {bad}")
+    return {str(n): _tracking_motion_rate(scenario, report, sim_s, active=n) for n in counts}
+
+
+def _tracking_motion_rate(scenario: Scenario, report, sim_s: float, active: int | None = None):
+    """Simulated per wall second of the arm swinging every joint (up to 0.3-0.5 rad) with
+    the objects at their settled poses; objects from index ``active`` on are locked 10 m
+    under the cell, 1 m apart."""
+    from pydrake.math import RigidTransform
+    from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import TrajectorySource
     from pydrake.trajectories import PiecewisePolynomial
 
@@ -64,9 +93,6 @@ def realtime_factor(scenario: Scenario, sim_s: float = 5.0) -> float:
     amp = np.array([0.3, 0.2, 0.3, 0.3, 0.3, 0.5])
     Q = q0[:, None] + amp[:, None] * np.sin(2 * np.pi * t[None, :] / 4.0)
     traj = PiecewisePolynomial.CubicShapePreserving(t, Q, zero_end_point_derivatives=True)
-    from pydrake.systems.framework import DiagramBuilder
-
-    _, _, _, report = settled_clutter(scenario, cameras=False)
     station = make_station(scenario, cameras=False)
     builder = DiagramBuilder()
     st = builder.AddSystem(station.diagram)
@@ -78,8 +104,12 @@ def realtime_factor(scenario: Scenario, sim_s: float = 5.0) -> float:
     st_ctx = st.GetMyMutableContextFromRoot(root)
     st.GetInputPort("gripper.command").FixValue(st_ctx, [station.gripper_spec.max_opening])
     plant_ctx = station.plant.GetMyMutableContextFromRoot(root)
-    for o in station.objects:
-        station.plant.SetFreeBodyPose(plant_ctx, o.body, report.poses[o.name])
+    for k, o in enumerate(station.objects):
+        if active is None or k < active:
+            station.plant.SetFreeBodyPose(plant_ctx, o.body, report.poses[o.name])
+        else:
+            station.plant.SetFreeBodyPose(plant_ctx, o.body, RigidTransform([k, 0.0, -10.0]))
+            o.body.Lock(plant_ctx)
     sim.Initialize()
     t0 = time.perf_counter()
     sim.AdvanceTo(sim_s)
@@ -135,6 +165,10 @@ def bench_station(
     out.update(survey_seeds(scenario, range(n_seeds), log=log).to_json())
     log("realtime factor: arm tracking a motion, no rendering ...")
     out["realtime_factor"] = realtime_factor(scenario, sim_s=0.5 if quick else 5.0)
+    log("realtime factor by object count: the same motion with fewer objects ...")
+    out["realtime_factor_by_objects"] = realtime_by_objects(
+        scenario, [0, count] if quick else None, sim_s=0.5 if quick else 5.0
+    )
     if scenario.cameras:
         log("render: 640x480 RGB + depth ...")
         out["render_ms"] = render_ms(scenario, frames=3 if quick else 20)

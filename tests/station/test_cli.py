@@ -64,6 +64,8 @@ def test_bench_station_quick_json(tmp_path):
     assert math.isfinite(data["rss_growth_mb_per_100_stations"])
     assert data["user_mesh_realtime_factor"] > 0 and "user_mesh_error" not in data
     assert data["fk_max_error_m"] < 1e-6 and data["objects"] == 6
+    by_objects = data["realtime_factor_by_objects"]
+    assert set(by_objects) == {"0", "6"} and all(v > 0 for v in by_objects.values())
 
 
 def test_bench_trials_quick_json(tmp_path):
