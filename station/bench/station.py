@@ -163,12 +163,12 @@ def bench_station(
     n_seeds = 10 if quick else 200
     log(f"clutter: drop and settle {n_seeds} seeds ...")
     out.update(survey_seeds(scenario, range(n_seeds), log=log).to_json())
-    log("realtime factor: arm tracking a motion, no rendering ...")
-    out["realtime_factor"] = realtime_factor(scenario, sim_s=0.5 if quick else 5.0)
-    log("realtime factor by object count: the same motion with fewer objects ...")
-    out["realtime_factor_by_objects"] = realtime_by_objects(
+    log("realtime factor: arm tracking a motion, no rendering, with fewer objects too ...")
+    by_objects = realtime_by_objects(
         scenario, [0, count] if quick else None, sim_s=0.5 if quick else 5.0
     )
+    out["realtime_factor"] = by_objects[max(by_objects, key=int)]  # every object
+    out["realtime_factor_by_objects"] = by_objects
     if scenario.cameras:
         log("render: 640x480 RGB + depth ...")
         out["render_ms"] = render_ms(scenario, frames=3 if quick else 20)

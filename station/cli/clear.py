@@ -23,6 +23,7 @@ bench pick`` (README, Benchmarks). ``--pipeline-config-text`` is YAML over the
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -80,8 +81,6 @@ def _cmd_clear(args: argparse.Namespace) -> int:
         from perception.detectors import detector_entry
 
         detector_entry(args.detector)  # an unknown name: one line with the valid ones
-    import dataclasses
-
     from perception.config_io import rebuilt
     from station.config_io import load_typed
 

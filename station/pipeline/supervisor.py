@@ -387,10 +387,7 @@ class PickSupervisor(LeafSystem):
             # every grasp lies where an attempt failed before, or on an object given up:
             # the fallback's, if it has fresh ones (or the primary has none left), else
             # the same again
-            alt = grasps_in_world(self.source.fallback_grasps(cap.frame, k, rng), cap.frame)
-            if scene is not None and len(alt):
-                alt = retryable_grasps(alt, s.lost_at, scene, limit)
-            alt_fresh = fresh_grasps(alt, s.failed_at) if len(alt) else None
+            alt, alt_fresh = self._fallback_candidates(cap.frame, k, rng, scene, s)
             if alt_fresh is not None:
                 grasps_W, fresh = alt, alt_fresh
             elif given_up and len(alt):
@@ -472,6 +469,22 @@ class PickSupervisor(LeafSystem):
             context, s, CommandKind.APPEND, list(planned.plan.items), t, Phase.PICKING, names
         )
 
+    def _fallback_candidates(
+        self,
+        frame: RgbdFrame,
+        k: int,
+        rng: np.random.Generator,
+        scene: PerceivedScene | None,
+        s: SupervisorState,
+    ) -> tuple[GraspSet, GraspSet | None]:
+        """The fallback detector's grasps of ``frame`` in W for attempt ``k``, less those on
+        objects given up (when ``scene`` is given and closes have failed), and the fresh
+        ones among them (None when none is fresh)."""
+        alt = grasps_in_world(self.source.fallback_grasps(frame, k, rng), frame)
+        if scene is not None and s.lost_at and len(alt):
+            alt = retryable_grasps(alt, s.lost_at, scene, self.config.max_failures_per_object)
+        return alt, (fresh_grasps(alt, s.failed_at) if len(alt) else None)
+
     def _fallback_pick(
         self,
         frame: RgbdFrame,
@@ -488,10 +501,7 @@ class PickSupervisor(LeafSystem):
         none of them; the wall time of the fallback's detection [ms]). The source names
         the primary again unless the fallback's plan is used."""
         t0 = time.perf_counter()
-        alt = grasps_in_world(self.source.fallback_grasps(frame, k, rng), frame)
-        if len(alt) and s.lost_at:
-            alt = retryable_grasps(alt, s.lost_at, scene, self.config.max_failures_per_object)
-        fresh = fresh_grasps(alt, s.failed_at) if len(alt) else None
+        alt, fresh = self._fallback_candidates(frame, k, rng, scene, s)
         alt = fresh if fresh is not None else alt
         detect_ms = 1e3 * (time.perf_counter() - t0)
         objects = self.selector.select(alt, scene, self.planner.gripper) if len(alt) else []
