@@ -286,6 +286,12 @@ class GripperCommandInterpolator(LeafSystem):
     every ``period`` seconds), like a real gripper's closing speed. When the fingers are
     blocked by an object the set point runs on to the command and the PD force saturates at
     the force limit: that is the squeeze.
+
+    Optional input ``measured_width`` (1) [m], the fingers' opening: given it, a command to
+    open while the fingers are held apart wider than the set point (by a squeezed object)
+    first brings the set point up to where the fingers are, so the opening starts from the
+    fingers as a real gripper's does, not from a set point that ran on inside the object
+    (which took ``held width / speed`` before the squeeze eased).
     """
 
     __slots__ = ()  # see planning.system_lifetime: lets a deleted diagram be freed
@@ -304,6 +310,7 @@ class GripperCommandInterpolator(LeafSystem):
         self._period = float(period)
         w0 = spec.clamp_width(initial_width)
         self.DeclareVectorInputPort("command", 1)
+        self._measured = self.DeclareVectorInputPort("measured_width", 1)
         self._width = self.DeclareDiscreteState(np.array([w0, 0.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         self.DeclareVectorOutputPort("desired_state", 4, weak_callback(self._calc_desired))
@@ -312,6 +319,8 @@ class GripperCommandInterpolator(LeafSystem):
     def _update(self, context: Context, discrete_state) -> None:
         w, _ = context.get_discrete_state(self._width).value()
         target = self._spec.clamp_width(float(self.get_input_port(0).Eval(context)[0]))
+        if target > w and self._measured.HasValue(context):
+            w = max(w, min(target, float(self._measured.Eval(context)[0])))
         step = self._speed * self._period
         delta = float(np.clip(target - w, -step, step))
         discrete_state.get_mutable_vector(self._width).SetFromVector(

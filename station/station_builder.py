@@ -274,6 +274,7 @@ def make_station(
     sensor = builder.AddSystem(GripperSensor())
     sensor.set_name("gripper_sensor")
     builder.Connect(plant.get_state_output_port(gripper), sensor.GetInputPort("state"))
+    builder.Connect(sensor.GetOutputPort("measured_width"), interp.GetInputPort("measured_width"))
     builder.Connect(
         plant.get_net_actuation_output_port(gripper), sensor.GetInputPort("net_actuation")
     )

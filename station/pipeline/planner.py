@@ -338,16 +338,17 @@ class PipelinePlanner:
 
     def open_time(self, held_width: float | None) -> float:
         """How long the opening over the bin lasts before the arm goes home [s]: the width
-        set point's travel, at the gripper's speed, from the close command (where the
-        squeeze left it) to ``RELEASE_GAP`` past ``held_width`` [m] (to the full opening
-        when None or wider), then ``PipelineConfig.settle_after_drop`` for the object to
-        fall clear. The set point opens at the gripper's speed, so a fixed wait let a wide
-        object (a 73 mm mug: 0.73 s of travel) be carried off by the arm still pinched."""
+        set point's travel, at the gripper's speed, from ``held_width`` [m] (the station's
+        gripper opens from where the squeezed fingers are: ``GripperCommandInterpolator``)
+        to ``RELEASE_GAP`` past it, then ``PipelineConfig.settle_after_drop`` for the object
+        to fall clear. With no reading (None, NaN) the travel is the whole stroke, from the
+        close command to the full opening."""
         closed = PickConfig().close_width
-        release = self.gripper.max_opening
+        start, release = closed, self.gripper.max_opening
         if held_width is not None and np.isfinite(held_width):
-            release = min(release, max(closed, float(held_width)) + RELEASE_GAP)
-        return max(0.0, release - closed) / self.close_speed + self.config.settle_after_drop
+            start = min(release, max(closed, float(held_width)))
+            release = min(release, start + RELEASE_GAP)
+        return max(0.0, release - start) / self.close_speed + self.config.settle_after_drop
 
     def centred_drop(self, carried_G: np.ndarray) -> np.ndarray:
         """The drop configuration moved so that the held object's centre (the mean of its

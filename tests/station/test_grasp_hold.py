@@ -13,7 +13,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from station.arm_control import ARM_JOINTS
 from station.clutter import object_poses
 from station.scenario import load_scenario
-from station.station_builder import make_station
+from station.station_builder import gripper_speed_of, make_station
 
 
 def _ik(plant, p_WT, R_WT, q_seed):
@@ -55,7 +55,7 @@ def test_grasped_box_is_lifted_and_does_not_slip():
     times = [0.0, 3.0, 5.0, 5.8, 7.3, 10.0]
     Q = np.c_[q_home, q_pre, q_grasp, q_grasp, q_lift, q_lift]
     arm = PiecewisePolynomial.CubicShapePreserving(times, Q, zero_end_point_derivatives=True)
-    width = PiecewisePolynomial.ZeroOrderHold([0.0, 5.0, 20.0], [[0.085, 0.0, 0.0]])
+    width = PiecewisePolynomial.ZeroOrderHold([0.0, 5.0, 10.0, 20.0], [[0.085, 0.0, 0.085, 0.085]])
     builder = DiagramBuilder()
     st = builder.AddSystem(station.diagram)
     src = builder.AddSystem(TrajectorySource(arm, output_derivative_order=1))
@@ -81,3 +81,11 @@ def test_grasped_box_is_lifted_and_does_not_slip():
     assert np.linalg.norm(held[:2] - tcp[:2]) < 0.005
     assert abs((tcp[2] - held[2]) - dims["z"] / 2) < 0.003, "the box slipped in the fingers"
     assert np.linalg.norm(held - lifted) < 0.003
+    # The opening starts from where the fingers are (the set point had run on to zero
+    # inside the box): within 20 ms the squeeze is gone, and the pads are 5 mm clear of
+    # the box after the 5 mm travel at the gripper's speed and 20 ms for the fingers.
+    sim.AdvanceTo(10.02)
+    assert st.GetOutputPort("gripper.measured_force").Eval(st_ctx)[0] < 1.0
+    speed = gripper_speed_of(scenario, station.gripper_spec)
+    sim.AdvanceTo(10.0 + 0.005 / speed + 0.02)
+    assert st.GetOutputPort("gripper.measured_width").Eval(st_ctx)[0] > w + 0.004

@@ -115,21 +115,22 @@ def test_the_close_lasts_the_fingers_travel_to_the_grasp_then_the_squeeze():
 
 
 def test_the_open_over_the_bin_lasts_until_the_pads_have_left_the_held_width():
-    """The width set point opens from the squeeze's zero at the gripper's speed: the arm
-    may go home only after it has passed the held width by RELEASE_GAP, then
+    """The station's gripper opens from where the squeezed fingers are, at its speed: the
+    arm may go home only after the set point has passed the held width by RELEASE_GAP, then
     settle_after_drop (a 73 mm mug held at 100 N went home pinched after a fixed 0.6 s and
-    was thrown off the bin)."""
+    was thrown off the bin). Without a reading, the whole stroke from the close command."""
     from planning import GripperCommand
     from station.pipeline.planner import RELEASE_GAP, PipelinePlanner
 
     planner = PipelinePlanner(load_scenario(), PipelineConfig(settle_after_drop=0.6))
     v = planner.gripper.default_speed
-    assert planner.open_time(0.073) == pytest.approx((0.073 + RELEASE_GAP) / v + 0.6)
-    assert planner.open_time(0.027) == pytest.approx((0.027 + RELEASE_GAP) / v + 0.6)
+    assert planner.open_time(0.073) == pytest.approx(RELEASE_GAP / v + 0.6)
+    assert planner.open_time(0.027) == pytest.approx(RELEASE_GAP / v + 0.6)
     full = planner.gripper.max_opening / v + 0.6
     assert planner.open_time(None) == pytest.approx(full)
-    assert planner.open_time(0.084) == pytest.approx(full)  # never past the full opening
     assert planner.open_time(float("nan")) == pytest.approx(full)
+    edge = planner.gripper.max_opening - 0.001  # never past the full opening
+    assert planner.open_time(edge) == pytest.approx(0.001 / v + 0.6)
     items, why = planner.transport(planner.q_home, 0, held_width=0.073)
     assert why == "" and len(items) == 3
     assert items[1] == GripperCommand(planner.gripper.max_opening, planner.open_time(0.073))

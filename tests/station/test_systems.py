@@ -32,6 +32,35 @@ def test_gripper_command_is_rate_limited_and_clipped():
     assert sys.GetOutputPort("width_setpoint").Eval(ctx)[0] == pytest.approx(0.085)
 
 
+def test_an_opening_starts_from_where_the_squeezed_fingers_are():
+    """The set point ran on to zero inside a squeezed object (50 mm): the open command
+    brings it to the measured width at once and opens from there at the speed; a close
+    command, or fingers narrower than the set point, change nothing."""
+    spec, speed, period = robotiq_2f85(), 0.1, 0.002
+    sys = GripperCommandInterpolator(spec, speed=speed, period=period, initial_width=0.0)
+    ctx = sys.CreateDefaultContext()
+    sys.GetInputPort("measured_width").FixValue(ctx, [0.05])
+    sys.get_input_port(0).FixValue(ctx, [0.0])  # still closing: stays at zero
+    sim = Simulator(sys, ctx)
+    sim.AdvanceTo(0.1)
+    assert sys.GetOutputPort("width_setpoint").Eval(ctx)[0] == pytest.approx(0.0)
+    sys.get_input_port(0).FixValue(ctx, [0.085])
+    sim.AdvanceTo(0.2)
+    w = sys.GetOutputPort("width_setpoint").Eval(ctx)[0]
+    assert w == pytest.approx(0.05 + speed * 0.1, abs=speed * period + 1e-9)
+    assert sys.GetOutputPort("desired_state").Eval(ctx)[2] == pytest.approx(speed / 2)
+    # Fingers narrower than the set point: the opening goes on at the speed, no jump back.
+    sys.GetInputPort("measured_width").FixValue(ctx, [0.01])
+    sim.AdvanceTo(0.3)
+    assert sys.GetOutputPort("width_setpoint").Eval(ctx)[0] == pytest.approx(
+        w + speed * 0.1, abs=speed * period + 1e-9
+    )
+    # Never past the command.
+    sys.GetInputPort("measured_width").FixValue(ctx, [0.2])
+    sim.AdvanceTo(0.31)
+    assert sys.GetOutputPort("width_setpoint").Eval(ctx)[0] == pytest.approx(0.085)
+
+
 def test_gripper_speed_outside_the_class_range_is_rejected():
     with pytest.raises(ScenarioError, match=r"\[0.02, 0.15\]"):
         GripperCommandInterpolator(robotiq_2f85(), speed=0.5, period=0.002, initial_width=0.0)
