@@ -48,15 +48,14 @@ from pydrake.systems.framework import BasicVector, Context, EventStatus, LeafSys
 
 from planning import CommandKind, ExecutorCommand, GripperCommand
 from planning.system_lifetime import weak_callback
+from station.pipeline.attempt_grasps import attempt_grasps, fallback_pick
 from station.pipeline.capture import declare_camera_inputs, filtered, frame_from_inputs
 from station.pipeline.config import PipelineConfig
 from station.pipeline.failure_memory import (
     FAILED_HISTORY,
     FAILED_MEMORY,
-    fresh_grasps,
     grasp_place,
     remembered,
-    retryable_grasps,
 )
 from station.pipeline.hold import gripper_holds
 from station.pipeline.judge import Judge, Whereabouts, knocked_off, transport_outcome
@@ -67,13 +66,10 @@ from station.pipeline.selection import (
     perceive,
     scene_cloud_config,
 )
-from station.pipeline.sources import GraspSource, grasps_in_world, used_source
+from station.pipeline.sources import GraspSource, used_source
 
 if TYPE_CHECKING:
-    from perception.frames import RgbdFrame
-    from perception.grasps.grasp_set import GraspSet
-    from station.pipeline.planner import PlannedPick
-    from station.pipeline.selection import PerceivedScene
+    pass
 
 
 class Phase(enum.Enum):
@@ -372,30 +368,13 @@ class PickSupervisor(LeafSystem):
         ms["capture"] = 1e3 * (time.perf_counter() - t0)
         t0 = time.perf_counter()
         rng = np.random.default_rng([cfg.seed, k])
-        grasps_W = grasps_in_world(self.source.grasps(cap.frame, k, rng), cap.frame)
-        scene, limit, perceive_s = None, cfg.max_failures_per_object, 0.0
-        if s.lost_at and len(grasps_W):
-            # objects where max_failures_per_object closes missed or slipped are given up
-            tp = time.perf_counter()
-            scene = perceive(cap.frame, self.cloud_config)
-            perceive_s = time.perf_counter() - tp  # counted in "select", as without failures
-            grasps_W = retryable_grasps(grasps_W, s.lost_at, scene, limit)
-        given_up = scene is not None and len(grasps_W) == 0  # (the fallback may still help)
-        fresh = fresh_grasps(grasps_W, s.failed_at) if len(grasps_W) else None
-        stale = given_up or (len(grasps_W) > 0 and fresh is None)
-        if stale and hasattr(self.source, "fallback_grasps"):
-            # every grasp lies where an attempt failed before, or on an object given up:
-            # the fallback's, if it has fresh ones (or the primary has none left), else
-            # the same again
-            alt, alt_fresh = self._fallback_candidates(cap.frame, k, rng, scene, s)
-            if alt_fresh is not None:
-                grasps_W, fresh = alt, alt_fresh
-            elif given_up and len(alt):
-                grasps_W = alt
-            else:
-                self.source.keep_primary()
-        if fresh is not None:
-            grasps_W = fresh
+        limit = cfg.max_failures_per_object
+        found = attempt_grasps(
+            self.source, cap.frame, k, rng, s.lost_at, s.failed_at, limit, self.cloud_config
+        )
+        grasps_W, scene, perceive_s, given_up = (
+            found.grasps_W, found.scene, found.perceive_s, found.given_up
+        )  # fmt: skip
         rec = dataclasses.replace(rec, grasps_from=used_source(self.source))
         ms["detect"] = 1e3 * (time.perf_counter() - t0 - perceive_s)
         s = dataclasses.replace(
@@ -437,7 +416,10 @@ class PickSupervisor(LeafSystem):
             and used_source(self.source) != fallback.name
         ):
             # none of the primary's grasps has a plan: the fallback's, in the same frame
-            alt, fallback_ms = self._fallback_pick(cap.frame, k, rng, scene, s, q)
+            alt, fallback_ms = fallback_pick(
+                self.source, self.selector, self.planner, cap.frame, k, rng, scene,
+                s.lost_at, s.failed_at, limit, q, cfg.seed + 7919 * k + 1,
+            )  # fmt: skip
             ms["detect"] += fallback_ms
             if alt is not None:
                 plan_ms += alt[0].plan_ms
@@ -468,50 +450,6 @@ class PickSupervisor(LeafSystem):
         return self._send(
             context, s, CommandKind.APPEND, list(planned.plan.items), t, Phase.PICKING, names
         )
-
-    def _fallback_candidates(
-        self,
-        frame: RgbdFrame,
-        k: int,
-        rng: np.random.Generator,
-        scene: PerceivedScene | None,
-        s: SupervisorState,
-    ) -> tuple[GraspSet, GraspSet | None]:
-        """The fallback detector's grasps of ``frame`` in W for attempt ``k``, less those on
-        objects given up (when ``scene`` is given and closes have failed), and the fresh
-        ones among them (None when none is fresh)."""
-        alt = grasps_in_world(self.source.fallback_grasps(frame, k, rng), frame)
-        if scene is not None and s.lost_at and len(alt):
-            alt = retryable_grasps(alt, s.lost_at, scene, self.config.max_failures_per_object)
-        return alt, (fresh_grasps(alt, s.failed_at) if len(alt) else None)
-
-    def _fallback_pick(
-        self,
-        frame: RgbdFrame,
-        k: int,
-        rng: np.random.Generator,
-        scene: PerceivedScene,
-        s: SupervisorState,
-        q: np.ndarray,
-    ) -> tuple[tuple[PlannedPick, GraspSet] | None, float]:
-        """After no plan for any of the primary's grasps in attempt ``k``: the fallback
-        detector's grasps of the same ``frame`` (those on objects not given up, the fresh
-        ones where any are), selected and planned from ``q`` (6,). Returns ((its plan or
-        failure, the grasps in W its indices refer to), or None when the selector kept
-        none of them; the wall time of the fallback's detection [ms]). The source names
-        the primary again unless the fallback's plan is used."""
-        t0 = time.perf_counter()
-        alt, fresh = self._fallback_candidates(frame, k, rng, scene, s)
-        alt = fresh if fresh is not None else alt
-        detect_ms = 1e3 * (time.perf_counter() - t0)
-        objects = self.selector.select(alt, scene, self.planner.gripper) if len(alt) else []
-        if not objects:
-            self.source.keep_primary()
-            return None, detect_ms
-        planned = self.planner.pick(q, objects, scene, self.config.seed + 7919 * k + 1)
-        if planned.plan is None:
-            self.source.keep_primary()
-        return (planned, alt), detect_ms
 
     def _knocked(self, s: SupervisorState, target: str | None, where: Whereabouts) -> list[str]:
         """The objects on the table at this attempt's capture, other than ``target``, that
