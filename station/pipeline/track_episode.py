@@ -29,8 +29,9 @@ from station.errors import StationError
 from station.mover import grip_released, place_carried, release
 from station.pipeline.capture import connect_camera, robot_render_labels
 from station.pipeline.servo import GraspServo, ServoLimits
+from station.pipeline.track_state import TrackOutcome
 from station.pipeline.track_targets import TrackConfig
-from station.pipeline.tracking import TrackOutcome, TrackSupervisor
+from station.pipeline.tracking import TrackSupervisor
 from station.planning_model import make_planning_model
 from station.scenario import ProceduralObject, Scenario, dump_scenario, load_scenario_text
 from station.station_builder import Station, make_station

@@ -74,7 +74,7 @@ def test_the_velocity_is_the_least_squares_slope():
 
 
 def test_the_object_is_extrapolated_only_so_far_past_its_last_measurement():
-    from station.pipeline.tracking import EXTRAPOLATION_LIMIT, TrackState, object_at
+    from station.pipeline.track_state import EXTRAPOLATION_LIMIT, TrackState, object_at
 
     p, v = np.array([0.5, 0.0, 0.25]), np.array([0.1, 0.0, 0.0])
     s = TrackState(obj=(1.0, p), velocity=v)
@@ -283,7 +283,8 @@ def test_a_lost_track_sends_the_arm_back_to_look_until_the_object_is_seen(cell):
     a pose to look from, it stays on the grasp."""
     from pydrake.systems.framework import BasicVector
 
-    from station.pipeline.tracking import Tracked, TrackPhase, TrackState, TrackSupervisor
+    from station.pipeline.track_state import Tracked, TrackPhase, TrackState
+    from station.pipeline.tracking import TrackSupervisor
 
     arm, checker, gripper, q0 = cell
 
