@@ -67,6 +67,14 @@ class PipelineConfig:
         the close then lasts at most ``PickConfig``'s ``close_dwell`` (1 s). With the default
         finger gains (kp 20000 N/m) and speed (0.1 m/s) the squeeze reaches the 2F-85's
         100 N force limit in 0.1 s.
+      squeeze_share: the close ends, and the lift starts, once the gripper has read at
+        least this share of its force limit on two control periods in a row (the squeeze
+        has built) or its fingers have met (nothing between them), at most
+        ``PickConfig``'s ``close_dwell`` (1 s) after the close began; in [0, 1], 0: the
+        close lasts its planned time instead (``squeeze_time``). A planned time comes from
+        the detector's grasp width, and where the object is narrower the fingers reach it
+        later: the lift began at 5-40 N of the 100 N in most slips of the benchmark's runs
+        17-19 (README, Benchmarks).
       control_period: how often the supervisor looks at the cell [s].
       settle_after_drop: time the arm waits over the bin after the pads have let go (the
         opening's travel past the held width comes first: ``PipelinePlanner.open_time``)
@@ -97,6 +105,7 @@ class PipelineConfig:
     hold_min_width: float = 0.001
     hold_min_force: float = 1.0
     squeeze_time: float = 0.3
+    squeeze_share: float = 0.9
     control_period: float = 0.05
     settle_after_drop: float = 0.3
     motion_timeout: float = 3.0
@@ -127,6 +136,9 @@ class PipelineConfig:
         for name in ("hold_min_width", "hold_min_force", "settle_after_drop", "squeeze_time",
                      "motion_timeout", "lift_allowance"):  # fmt: skip
             _positive(name, getattr(self, name), zero=True)
+        sq = self.squeeze_share
+        if not (isinstance(sq, (int, float)) and not isinstance(sq, bool) and 0 <= sq <= 1):
+            raise PipelineConfigError(f"PipelineConfig.squeeze_share must be in [0, 1], got {sq!r}")
         lf = self.lift_factor
         if not (isinstance(lf, (int, float)) and not isinstance(lf, bool) and 0 < lf <= 1):
             raise PipelineConfigError(f"PipelineConfig.lift_factor must be in (0, 1], got {lf!r}")

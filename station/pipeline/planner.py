@@ -138,6 +138,8 @@ class PipelinePlanner:
         self.gripper = self.model.gripper_spec
         self.clearance = grasp_clearance(self.gripper)
         self.close_speed = gripper_speed_of(scenario, self.gripper)
+        f_lim = scenario.gripper.force_limit
+        self.force_limit = float(self.gripper.force_limit if f_lim is None else f_lim)
         self.transit = transit or rrt_transit
         base = parameterizer or parameterize
         self.parameterize_ms = 0.0  # wall time spent timing paths, accumulated
@@ -283,11 +285,18 @@ class PipelinePlanner:
 
     def _timed_close(self, plan: PickPlan, width: float) -> PickPlan:
         """``plan`` with its close (the gripper command after the approach) lasting
-        :meth:`close_time` for the chosen grasp's ``width``."""
+        :meth:`close_time` for the chosen grasp's ``width``; with ``PipelineConfig.
+        squeeze_share`` on, ``PickConfig().close_dwell`` (the supervisor ends it when the
+        squeeze has built)."""
         items = list(plan.items)
         opening = items[0].width  # the approach opening the plan commands first
         k = next(i for i in range(1, len(items)) if isinstance(items[i], GripperCommand))
-        items[k] = GripperCommand(items[k].width, self.close_time(width, opening))
+        dwell = (
+            PickConfig().close_dwell
+            if self.config.squeeze_share > 0
+            else self.close_time(width, opening)
+        )
+        items[k] = GripperCommand(items[k].width, dwell)
         return dataclasses.replace(plan, items=items)
 
     def _timed_transit(self, q_from: np.ndarray, q_to: np.ndarray, seed: int):

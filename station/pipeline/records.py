@@ -35,8 +35,9 @@ class AttemptRecord:
     """One attempt: its number, outcome, a message for a person, the grasp tried (graspnetAPI
     row in W, or None), the object it lifted (station object name, or None), the objects
     knocked off the table during it, wall-time per stage [ms], simulated time [s], the
-    largest joint tracking error of its pick motion [rad] and the source of its grasps
-    (``grasps_from``: the detector's name, or its fallback's)."""
+    largest joint tracking error of its pick motion [rad], the source of its grasps
+    (``grasps_from``: the detector's name, or its fallback's) and the gripper's reading as
+    the lift began (``grip_at_lift``: [width m, force N], None when no lift ran)."""
 
     attempt: int
     outcome: Outcome
@@ -48,6 +49,7 @@ class AttemptRecord:
     sim_time: float = 0.0
     max_tracking_error: float = 0.0
     grasps_from: str = ""
+    grip_at_lift: list[float] | None = None
 
     @property
     def success(self) -> bool:

@@ -72,6 +72,13 @@ if TYPE_CHECKING:
     pass
 
 
+#: The close ends when the squeeze has read as built on this many control periods in a row.
+SQUEEZE_PERIODS = 2
+#: ... built: the force high and the opening changing slower than this [m/s] (the force
+#: reading is the fingers' actuator effort, high too while they lag behind the set point).
+SQUEEZE_STILL = 0.01
+
+
 class Phase(enum.Enum):
     IDLE = 0
     CAPTURE = 1
@@ -106,6 +113,9 @@ class SupervisorState:
     lost_at: tuple[tuple[float, float, float], ...] = ()  # where a close missed or slipped (W)
     closed_on: tuple[float, float] | None = None  # gripper (width m, force N) as the lift began
     over_bin: tuple[float, float] | None = None  # ... as the opening over the bin began
+    after_close: tuple = ()  # the pick's items after its close (the lift), until it is sent
+    squeezed: int = 0  # control periods in a row the close has read a built squeeze
+    close_width: float | None = None  # the opening at the close's last control period [m]
 
     def __deepcopy__(self, memo: dict) -> SupervisorState:
         return self  # immutable
@@ -317,7 +327,10 @@ class PickSupervisor(LeafSystem):
         if not done:
             # the gripper's reading as the lift begins, and as the opening over the bin does
             if s.phase is Phase.PICKING and s.closed_on is None:
-                if self._item(context, s)[1] == "lift":
+                item = self._item(context, s)[1]
+                if item == "close" and s.after_close:
+                    return self._watch_close(context, s, t, err)
+                if item == "lift":
                     return dataclasses.replace(s, max_error=err, closed_on=self._gripper(context))
             if s.phase is Phase.TRANSPORT and s.over_bin is None:
                 if self._item(context, s)[1] == "open over the bin":
@@ -337,6 +350,33 @@ class PickSupervisor(LeafSystem):
             last = dataclasses.replace(s.records[-1], knocked_off=knocked)
             s = dataclasses.replace(s, records=(*s.records[:-1], last))
         return dataclasses.replace(s, phase=Phase.CAPTURE)
+
+    def _watch_close(
+        self, context: Context, s: SupervisorState, t: float, err: float
+    ) -> SupervisorState:
+        """During the close: once the squeeze has built (at least ``PipelineConfig.
+        squeeze_share`` of the force limit with the opening still: ``SQUEEZE_STILL``) or the
+        fingers have met, on ``SQUEEZE_PERIODS`` control periods in a row, the rest of the
+        pick (the lift) replaces what is left of the close."""
+        width, force = self._gripper(context)
+        cfg = self.config
+        still = s.close_width is not None and (
+            abs(width - s.close_width) <= SQUEEZE_STILL * cfg.control_period
+        )
+        built = still and force >= cfg.squeeze_share * self.planner.force_limit
+        met = width <= cfg.hold_min_width
+        n = s.squeezed + 1 if (built or met) else 0
+        if n < SQUEEZE_PERIODS:
+            return dataclasses.replace(s, max_error=err, squeezed=n, close_width=width)
+        cur = s.current or AttemptRecord(s.attempt, Outcome.SUCCESS)
+        ms = dict(cur.stage_ms)
+        ms["execute"] = ms.get("execute", 0.0) + 1e3 * (time.perf_counter() - s.motion_wall)
+        s = dataclasses.replace(s, current=dataclasses.replace(cur, stage_ms=ms))
+        names = s.item_names[s.item_names.index("close") + 1 :]
+        new = self._send(
+            context, s, CommandKind.REPLACE, list(s.after_close), t, Phase.PICKING, names
+        )
+        return dataclasses.replace(new, max_error=err, after_close=(), squeezed=0, close_width=None)
 
     def _commanded_q(self, context: Context) -> np.ndarray:
         """Where the executor holds the arm (plans start there, not at the measured q)."""
@@ -445,11 +485,14 @@ class PickSupervisor(LeafSystem):
         carried = None
         if planned.grasped is not None:
             carried = planned.grasped.in_grasp_frame(target.X_WT[planned.plan.grasp_index])
-        s = dataclasses.replace(s, current=rec, carried_G=carried, closed_on=None, over_bin=None)
+        items = list(planned.plan.items)
         names = ("open", "transit", "approach", "close", "lift")
-        return self._send(
-            context, s, CommandKind.APPEND, list(planned.plan.items), t, Phase.PICKING, names
-        )
+        after = tuple(items[names.index("close") + 1 :]) if cfg.squeeze_share > 0 else ()
+        s = dataclasses.replace(
+            s, current=rec, carried_G=carried, closed_on=None, over_bin=None,
+            after_close=after, squeezed=0, close_width=None,
+        )  # fmt: skip
+        return self._send(context, s, CommandKind.APPEND, items, t, Phase.PICKING, names)
 
     def _knocked(self, s: SupervisorState, target: str | None, where: Whereabouts) -> list[str]:
         """The objects on the table at this attempt's capture, other than ``target``, that
@@ -461,7 +504,10 @@ class PickSupervisor(LeafSystem):
         width, force = self._gripper(context)
         held = self._holds((width, force))
         lifted = self.judge.lifted(self._poses(context), s.start_z, self.config.lift_height)
-        cur = dataclasses.replace(s.current, lifted=lifted, max_tracking_error=s.max_error)
+        grip = None if s.closed_on is None else [float(x) for x in s.closed_on]
+        cur = dataclasses.replace(
+            s.current, lifted=lifted, max_tracking_error=s.max_error, grip_at_lift=grip
+        )
         ms = dict(cur.stage_ms)
         ms["execute"] = ms.get("execute", 0.0) + 1e3 * (time.perf_counter() - s.motion_wall)
         s = dataclasses.replace(s, current=dataclasses.replace(cur, stage_ms=ms))

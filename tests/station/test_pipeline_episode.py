@@ -225,6 +225,25 @@ def test_a_heavy_box_squeezed_softly_slips_in_the_lift_and_is_recorded(tmp_path,
     assert [a.outcome for a in runs["null"].attempts] == [Outcome.SUCCESS], runs["null"].attempts
 
 
+def test_the_lift_waits_until_the_squeeze_has_built(tmp_path, pick_episode):
+    # A 3 cm box under a grasp that claims the whole 85 mm opening: the planned close
+    # (squeeze_share 0) ends with the fingers only just on the box (85 - 5 - 30 = 50 mm of
+    # set point travel, then the settle), so the lift begins before the squeeze has built;
+    # by default the supervisor ends the close once the gripper reads 90% of its force
+    # limit with the opening still.
+    grasp = _top_down_at(0.55, 0.0, 0.04, 0.085)
+    scenario = _box_scene(tmp_path, "box", (0.03, 0.03, 0.08), 600, (0.55, 0.0))
+    runs = {}
+    for share in (0.0, 0.9):
+        cfg = PipelineConfig(max_attempts=1, squeeze_share=share)
+        runs[share] = pick_episode(scenario, grasps=grasp, grasps_frame="world", config=cfg)
+    width, force = runs[0.9].attempts[0].grip_at_lift
+    assert force >= 0.9 * 100.0 and 0.024 < width < 0.031, (width, force)
+    width, force = runs[0.0].attempts[0].grip_at_lift
+    assert force < 50.0, (width, force)
+    assert runs[0.9].attempts[0].outcome is Outcome.SUCCESS, runs[0.9].attempts
+
+
 def test_an_object_that_slipped_as_often_as_allowed_is_given_up(tmp_path, pick_episode):
     # A 16 x 5 x 6 cm steel-dense box (3.8 kg) squeezed at 5 N per finger slips in every
     # lift. The grasp source offers a top-down grasp at one end, then one at the other end

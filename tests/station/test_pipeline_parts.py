@@ -57,6 +57,9 @@ def _grasps(t, approach=(0.0, 0.0, -1.0), scores=None, frame="world"):
         ("squeeze_time", -0.1, "squeeze_time must be a finite number >= 0"),
         ("lift_factor", 1.5, "lift_factor must be in (0, 1]"),
         ("lift_factor", 0, "lift_factor must be in (0, 1]"),
+        ("squeeze_share", 1.5, "squeeze_share must be in [0, 1]"),
+        ("squeeze_share", -0.1, "squeeze_share must be in [0, 1]"),
+        ("squeeze_share", True, "squeeze_share must be in [0, 1]"),
     ],
 )
 def test_bad_pipeline_config_is_refused(field, value, fragment):
@@ -89,11 +92,11 @@ def test_an_object_held_off_centre_is_dropped_with_its_centre_over_the_bin():
     assert np.linalg.norm(planner.arm.fk(centred)[:2, 3] - X0[:2, 3]) < 0.01
 
 
-def test_the_close_lasts_the_fingers_travel_to_the_grasp_then_the_squeeze():
+def test_the_planned_close_lasts_the_fingers_travel_to_the_grasp_then_the_squeeze():
     from planning import GripperCommand, PickPlan, PickStatus
     from station.pipeline.planner import CLOSE_SLACK, FINGER_SETTLE, PipelinePlanner
 
-    planner = PipelinePlanner(load_scenario(), PipelineConfig(squeeze_time=0.3))
+    planner = PipelinePlanner(load_scenario(), PipelineConfig(squeeze_time=0.3, squeeze_share=0))
     v = planner.gripper.default_speed  # the scenario leaves the gripper's speed unset
     t = planner.close_time(0.065, 0.085)
     # the set point stops squeeze_time of closing past the narrowed width; then the settle
@@ -112,6 +115,9 @@ def test_the_close_lasts_the_fingers_travel_to_the_grasp_then_the_squeeze():
     timed = planner._timed_close(plan, 0.065)
     assert timed.items[2] == GripperCommand(0.0, t) and timed.items[0] == plan.items[0]
     assert plan.items[2].dwell == 1.0  # the given plan is not changed
+    # with the squeeze watched (the default), the plan allows the whole close_dwell
+    watched = PipelinePlanner(load_scenario(), PipelineConfig())
+    assert watched._timed_close(plan, 0.065).items[2] == GripperCommand(0.0, 1.0)
 
 
 def test_the_open_over_the_bin_lasts_until_the_pads_have_left_the_held_width():
