@@ -417,3 +417,61 @@ def test_objects_given_up_are_counted_per_segment_not_per_merged_cluster():
     assert retryable_grasps(g, lost, scene, 2).allclose(g[1:])  # box b is still tried
     merged = PerceivedScene(scene.points, scene.clusters, None)
     assert len(retryable_grasps(g, lost, merged, 2)) == 0
+
+
+def test_the_supervisor_ends_the_close_once_the_squeeze_reads_built():
+    """The PickSupervisor alone, with fixed inputs, in the close of a pick: a high force
+    while the fingers still move is not a squeeze; a high force with the opening still on
+    two control periods, or fingers that met, replaces the rest of the close with the lift
+    (the items kept from the pick); with squeeze_share 0 nothing is kept to send."""
+    from planning import CommandKind
+    from station.pipeline import ScoreSelector
+    from station.pipeline.planner import PipelinePlanner
+    from station.pipeline.records import AttemptRecord, Outcome
+    from station.pipeline.sources import CallableSource
+    from station.pipeline.supervisor import Phase, PickSupervisor, SupervisorState
+
+    cfg = PipelineConfig()
+    planner = PipelinePlanner(load_scenario(), cfg)
+    sup = PickSupervisor(
+        planner, CallableSource(lambda frame, attempt: None), ScoreSelector(), cfg,
+        K=np.eye(3), camera="c", object_names=[], object_body_indices=[],
+        robot_labels=set(), object_labels=[],
+    )  # fmt: skip
+    ctx = sup.CreateDefaultContext()
+    for name, value in (("arm_measured_state", np.zeros(12)), ("arm_desired_state", np.zeros(12)),
+                        ("executor_done", [0.0]), ("executor_progress", [3.0, 0.5])):  # fmt: skip
+        sup.GetInputPort(name).FixValue(ctx, value)
+    names = ("open", "transit", "approach", "close", "lift")
+    s = SupervisorState(
+        phase=Phase.PICKING, seq=4, item_names=names, after_close=("the lift",),
+        current=AttemptRecord(0, Outcome.SUCCESS),
+    )  # fmt: skip
+
+    def tick(s, width, force, t):
+        sup.GetInputPort("gripper_width").FixValue(ctx, [width])
+        sup.GetInputPort("gripper_force").FixValue(ctx, [force])
+        return sup._monitor(ctx, s, t)
+
+    # closing freely behind the set point: the effort reads high, the opening falls 5 mm
+    for k, w in enumerate((0.07, 0.065, 0.06, 0.055)):
+        s = tick(s, w, 95.0, 0.05 * k)
+        assert s.command.seq == -1 and s.squeezed == 0
+    s = tick(s, 0.0302, 100.0, 0.20)  # on the box: still moving 25 mm this period
+    s = tick(s, 0.0300, 100.0, 0.25)  # still: once
+    assert s.squeezed == 1 and s.command.seq == -1
+    s = tick(s, 0.0299, 100.0, 0.30)  # still again: the lift replaces the close
+    assert s.command.kind is CommandKind.REPLACE and s.command.items == ("the lift",)
+    assert s.item_names == ("lift",) and s.after_close == () and s.phase is Phase.PICKING
+    # fingers that met (nothing between them) end the close as well
+    s = SupervisorState(phase=Phase.PICKING, item_names=names, after_close=("the lift",),
+                        current=AttemptRecord(0, Outcome.SUCCESS))  # fmt: skip
+    s = tick(tick(s, 0.0005, 100.0, 0.0), 0.0004, 100.0, 0.05)
+    assert s.command.kind is CommandKind.REPLACE
+    # nothing kept (squeeze_share 0): the close runs its planned time
+    s = SupervisorState(
+        phase=Phase.PICKING, item_names=names, current=AttemptRecord(0, Outcome.SUCCESS)
+    )
+    for k in range(4):
+        s = tick(s, 0.03, 100.0, 0.05 * k)
+    assert s.command.seq == -1
