@@ -287,16 +287,23 @@ class GripperCommandInterpolator(LeafSystem):
     blocked by an object the set point runs on to the command and the PD force saturates at
     the force limit: that is the squeeze.
 
-    Optional input ``measured_width`` (1) [m], the fingers' opening: given it, a command to
-    open while the fingers are held apart wider than the set point (by a squeezed object)
-    first brings the set point up to where the fingers are, so the opening starts from the
-    fingers as a real gripper's does, not from a set point that ran on inside the object
-    (which took ``held width / speed`` before the squeeze eased).
+    With ``open_from_fingers`` and the optional input ``measured_width`` (1) [m], the
+    fingers' opening, given: a command to open while the fingers are held apart wider than
+    the set point (by a squeezed object) first brings the set point up to where the fingers
+    are, so the squeeze eases at once, instead of after the set point has come back from
+    inside the object (``held width / speed``).
     """
 
     __slots__ = ()  # see planning.system_lifetime: lets a deleted diagram be freed
 
-    def __init__(self, spec: GripperSpec, speed: float, period: float, initial_width: float):
+    def __init__(
+        self,
+        spec: GripperSpec,
+        speed: float,
+        period: float,
+        initial_width: float,
+        open_from_fingers: bool = False,
+    ):
         super().__init__()
         if not (spec.min_speed <= speed <= spec.max_speed):
             raise ScenarioError(
@@ -308,6 +315,7 @@ class GripperCommandInterpolator(LeafSystem):
         self._spec = spec
         self._speed = float(speed)
         self._period = float(period)
+        self._from_fingers = bool(open_from_fingers)
         w0 = spec.clamp_width(initial_width)
         self.DeclareVectorInputPort("command", 1)
         self._measured = self.DeclareVectorInputPort("measured_width", 1)
@@ -319,7 +327,7 @@ class GripperCommandInterpolator(LeafSystem):
     def _update(self, context: Context, discrete_state) -> None:
         w, _ = context.get_discrete_state(self._width).value()
         target = self._spec.clamp_width(float(self.get_input_port(0).Eval(context)[0]))
-        if target > w and self._measured.HasValue(context):
+        if self._from_fingers and target > w and self._measured.HasValue(context):
             w = max(w, min(target, float(self._measured.Eval(context)[0])))
         step = self._speed * self._period
         delta = float(np.clip(target - w, -step, step))

@@ -45,7 +45,10 @@ class GripperConfig:
 
     preset: a gripper class (``robotiq_2f85``, ``robotiq_2f140``); force_limit per finger [N]
     and speed [m/s] default to the preset's; initial_width [m]; kp [N/m], kd [N s/m] of the
-    finger position servo.
+    finger position servo; open_from_fingers: an open command after a squeeze starts from
+    where the fingers are (the width set point, which ran on inside the object, first comes
+    up to the measured width) instead of from the set point (``GripperCommandInterpolator``;
+    off by default: README, Physics choices, Gripper).
     """
 
     preset: str = "robotiq_2f85"
@@ -54,6 +57,7 @@ class GripperConfig:
     initial_width: Optional[float] = None
     kp: float = 20000.0
     kd: float = 200.0
+    open_from_fingers: bool = False
 
 
 @dataclasses.dataclass
@@ -337,6 +341,10 @@ def validate_scenario(s: Scenario) -> Scenario:
         check.non_negative("gripper.initial_width", g.initial_width, "m")
     check.positive("gripper.kp", g.kp, "N/m")
     check.non_negative("gripper.kd", g.kd, "N s/m")
+    if not isinstance(g.open_from_fingers, bool):
+        raise ScenarioError(
+            f"gripper.open_from_fingers must be true or false, got {g.open_from_fingers!r}"
+        )
     unplaced = _validate_objects(s)
     _validate_clutter(s.clutter, unplaced)
     _validate_mover(s)

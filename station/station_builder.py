@@ -265,7 +265,11 @@ def make_station(
 
     # Gripper: rate-limited set point into the plant's implicit PD actuators.
     speed = gripper_speed_of(scenario, spec)
-    interp = builder.AddSystem(GripperCommandInterpolator(spec, speed, plant.time_step(), w0))
+    interp = builder.AddSystem(
+        GripperCommandInterpolator(
+            spec, speed, plant.time_step(), w0, scenario.gripper.open_from_fingers
+        )
+    )
     interp.set_name("gripper_command_interpolator")
     builder.Connect(
         interp.GetOutputPort("desired_state"), plant.get_desired_state_input_port(gripper)

@@ -71,10 +71,14 @@ class PipelineConfig:
         least this share of its force limit on two control periods in a row (the squeeze
         has built) or its fingers have met (nothing between them), at most
         ``PickConfig``'s ``close_dwell`` (1 s) after the close began; in [0, 1], 0: the
-        close lasts its planned time instead (``squeeze_time``). A planned time comes from
-        the detector's grasp width, and where the object is narrower the fingers reach it
-        later: the lift began at 5-40 N of the 100 N in most slips of the benchmark's runs
-        17-19 (README, Benchmarks).
+        close lasts its planned time instead (``squeeze_time``; the default). A planned
+        time comes from the detector's grasp width, and where the object is narrower the
+        fingers reach it later: 10 of the 16 slips in the benchmark's runs 17-19 began the
+        lift at 5-37 N of the 100 N. On the development scenes (seeds 200-211) 0.9 gave
+        0.91 attempt success (68 of 75) and completion 0.75 against 0.97 (70 of 72) and
+        0.83 with the planned close: a toy car in a bowl, held by a lift that began while
+        the fingers still closed, was missed three times once the close waited for them
+        to meet (README, Benchmarks, 2026-12-22), so it is off by default.
       control_period: how often the supervisor looks at the cell [s].
       settle_after_drop: time the arm waits over the bin after the pads have let go (the
         opening's travel past the held width comes first: ``PipelinePlanner.open_time``)
@@ -105,7 +109,7 @@ class PipelineConfig:
     hold_min_width: float = 0.001
     hold_min_force: float = 1.0
     squeeze_time: float = 0.3
-    squeeze_share: float = 0.9
+    squeeze_share: float = 0.0
     control_period: float = 0.05
     settle_after_drop: float = 0.3
     motion_timeout: float = 3.0

@@ -138,6 +138,7 @@ class PipelinePlanner:
         self.gripper = self.model.gripper_spec
         self.clearance = grasp_clearance(self.gripper)
         self.close_speed = gripper_speed_of(scenario, self.gripper)
+        self.open_from_fingers = scenario.gripper.open_from_fingers
         f_lim = scenario.gripper.force_limit
         self.force_limit = float(self.gripper.force_limit if f_lim is None else f_lim)
         self.transit = transit or rrt_transit
@@ -347,16 +348,19 @@ class PipelinePlanner:
 
     def open_time(self, held_width: float | None) -> float:
         """How long the opening over the bin lasts before the arm goes home [s]: the width
-        set point's travel, at the gripper's speed, from ``held_width`` [m] (the station's
-        gripper opens from where the squeezed fingers are: ``GripperCommandInterpolator``)
-        to ``RELEASE_GAP`` past it, then ``PipelineConfig.settle_after_drop`` for the object
-        to fall clear. With no reading (None, NaN) the travel is the whole stroke, from the
-        close command to the full opening."""
+        set point's travel, at the gripper's speed, to ``RELEASE_GAP`` past ``held_width``
+        [m] (to the full opening when None or wider), then ``PipelineConfig.
+        settle_after_drop`` for the object to fall clear. The travel starts at the close
+        command (where the squeeze left the set point), or at ``held_width`` with the
+        scenario's ``gripper.open_from_fingers``. The set point opens at the gripper's
+        speed, so a fixed wait let a wide object (a 73 mm mug: 0.73 s of travel) be carried
+        off by the arm still pinched."""
         closed = PickConfig().close_width
         start, release = closed, self.gripper.max_opening
         if held_width is not None and np.isfinite(held_width):
-            start = min(release, max(closed, float(held_width)))
-            release = min(release, start + RELEASE_GAP)
+            release = min(release, max(closed, float(held_width)) + RELEASE_GAP)
+            if self.open_from_fingers:
+                start = min(self.gripper.max_opening, max(closed, float(held_width)))
         return max(0.0, release - start) / self.close_speed + self.config.settle_after_drop
 
     def centred_drop(self, carried_G: np.ndarray) -> np.ndarray:

@@ -38,7 +38,10 @@ def _ik(plant, p_WT, R_WT, q_seed):
 
 @pytest.mark.slow
 def test_grasped_box_is_lifted_and_does_not_slip():
-    scenario = load_scenario(scenario_name="single_box", scenario_text="{cameras: []}")
+    scenario = load_scenario(
+        scenario_name="single_box",
+        scenario_text="{cameras: [], gripper: {open_from_fingers: true}}",
+    )
     station = make_station(scenario, cameras=False)
     plant = station.plant
     box = station.objects[0]
@@ -81,9 +84,9 @@ def test_grasped_box_is_lifted_and_does_not_slip():
     assert np.linalg.norm(held[:2] - tcp[:2]) < 0.005
     assert abs((tcp[2] - held[2]) - dims["z"] / 2) < 0.003, "the box slipped in the fingers"
     assert np.linalg.norm(held - lifted) < 0.003
-    # The opening starts from where the fingers are (the set point had run on to zero
-    # inside the box): within 20 ms the squeeze is gone, and the pads are 5 mm clear of
-    # the box after the 5 mm travel at the gripper's speed and 20 ms for the fingers.
+    # With open_from_fingers the opening starts from where the fingers are (the set point
+    # had run on to zero inside the box): within 20 ms the squeeze is gone, and the pads
+    # are 5 mm clear of the box after the 5 mm travel at the gripper's speed and 20 ms.
     sim.AdvanceTo(10.02)
     assert st.GetOutputPort("gripper.measured_force").Eval(st_ctx)[0] < 1.0
     speed = gripper_speed_of(scenario, station.gripper_spec)

@@ -115,31 +115,37 @@ def test_the_planned_close_lasts_the_fingers_travel_to_the_grasp_then_the_squeez
     timed = planner._timed_close(plan, 0.065)
     assert timed.items[2] == GripperCommand(0.0, t) and timed.items[0] == plan.items[0]
     assert plan.items[2].dwell == 1.0  # the given plan is not changed
-    # with the squeeze watched (the default), the plan allows the whole close_dwell
-    watched = PipelinePlanner(load_scenario(), PipelineConfig())
+    # with the squeeze watched, the plan allows the whole close_dwell
+    watched = PipelinePlanner(load_scenario(), PipelineConfig(squeeze_share=0.9))
     assert watched._timed_close(plan, 0.065).items[2] == GripperCommand(0.0, 1.0)
 
 
 def test_the_open_over_the_bin_lasts_until_the_pads_have_left_the_held_width():
-    """The station's gripper opens from where the squeezed fingers are, at its speed: the
-    arm may go home only after the set point has passed the held width by RELEASE_GAP, then
+    """The width set point opens from the squeeze's zero at the gripper's speed: the arm
+    may go home only after it has passed the held width by RELEASE_GAP, then
     settle_after_drop (a 73 mm mug held at 100 N went home pinched after a fixed 0.6 s and
-    was thrown off the bin). Without a reading, the whole stroke from the close command."""
+    was thrown off the bin). With gripper.open_from_fingers it opens from the held width."""
     from planning import GripperCommand
     from station.pipeline.planner import RELEASE_GAP, PipelinePlanner
 
     planner = PipelinePlanner(load_scenario(), PipelineConfig(settle_after_drop=0.6))
     v = planner.gripper.default_speed
-    assert planner.open_time(0.073) == pytest.approx(RELEASE_GAP / v + 0.6)
-    assert planner.open_time(0.027) == pytest.approx(RELEASE_GAP / v + 0.6)
+    assert planner.open_time(0.073) == pytest.approx((0.073 + RELEASE_GAP) / v + 0.6)
+    assert planner.open_time(0.027) == pytest.approx((0.027 + RELEASE_GAP) / v + 0.6)
     full = planner.gripper.max_opening / v + 0.6
     assert planner.open_time(None) == pytest.approx(full)
+    assert planner.open_time(0.084) == pytest.approx(full)  # never past the full opening
     assert planner.open_time(float("nan")) == pytest.approx(full)
-    edge = planner.gripper.max_opening - 0.001  # never past the full opening
-    assert planner.open_time(edge) == pytest.approx(0.001 / v + 0.6)
     items, why = planner.transport(planner.q_home, 0, held_width=0.073)
     assert why == "" and len(items) == 3
     assert items[1] == GripperCommand(planner.gripper.max_opening, planner.open_time(0.073))
+    fingers = PipelinePlanner(
+        load_scenario(scenario_text="{gripper: {open_from_fingers: true}}"),
+        PipelineConfig(settle_after_drop=0.6),
+    )
+    assert fingers.open_time(0.073) == pytest.approx(RELEASE_GAP / v + 0.6)
+    assert fingers.open_time(0.084) == pytest.approx(0.001 / v + 0.6)
+    assert fingers.open_time(None) == pytest.approx(full)
 
 
 def test_file_sources_give_one_file_per_attempt_or_one_for_all(tmp_path):
@@ -431,7 +437,7 @@ def test_the_supervisor_ends_the_close_once_the_squeeze_reads_built():
     from station.pipeline.sources import CallableSource
     from station.pipeline.supervisor import Phase, PickSupervisor, SupervisorState
 
-    cfg = PipelineConfig()
+    cfg = PipelineConfig(squeeze_share=0.9)
     planner = PipelinePlanner(load_scenario(), cfg)
     sup = PickSupervisor(
         planner, CallableSource(lambda frame, attempt: None), ScoreSelector(), cfg,

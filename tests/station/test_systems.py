@@ -33,11 +33,14 @@ def test_gripper_command_is_rate_limited_and_clipped():
 
 
 def test_an_opening_starts_from_where_the_squeezed_fingers_are():
-    """The set point ran on to zero inside a squeezed object (50 mm): the open command
-    brings it to the measured width at once and opens from there at the speed; a close
-    command, or fingers narrower than the set point, change nothing."""
+    """With open_from_fingers: the set point ran on to zero inside a squeezed object
+    (50 mm): the open command brings it to the measured width at once and opens from there
+    at the speed; a close command, or fingers narrower than the set point, change nothing.
+    Without it (the default) the set point opens from zero."""
     spec, speed, period = robotiq_2f85(), 0.1, 0.002
-    sys = GripperCommandInterpolator(spec, speed=speed, period=period, initial_width=0.0)
+    sys = GripperCommandInterpolator(
+        spec, speed=speed, period=period, initial_width=0.0, open_from_fingers=True
+    )
     ctx = sys.CreateDefaultContext()
     sys.GetInputPort("measured_width").FixValue(ctx, [0.05])
     sys.get_input_port(0).FixValue(ctx, [0.0])  # still closing: stays at zero
@@ -59,6 +62,13 @@ def test_an_opening_starts_from_where_the_squeezed_fingers_are():
     sys.GetInputPort("measured_width").FixValue(ctx, [0.2])
     sim.AdvanceTo(0.31)
     assert sys.GetOutputPort("width_setpoint").Eval(ctx)[0] == pytest.approx(0.085)
+    plain = GripperCommandInterpolator(spec, speed=speed, period=period, initial_width=0.0)
+    ctx = plain.CreateDefaultContext()
+    plain.GetInputPort("measured_width").FixValue(ctx, [0.05])
+    plain.get_input_port(0).FixValue(ctx, [0.085])
+    Simulator(plain, ctx).AdvanceTo(0.1)
+    w = plain.GetOutputPort("width_setpoint").Eval(ctx)[0]
+    assert w == pytest.approx(speed * 0.1, abs=speed * period + 1e-9)
 
 
 def test_gripper_speed_outside_the_class_range_is_rejected():
