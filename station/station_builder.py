@@ -130,6 +130,12 @@ def gripper_speed_of(scenario: Scenario, spec: GripperSpec) -> float:
     return float(spec.default_speed if speed is None else speed)
 
 
+def gripper_force_limit_of(scenario: Scenario, spec: GripperSpec) -> float:
+    """The gripper's force limit per finger [N]: the scenario's, else its preset's."""
+    f_lim = scenario.gripper.force_limit
+    return float(spec.force_limit if f_lim is None else f_lim)
+
+
 def make_object_geometries(
     scenario: Scenario, base_dir: Path | None = None
 ) -> list[tuple[ObjectGeometry | ModelFileObject, RigidTransform | None]]:
@@ -187,7 +193,11 @@ def add_cell(
     )
     spec = gripper_spec_of(scenario)
     gripper = add_gripper(
-        plant, spec, scenario.gripper.force_limit, scenario.gripper.kp, scenario.gripper.kd
+        plant,
+        spec,
+        gripper_force_limit_of(scenario, spec),
+        scenario.gripper.kp,
+        scenario.gripper.kd,
     )
     plant.WeldFrames(
         plant.GetFrameByName("tool0", arm), plant.GetFrameByName("gripper_base", gripper)

@@ -40,7 +40,7 @@ from station.pipeline.records import Outcome
 from station.pipeline.selection import ObjectCandidates, PerceivedScene
 from station.planning_model import make_planning_model
 from station.scenario import Scenario
-from station.station_builder import gripper_speed_of
+from station.station_builder import gripper_force_limit_of, gripper_speed_of
 
 #: The close allows for an object this much narrower than the grasp's width [m] (the
 #: detectors' width is of a partial view) before ``PipelineConfig.squeeze_time`` counts.
@@ -139,8 +139,7 @@ class PipelinePlanner:
         self.clearance = grasp_clearance(self.gripper)
         self.close_speed = gripper_speed_of(scenario, self.gripper)
         self.open_from_fingers = scenario.gripper.open_from_fingers
-        f_lim = scenario.gripper.force_limit
-        self.force_limit = float(self.gripper.force_limit if f_lim is None else f_lim)
+        self.force_limit = gripper_force_limit_of(scenario, self.gripper)
         self.transit = transit or rrt_transit
         base = parameterizer or parameterize
         self.parameterize_ms = 0.0  # wall time spent timing paths, accumulated

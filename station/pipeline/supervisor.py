@@ -39,7 +39,6 @@ import dataclasses
 import enum
 import math
 import time
-from typing import TYPE_CHECKING
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -67,10 +66,6 @@ from station.pipeline.selection import (
     scene_cloud_config,
 )
 from station.pipeline.sources import GraspSource, used_source
-
-if TYPE_CHECKING:
-    pass
-
 
 #: The close ends when the squeeze has read as built on this many control periods in a row.
 SQUEEZE_PERIODS = 2
@@ -275,12 +270,19 @@ class PickSupervisor(LeafSystem):
             item_offset=offset,
         )
 
+    @staticmethod
+    def _executed(cur: AttemptRecord, s: SupervisorState) -> AttemptRecord:
+        """``cur`` with the wall time since the last command was sent added to its
+        ``execute`` stage [ms]."""
+        ms = dict(cur.stage_ms)
+        ms["execute"] = ms.get("execute", 0.0) + 1e3 * (time.perf_counter() - s.motion_wall)
+        return dataclasses.replace(cur, stage_ms=ms)
+
     def _finish(self, s: SupervisorState, outcome: Outcome, message: str, t: float, **kw):
         cur = s.current or AttemptRecord(s.attempt, outcome)
-        ms = dict(cur.stage_ms)
         if s.phase in (Phase.PICKING, Phase.TRANSPORT, Phase.RETURN):
-            ms["execute"] = ms.get("execute", 0.0) + 1e3 * (time.perf_counter() - s.motion_wall)
-        rec = dataclasses.replace(cur, outcome=outcome, message=message, stage_ms=ms, **kw)
+            cur = self._executed(cur, s)
+        rec = dataclasses.replace(cur, outcome=outcome, message=message, **kw)
         rec = dataclasses.replace(rec, sim_time=t - rec.sim_time)
         return dataclasses.replace(s, current=None, records=s.records + (rec,))
 
@@ -369,9 +371,7 @@ class PickSupervisor(LeafSystem):
         if n < SQUEEZE_PERIODS:
             return dataclasses.replace(s, max_error=err, squeezed=n, close_width=width)
         cur = s.current or AttemptRecord(s.attempt, Outcome.SUCCESS)
-        ms = dict(cur.stage_ms)
-        ms["execute"] = ms.get("execute", 0.0) + 1e3 * (time.perf_counter() - s.motion_wall)
-        s = dataclasses.replace(s, current=dataclasses.replace(cur, stage_ms=ms))
+        s = dataclasses.replace(s, current=self._executed(cur, s))
         names = s.item_names[s.item_names.index("close") + 1 :]
         new = self._send(
             context, s, CommandKind.REPLACE, list(s.after_close), t, Phase.PICKING, names
@@ -508,9 +508,7 @@ class PickSupervisor(LeafSystem):
         cur = dataclasses.replace(
             s.current, lifted=lifted, max_tracking_error=s.max_error, grip_at_lift=grip
         )
-        ms = dict(cur.stage_ms)
-        ms["execute"] = ms.get("execute", 0.0) + 1e3 * (time.perf_counter() - s.motion_wall)
-        s = dataclasses.replace(s, current=dataclasses.replace(cur, stage_ms=ms))
+        s = dataclasses.replace(s, current=self._executed(cur, s))
         if not held:
             closed = s.closed_on
             had = self._holds(closed)
