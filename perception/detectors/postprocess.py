@@ -14,9 +14,15 @@
    underestimates a round object's width on its far side). Grasps with a finger that has
    more than ``max_occluded_share`` of its samples there are dropped (a single
    view sees an object's front and top; a finger placed behind it is a guess);
-4. grasp NMS (``perception.grasps.nms``; distances between fingertips, so grasps on one
+4. support weighting (off unless ``support_points`` > 0): a grasp with fewer than
+   ``support_points`` observed points strictly between its fingers (the closing region at
+   the grasp pose, ``check_point_cloud``'s ``points_in_closing_region``) has its score
+   scaled by n / ``support_points``; the survivors are re-ranked. Little observed surface
+   between the jaws means an edge, a corner, a thin part or a guess about hidden geometry;
+   the count is in cloud points, so it goes with the cloud's voxel size;
+5. grasp NMS (``perception.grasps.nms``; distances between fingertips, so grasps on one
    closing line at different depths stay apart);
-5. the best ``max_grasps``.
+6. the best ``max_grasps``.
 
 The collision check runs on candidates in score order, in blocks, and stops once enough
 collision-free grasps are in hand for NMS to keep ``max_grasps`` (so its cost follows the
@@ -32,7 +38,12 @@ from perception.errors import InvalidParameterError
 from perception.frames import RgbdFrame
 from perception.grasps.grasp_set import GraspSet
 from perception.grasps.gripper import GripperSpec
-from perception.grasps.gripper_geometry import GripperBoxModel, gripper_boxes, points_collide
+from perception.grasps.gripper_geometry import (
+    GripperBoxModel,
+    check_point_cloud,
+    gripper_boxes,
+    points_collide,
+)
 from perception.grasps.nms import nms_indices
 
 #: Candidates collision-checked per block.
@@ -54,6 +65,8 @@ class PostprocessConfig:
       max_occluded_share: the largest share of a finger's samples allowed behind the
         surface.
       occlusion_tolerance: how far behind the observed depth a sample counts as hidden [m].
+      support_points: observed points between the fingers for a grasp's full score; fewer
+        scale it down in proportion (step 4); 0 = off.
       nms: de-duplicate with grasp NMS.
       nms_translation: NMS distance [m] (between fingertips).
       nms_rotation_deg: NMS angle [deg].
@@ -68,6 +81,7 @@ class PostprocessConfig:
     occlusion_check: bool = True
     max_occluded_share: float = 0.1
     occlusion_tolerance: float = 0.005
+    support_points: int = 0
     nms: bool = True
     nms_translation: float = 0.02
     nms_rotation_deg: float = 30.0
@@ -105,7 +119,7 @@ class PostprocessConfig:
             raise InvalidParameterError(
                 f"PostprocessConfig.nms_rotation_deg must be in (0, 180] degrees, got {v!r}"
             )
-        for name, lo in (("min_collision_points", 1), ("max_grasps", 0)):
+        for name, lo in (("min_collision_points", 1), ("max_grasps", 0), ("support_points", 0)):
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= lo):
                 raise InvalidParameterError(
@@ -277,6 +291,8 @@ def postprocess(
                 break
         grasps = grasps[np.concatenate(free_idx)] if free_idx else grasps[:0]
     n_passed = len(grasps)
+    if cfg.support_points and len(grasps):
+        grasps = support_weighted(grasps, obstacle_points, model, cfg.support_points)
     if cfg.nms and len(grasps):
         grasps = grasps[_nms(grasps, model, cfg)]
     n_nms = len(grasps)
@@ -293,6 +309,26 @@ def postprocess(
         len(grasps),
     )
     return grasps, counts
+
+
+def support_weighted(
+    grasps: GraspSet, points: np.ndarray, model: GripperBoxModel, support_points: int
+) -> GraspSet:
+    """``grasps`` (frame F) with each score scaled by min(1, n / ``support_points``), n the
+    observed ``points`` (P, 3) in F strictly between its fingers, best first (step 4)."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    n = check_point_cloud(grasps, pts, model).points_in_closing_region
+    weight = np.minimum(1.0, n / float(support_points))
+    return GraspSet(
+        grasps.rotations,
+        grasps.translations,
+        grasps.widths,
+        grasps.heights,
+        grasps.depths,
+        grasps.scores * weight,
+        grasps.object_ids,
+        grasps.frame,
+    ).sorted_by_score()
 
 
 def _nms(grasps: GraspSet, model: GripperBoxModel, cfg: PostprocessConfig) -> np.ndarray:

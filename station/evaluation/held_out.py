@@ -12,7 +12,12 @@ trained on:
 * singulated: one object on the table, of each of ``HELD_OUT_CATEGORIES`` (categories no
   training scene holds) at ``SINGULATED_SEEDS``, and of each of ``HELD_OUT_USER_MESHES``
   (concave meshes written for this project, ``station.objects.sample_meshes``, decomposed
-  like any user mesh).
+  like any user mesh) at ``USER_MESH_SEEDS`` (each seed drops it in another pose).
+
+Sizes: until 2026-12-22 the sets were 5 clutter scenes (1000-1004), 3 at the 2F-140's scale
+and 7 singulated (seeds 1000-1001, one view of each mesh); a mean of per-scene success over
+5 scenes moves by about 0.13 (one standard error) from draw to draw, too much to judge a
+0.85 target by, so they grew to 20, 5 and 19. The first scenes of each set are the old ones.
 """
 
 from __future__ import annotations
@@ -29,10 +34,11 @@ HELD_OUT_SEED_START = 1000
 HELD_OUT_CATEGORIES = ("mug", "toy_car")
 TRAINING_CATEGORIES = tuple(c for c in CATEGORIES if c not in HELD_OUT_CATEGORIES)
 HELD_OUT_USER_MESHES = ("torus", "blob", "l_bracket")
-CLUTTER_SEEDS = tuple(range(HELD_OUT_SEED_START, HELD_OUT_SEED_START + 5))
-SINGULATED_SEEDS = (HELD_OUT_SEED_START, HELD_OUT_SEED_START + 1)
+CLUTTER_SEEDS = tuple(range(HELD_OUT_SEED_START, HELD_OUT_SEED_START + 20))
+SINGULATED_SEEDS = tuple(range(HELD_OUT_SEED_START, HELD_OUT_SEED_START + 5))
+USER_MESH_SEEDS = SINGULATED_SEEDS[:3]
 SCALE_GRIPPER = "robotiq_2f140"
-SCALE_SEEDS = CLUTTER_SEEDS[:3]
+SCALE_SEEDS = CLUTTER_SEEDS[:5]
 USER_MESH_DENSITY = 700.0  # kg/m^3
 
 
@@ -66,7 +72,8 @@ def held_out_scenes(base: Scenario, mesh_dir: Path, *, quick: bool = False) -> l
     paths = write_samples(mesh_dir, list(HELD_OUT_USER_MESHES))
     for name in HELD_OUT_USER_MESHES:
         obj = MeshObject(file=str(paths[name]), density=USER_MESH_DENSITY)
-        singles.append((f"user mesh {name}", (obj, SINGULATED_SEEDS[0])))
+        for seed in USER_MESH_SEEDS:
+            singles.append((f"user mesh {name} seed {seed}", (obj, seed)))
     for label, (obj, seed) in singles[: 1 if quick else None]:
         s = copy.deepcopy(base)
         s.random_seed = seed

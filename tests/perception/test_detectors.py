@@ -248,6 +248,29 @@ def test_postprocess_clips_widths_and_applies_nms_and_top_k():
     assert len(kept) == 3 and np.all(np.diff(kept.scores) <= 0)
 
 
+def test_support_weighting_scales_scores_by_the_points_between_the_fingers():
+    spec = robotiq_2f85()
+    cfg = PostprocessConfig(
+        collision_check=False, occlusion_check=False, nms=False, max_grasps=0, support_points=40
+    )
+    model = cfg.box_model(spec)
+    g = _grasps_down(3, np.array([-0.2, 0.0, 0.2]), width=0.06)  # scores 2, 1, 0
+    rng = np.random.default_rng(4)
+    # Grasp 0 (best score) closes on a sparse patch, grasp 1 on a dense one, grasp 2 on none.
+    sparse = rng.uniform([-0.21, -0.004, 0.51], [-0.19, 0.004, 0.53], size=(10, 3))
+    dense = rng.uniform([-0.01, -0.004, 0.51], [0.01, 0.004, 0.53], size=(200, 3))
+    pts = np.concatenate([sparse, dense])
+    n = check_point_cloud(g, pts, model).points_in_closing_region
+    assert n.tolist() == [10, 200, 0]  # the patches sit wholly between the fingers
+    kept, _ = postprocess(g, pts, spec, cfg)
+    assert kept.translations[:, 0].tolist() == [0.0, -0.2, 0.2]  # re-ranked
+    assert kept.scores.tolist() == pytest.approx([1.0, 2.0 * 10 / 40, 0.0])
+    off, _ = postprocess(g, pts, spec, dataclasses.replace(cfg, support_points=0))
+    assert off.scores.tolist() == [2.0, 1.0, 0.0]
+    with pytest.raises(InvalidParameterError, match="support_points"):
+        PostprocessConfig(support_points=-1)
+
+
 def test_plane_collision_matches_the_box_corners():
     spec = robotiq_2f85()
     model = GripperBoxModel.from_spec(spec, approach_clearance=0.05)
