@@ -1,6 +1,6 @@
 # Training scenes of the ngs detector (RNGNet): pickstation datagen --config docs/datagen_ngs.yaml --out out/ngs_data
 # Only the training categories (station.evaluation.held_out.TRAINING_CATEGORIES: mug and toy_car
-# are held out, as are the held-out clutter seeds 1000-1004 and the user meshes torus, blob and
+# are held out, as are the held-out clutter seeds 1000-1019 and the user meshes torus, blob and
 # l_bracket); 640x480 views like the station's camera, with its depth noise; labels made with
 # the station's gripper (spec boxes swept over the trial's approach).
 scenario_name: clutter

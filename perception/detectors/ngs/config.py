@@ -13,10 +13,6 @@ from perception.errors import InvalidParameterError
 SHIPPED_CHECKPOINT = "checkpoints/ngs.safetensors"  # inside the pickstation_models package
 SHIPPED_HEATMAP = "checkpoints/ghm.safetensors"
 CENTER_MODES = ("heatmap", "fps")
-#: ngs's default ``PostprocessConfig.support_points`` (observed points between the fingers,
-#: 5 mm voxels, for a grasp's full score): chosen on development clutter seeds 3000-3029,
-#: where it raised the simulated success of the top 10% from 0.91 to 0.94 (README).
-NGS_SUPPORT_POINTS = 60
 
 
 def shipped_checkpoint(name: str = SHIPPED_CHECKPOINT) -> Path:
@@ -49,7 +45,10 @@ class NGSDetectorConfig:
       w_ref_factor: w_ref = this x the gripper's opening (the paper: 2).
       threads: torch CPU threads for the network (0 = torch's default).
       cloud: the cloud preparation (centres, collision check).
-      postprocess: the shared post-processing (with ``support_points`` on).
+      postprocess: the shared post-processing. ``support_points: 60`` (ngs's cloud has 5 mm
+        voxels) ranks ngs's grasps better frame by frame (held-out clutter success@10 0.80
+        -> 0.90), but the pick pipeline did worse with it, so it is off by default (README,
+        Benchmarks).
     """
 
     checkpoint: str = ""
@@ -68,9 +67,7 @@ class NGSDetectorConfig:
             voxel_size=0.005, cluster=False, normals=False, pixel_stride=2
         )
     )
-    postprocess: PostprocessConfig = dataclasses.field(
-        default_factory=lambda: PostprocessConfig(support_points=NGS_SUPPORT_POINTS)
-    )
+    postprocess: PostprocessConfig = dataclasses.field(default_factory=PostprocessConfig)
 
     def __post_init__(self) -> None:
         for name in ("num_centers", "per_patch"):
