@@ -259,15 +259,8 @@ def postprocess(
     cfg = config or PostprocessConfig()
     n0 = len(grasps)
     if cfg.clip_width and n0:
-        grasps = GraspSet(
-            grasps.rotations,
-            grasps.translations,
-            np.clip(grasps.widths, 0.0, gripper.max_opening),
-            grasps.heights,
-            grasps.depths,
-            grasps.scores,
-            grasps.object_ids,
-            grasps.frame,
+        grasps = dataclasses.replace(
+            grasps, widths=np.clip(grasps.widths, 0.0, gripper.max_opening)
         )
     grasps = grasps.sorted_by_score()
     model = box_model or cfg.box_model(gripper)
@@ -319,16 +312,7 @@ def support_weighted(
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     n = check_point_cloud(grasps, pts, model).points_in_closing_region
     weight = np.minimum(1.0, n / float(support_points))
-    return GraspSet(
-        grasps.rotations,
-        grasps.translations,
-        grasps.widths,
-        grasps.heights,
-        grasps.depths,
-        grasps.scores * weight,
-        grasps.object_ids,
-        grasps.frame,
-    ).sorted_by_score()
+    return grasps.with_scores(grasps.scores * weight).sorted_by_score()
 
 
 def _nms(grasps: GraspSet, model: GripperBoxModel, cfg: PostprocessConfig) -> np.ndarray:

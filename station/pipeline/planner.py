@@ -357,9 +357,10 @@ class PipelinePlanner:
         closed = PickConfig().close_width
         start, release = closed, self.gripper.max_opening
         if held_width is not None and np.isfinite(held_width):
-            release = min(release, max(closed, float(held_width)) + RELEASE_GAP)
+            held = max(closed, float(held_width))
+            release = min(release, held + RELEASE_GAP)
             if self.open_from_fingers:
-                start = min(self.gripper.max_opening, max(closed, float(held_width)))
+                start = min(self.gripper.max_opening, held)
         return max(0.0, release - start) / self.close_speed + self.config.settle_after_drop
 
     def centred_drop(self, carried_G: np.ndarray) -> np.ndarray:
